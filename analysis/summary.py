@@ -1,0 +1,77 @@
+"""Headline figures of one episode, from its logs.
+
+``summarize`` returns a JSON-ready dict:
+
+- ``duration`` (s): simulated time; ``wall_time`` (s) and ``realtime_factor``.
+- ``tracking_rms`` / ``tracking_max`` (rad): error between the reference path
+  (``executor.reference``) and the realised path (``plant.q``), over all
+  joints and ticks; ``tracking_rms_per_joint`` / ``tracking_max_per_joint``.
+- ``lag`` (s): the time shift that best aligns the realised path with the
+  reference (``estimate_lag``) -- about tau for a first-order servo.
+- ``peak_velocity`` / ``peak_acceleration`` / ``peak_jerk``: largest absolute
+  joint velocity (rad/s), and its first and second differences over the servo
+  period (rad/s^2, rad/s^3), realised path; ``peak_velocity_per_joint``.
+- ``n_chunks`` (chunks spliced into the plan), ``n_rejected_chunks``,
+  ``n_inferences`` (inferences the policy started), ``mean_latency`` (s, mean
+  request-to-answer time of the spliced chunks), ``max_splice_late`` (s).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+
+def _cols(df: pd.DataFrame, prefix: str) -> np.ndarray:
+    names = [c for c in df.columns if c.startswith(prefix + "[")]
+    return df[names].to_numpy()
+
+
+def estimate_lag(t: np.ndarray, reference: np.ndarray, realised: np.ndarray, max_lag: float = 1.0) -> float:
+    """The delay d (s, a multiple of the sample period, >= 0) minimising the
+    RMS of ``realised(t) - reference(t - d)``; nan if nothing moves."""
+    dt = float(np.median(np.diff(t)))
+    if np.ptp(reference, axis=0).max() < 1e-9:
+        return float("nan")
+    best, best_k = np.inf, 0
+    for k in range(0, min(int(max_lag / dt), len(t) - 2) + 1):
+        e = realised[k:] - reference[:len(t) - k]
+        v = float(np.mean(e * e))
+        if v < best:
+            best, best_k = v, k
+    return best_k * dt
+
+
+def summarize(log: pd.DataFrame, chunks: pd.DataFrame, scenario, wall_time: float = float("nan")) -> dict:
+    t = log["time"].to_numpy()
+    h = scenario.servo_period
+    q = _cols(log, "plant.q")
+    v = _cols(log, "plant.v")
+    r = _cols(log, "executor.reference")
+    err = r - q
+    acc = np.diff(v, axis=0) / h
+    jerk = np.diff(acc, axis=0) / h
+    spliced = chunks[(chunks["rejected"] == "") & (chunks["step"] == 0)] if len(chunks) else chunks
+    rejected = chunks[chunks["rejected"] != ""].drop_duplicates("chunk_id") if len(chunks) else chunks
+    duration = float(t[-1] - t[0]) if len(t) else 0.0
+    return {
+        "scenario": scenario.name,
+        "seed": scenario.seed,
+        "duration": duration,
+        "wall_time": float(wall_time),
+        "realtime_factor": float(duration / wall_time) if wall_time and wall_time > 0 else float("nan"),
+        "tracking_rms": float(np.sqrt(np.mean(err ** 2))),
+        "tracking_max": float(np.max(np.abs(err))),
+        "tracking_rms_per_joint": np.sqrt(np.mean(err ** 2, axis=0)).tolist(),
+        "tracking_max_per_joint": np.max(np.abs(err), axis=0).tolist(),
+        "lag": estimate_lag(t, r, q),
+        "peak_velocity": float(np.max(np.abs(v))),
+        "peak_velocity_per_joint": np.max(np.abs(v), axis=0).tolist(),
+        "peak_acceleration": float(np.max(np.abs(acc))) if len(acc) else 0.0,
+        "peak_jerk": float(np.max(np.abs(jerk))) if len(jerk) else 0.0,
+        "n_chunks": int(len(spliced)),
+        "n_rejected_chunks": int(len(rejected)),
+        "n_inferences": int(log["policy.n_inferences"].iloc[-1]),
+        "mean_latency": float((spliced["t_answer"] - spliced["t_request"]).mean()) if len(spliced) else float("nan"),
+        "max_splice_late": float(spliced["late"].max()) if len(spliced) else float("nan"),
+    }

@@ -1,0 +1,249 @@
+"""The closed loop: every stage of the deployment stack in one Drake diagram.
+
+::
+
+       server (policy side)                       client (robot side)
+  +------------------------------------+    +------------------------------------+
+  | AsyncPolicy --> SpeedAdapter -->   |    | ChunkExecutor --> command stage -->|
+  |   ^  ^   \----------------->       |    |   ^    | request      |            |
+  |   |  |          TemporalRetimer ---+--->+---'    |              v            |
+  |   |  +--------------------------------<---------'         plant (servo+arm)  |
+  |   |  joint reading <-- ProprioSensor <------------------------ q             |
+  |   frame <------------- DelayedCamera <------------------------ world         |
+  +------------------------------------+    +------------------------------------+
+
+``build(scenario)`` wires it and returns the diagram with handles to its
+systems; ``run(scenario)`` simulates one episode and returns its logs
+(``EpisodeResult``). Tests call ``run``; the CLI is a thin layer on top.
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import Demultiplexer, Multiplexer, VectorLogSink
+
+from rtvla.diagrams.scenario import Scenario, validate
+from rtvla.models import arm
+from rtvla.models.demo_path import generate_demo_path
+from rtvla.models.scripted_policy import ScriptedPathPolicy
+from rtvla.systems.arm_plant import ArmPlant
+from rtvla.systems.async_policy import AsyncPolicy, InferenceLatency
+from rtvla.systems.chunk_executor import ChunkExecutor
+from rtvla.systems.delayed_camera import DelayedCamera
+from rtvla.systems.lag_plant import LagPlant
+from rtvla.systems.messages import RequestLayout
+from rtvla.systems.proprio_sensor import ProprioSensor
+from rtvla.systems.reference_command import ReferenceCommand
+from rtvla.systems.speed_adapter import SpeedAdapter
+from rtvla.systems.temporal_retimer import TemporalRetimer
+
+
+@dataclass
+class ClosedLoop:
+    """A built closed-loop diagram and handles to its systems.
+
+    Attributes:
+        scenario: the scenario it was built from.
+        diagram: the Drake diagram.
+        plant, sensor, camera, policy, adapter, retimer, executor, command: the stages.
+        logger: the one ``VectorLogSink`` that records every vector signal.
+        columns: the logger's column names, in order.
+        initial_q: the arm's rest pose at t = 0.
+    """
+
+    scenario: Scenario
+    diagram: Diagram
+    plant: object
+    sensor: ProprioSensor
+    camera: DelayedCamera
+    policy: AsyncPolicy
+    adapter: SpeedAdapter
+    retimer: TemporalRetimer
+    executor: ChunkExecutor
+    command: ReferenceCommand
+    logger: VectorLogSink
+    columns: list[str]
+    initial_q: np.ndarray
+
+    def set_initial_state(self, root_context, q=None) -> None:
+        """Put every stage of ``root_context`` at rest at ``q`` (default: the
+        scenario's initial pose). Call on every new or reset context: Drake's
+        primitives inside the plant and sensor start at zero otherwise."""
+        q = self.initial_q if q is None else np.asarray(q, dtype=float)
+        for system in (self.plant, self.sensor, self.executor):
+            system.set_initial_q(system.GetMyMutableContextFromRoot(root_context), q)
+
+
+def _indexed(prefix: str, n: int) -> list[str]:
+    return [f"{prefix}[{i}]" for i in range(n)]
+
+
+def plan_capacity(s: Scenario) -> int:
+    """Plan buffer ticks for the scenario: the slowest chunk (with 2x headroom
+    for retimers that stretch steps) plus the prefix still to run on arrival."""
+    if s.executor.capacity:
+        return s.executor.capacity
+    chunk = (s.policy.horizon - 1) * s.policy.dt_demo * max(1.0, 1.0 / s.speed.factor)
+    worst_latency = s.policy.latency.mean + 4 * s.policy.latency.spread
+    seconds = 2 * chunk + s.executor.trigger_remaining + 2 * max(worst_latency, s.executor.predicted_latency)
+    return int(math.ceil(seconds / s.servo_period)) + 8
+
+
+def build(s: Scenario) -> ClosedLoop:
+    """Wire the closed loop for scenario ``s`` (validated first)."""
+    n = arm.NUM_JOINTS
+    validate(s, num_joints=n)
+    h = s.servo_period
+    q0 = np.asarray(s.initial_q, dtype=float) if s.initial_q else arm.HOME_Q.copy()
+    limits = arm.joint_limits()
+    if np.any(q0 < limits.lower) or np.any(q0 > limits.upper):
+        raise ValueError(f"scenario.initial_q {q0.tolist()} is outside the arm's joint limits")
+
+    b = DiagramBuilder()
+    if s.plant.kind == "arm":
+        plant = ArmPlant(tau=s.plant.tau, period=h, plant_step=s.plant.plant_step, initial_q=q0,
+                         fast_pole=s.plant.fast_pole, gravity_compensation=s.plant.gravity_compensation,
+                         effort_saturation=s.plant.effort_saturation)
+        sample_period = s.plant.plant_step
+    else:
+        plant = LagPlant(n, tau=s.plant.tau, period=h, initial_q=q0)
+        sample_period = h
+    b.AddNamedSystem("plant", plant)
+    sensor = b.AddNamedSystem("proprio", ProprioSensor(n, sample_period, h, s.delays.t_proprio, q0))
+    camera = b.AddNamedSystem("camera", DelayedCamera(n, s.camera.fps, s.delays.t_camera,
+                                                       s.delays.t_readout, s.camera.phase))
+    path = generate_demo_path(s.seed, q0, duration=s.duration * s.speed.factor + s.policy.horizon * s.policy.dt_demo,
+                              amplitude=s.demo.amplitude, move_time=s.demo.move_time,
+                              dwell_time=s.demo.dwell_time, kind=s.demo.kind,
+                              lower=limits.lower, upper=limits.upper)
+    model = ScriptedPathPolicy(path, s.policy.horizon, s.policy.dt_demo)
+    lat = s.policy.latency
+    policy = b.AddNamedSystem("policy", AsyncPolicy(
+        model, h, InferenceLatency(lat.kind, lat.mean, lat.spread, lat.minimum), seed=s.seed))
+    adapter = b.AddNamedSystem("speed_adapter", SpeedAdapter(s.speed.factor))
+    retimer = b.AddNamedSystem("retimer", TemporalRetimer(s.retimer.method))
+    executor = b.AddNamedSystem("executor", ChunkExecutor(
+        n, h, s.executor.horizon, plan_capacity(s), s.executor.trigger_remaining,
+        s.executor.predicted_latency, q0, s.executor.on_invalid_chunk))
+    command = b.AddNamedSystem("command", ReferenceCommand(n, s.executor.horizon))
+
+    # Plant and sensing.
+    b.Connect(plant.GetOutputPort("q"), sensor.GetInputPort("q_true"))
+    b.Connect(plant.GetOutputPort("q"), camera.GetInputPort("world"))
+    # Server.
+    b.Connect(camera.GetOutputPort("frame"), policy.GetInputPort("frame"))
+    b.Connect(sensor.GetOutputPort("reading"), policy.GetInputPort("joint_reading"))
+    b.Connect(executor.GetOutputPort("request"), policy.GetInputPort("request"))
+    b.Connect(policy.GetOutputPort("chunk"), adapter.GetInputPort("chunk"))
+    b.Connect(policy.GetOutputPort("chunk"), retimer.GetInputPort("chunk"))
+    b.Connect(adapter.GetOutputPort("speed_factors"), retimer.GetInputPort("speed_factors"))
+    # Client.
+    b.Connect(retimer.GetOutputPort("timed_chunk"), executor.GetInputPort("timed_chunk"))
+    chunk_id = b.AddNamedSystem("chunk_id", Demultiplexer([1, len(AsyncPolicy.STATUS_FIELDS) - 1]))
+    b.Connect(policy.GetOutputPort("status"), chunk_id.get_input_port())
+    b.Connect(chunk_id.get_output_port(0), executor.GetInputPort("chunk_id"))
+    b.Connect(executor.GetOutputPort("reference"), command.GetInputPort("reference"))
+    b.Connect(sensor.GetOutputPort("reading"), command.GetInputPort("joint_reading"))
+    b.Connect(command.GetOutputPort("command"), plant.GetInputPort("command"))
+
+    # One logger for every vector signal (a C++ Multiplexer + VectorLogSink:
+    # no Python callback per logged tick).
+    ref_split = b.AddNamedSystem("reference_r0", Demultiplexer([n, s.executor.horizon * n]))
+    b.Connect(executor.GetOutputPort("reference"), ref_split.get_input_port())
+    signals = [
+        (plant.GetOutputPort("q"), _indexed("plant.q", n)),
+        (plant.GetOutputPort("v"), _indexed("plant.v", n)),
+        (command.GetOutputPort("command"), _indexed("command.y", n)),
+        (ref_split.get_output_port(0), _indexed("executor.reference", n)),
+        (executor.GetOutputPort("status"), [f"executor.{f}" for f in ChunkExecutor.STATUS_FIELDS]),
+        (executor.GetOutputPort("request"),
+         ["executor.request_id", "executor.t_request", "executor.t_start", "executor.s_start"]
+         + _indexed("executor.q_start", n)),
+        (sensor.GetOutputPort("reading"), ["proprio.stamp"] + _indexed("proprio.q", n)),
+        (policy.GetOutputPort("status"), [f"policy.{f}" for f in AsyncPolicy.STATUS_FIELDS]),
+        (camera.GetOutputPort("last_capture"),
+         ["camera.index", "camera.t_exposure", "camera.stamp", "camera.t_available"]
+         + _indexed("camera.content", n)),
+    ]
+    assert signals[5][0].size() == RequestLayout.size(n)
+    mux = b.AddNamedSystem("log_mux", Multiplexer([port.size() for port, _ in signals]))
+    columns: list[str] = []
+    for i, (port, names) in enumerate(signals):
+        assert port.size() == len(names), names[0]
+        b.Connect(port, mux.get_input_port(i))
+        columns += names
+    logger = b.AddNamedSystem("logger", VectorLogSink(mux.get_output_port().size(), h))
+    b.Connect(mux.get_output_port(), logger.get_input_port())
+
+    diagram = b.Build()
+    diagram.set_name("rtvla_closed_loop")
+    return ClosedLoop(scenario=s, diagram=diagram, plant=plant, sensor=sensor, camera=camera,
+                      policy=policy, adapter=adapter, retimer=retimer, executor=executor,
+                      command=command, logger=logger, columns=columns, initial_q=q0)
+
+
+@dataclass
+class EpisodeResult:
+    """What one episode produced.
+
+    Attributes:
+        scenario: the resolved scenario.
+        log: one row per servo tick (see ``rtvla.diagrams.logs``).
+        chunks: one row per waypoint of every chunk the executor received.
+        frames: one row per camera exposure.
+        summary: headline figures (see ``rtvla.analysis.summary``).
+        wall_time: seconds of computer time the simulation took.
+    """
+
+    scenario: Scenario
+    log: "object"
+    chunks: "object"
+    frames: "object"
+    summary: dict
+    wall_time: float
+
+
+def simulate(loop: ClosedLoop, progress: Callable[[float], None] | None = None,
+             progress_step: float = 0.5) -> tuple[Simulator, float]:
+    """Run ``loop`` for its scenario's duration from its default state.
+
+    Returns the simulator (which owns the final context: keep it alive while
+    reading the context) and the wall time (s). ``progress(t)`` is called
+    every ``progress_step`` simulated seconds.
+    """
+    sim = Simulator(loop.diagram)
+    loop.set_initial_state(sim.get_mutable_context())
+    t_end = loop.scenario.duration
+    start = _time.perf_counter()
+    sim.Initialize()
+    t = 0.0
+    while t < t_end - 1e-12:
+        t = min(t_end, t + progress_step)
+        sim.AdvanceTo(t)
+        if progress is not None:
+            progress(t)
+    wall = _time.perf_counter() - start
+    return sim, wall
+
+
+def run(s: Scenario, progress: Callable[[float], None] | None = None) -> EpisodeResult:
+    """Build and simulate one episode of scenario ``s``; return its logs."""
+    from rtvla.analysis.summary import summarize
+    from rtvla.diagrams.logs import chunk_table, frame_table, log_frame
+
+    loop = build(s)
+    sim, wall = simulate(loop, progress)
+    context = sim.get_context()
+    log = log_frame(loop, context)
+    splices = loop.executor.splice_log(loop.executor.GetMyContextFromRoot(context))
+    chunks = chunk_table(splices)
+    frames = frame_table(log)
+    summary = summarize(log, chunks, s, wall_time=wall)
+    return EpisodeResult(scenario=s, log=log, chunks=chunks, frames=frames, summary=summary, wall_time=wall)

@@ -1,0 +1,341 @@
+"""The Scenario: every number that defines an episode, as a typed dataclass tree.
+
+Named scenarios are YAML files in ``rtvla/diagrams/scenarios/`` (or any YAML
+file given by path); each holds only what differs from the defaults below,
+which are the paper's and DESIGN §5's figures. Overrides are YAML text, e.g.
+``{plant: {kind: lag}, speed: {factor: 3.0}}``. Loading uses Drake's
+``yaml_load_typed``; the resolved scenario is written beside every result with
+``yaml_dump_typed`` so that any result can be reproduced exactly.
+
+Every bad value is reported as a ``ScenarioError`` naming the field by its
+dotted path (``delays.t_camera``) and what is wrong with it.
+"""
+
+
+
+import dataclasses
+import math
+import typing
+from dataclasses import dataclass, field
+from importlib import resources
+from pathlib import Path
+
+from pydrake.common.yaml import yaml_dump_typed, yaml_load, yaml_load_typed
+
+
+class ScenarioError(ValueError):
+    """A scenario value, key or name that cannot be used."""
+
+
+@dataclass
+class PlantConfig:
+    """The arm behind its position servo.
+
+    Args:
+        kind: ``arm`` -- the MultibodyPlant arm behind a PD servo (ArmPlant);
+            ``lag`` -- the ideal first-order lag (LagPlant), for fast studies.
+        tau: the servo's lag time constant (s); DESIGN §5: 0.15 s.
+        plant_step: MultibodyPlant time step (s), ``arm`` only; the servo
+            period must be a multiple of it.
+        fast_pole: the ArmPlant servo's second (fast) pole (rad/s).
+        gravity_compensation: the ArmPlant servo adds gravity torques.
+        effort_saturation: the ArmPlant servo's torques are clipped to the
+            joints' effort limits.
+    """
+
+    kind: str = "arm"
+    tau: float = 0.15
+    plant_step: float = 0.001
+    fast_pole: float = 150.0
+    gravity_compensation: bool = True
+    effort_saturation: bool = True
+
+
+@dataclass
+class DelaysConfig:
+    """Sensing delays (s), DESIGN §5 (paper's DOS W1, RealSense D435, Airbot Play).
+
+    Args:
+        t_camera: exposure to camera stamp.
+        t_readout: camera stamp to arrival at the policy.
+        t_proprio: how old a joint reading is when it is stamped.
+    """
+
+    t_camera: float = 0.055
+    t_readout: float = 0.033
+    t_proprio: float = 0.050
+
+
+@dataclass
+class CameraConfig:
+    """Args:
+    fps: frames per second.
+    phase: time of the first exposure (s), in [0, 1/fps).
+    """
+
+    fps: float = 30.0
+    phase: float = 0.0
+
+
+@dataclass
+class LatencyConfig:
+    """Inference latency distribution (see ``InferenceLatency``), in seconds."""
+
+    kind: str = "uniform"
+    mean: float = 0.05
+    spread: float = 0.01
+    minimum: float = 0.0
+
+
+@dataclass
+class PolicyConfig:
+    """The chunk source.
+
+    Args:
+        kind: ``scripted`` -- follows the demonstration path exactly.
+        horizon: H, waypoints per chunk (DESIGN §5: 50).
+        dt_demo: the demonstration step (s). 25 ms, so that the retimer's
+            step bounds [8, 25] ms of DESIGN §5 span 1x to 3x.
+        latency: inference latency.
+    """
+
+    kind: str = "scripted"
+    horizon: int = 50
+    dt_demo: float = 0.025
+    latency: LatencyConfig = field(default_factory=LatencyConfig)
+
+
+@dataclass
+class DemoConfig:
+    """The generated demonstration path (see ``generate_demo_path``).
+
+    Args:
+        kind: ``ramps`` or ``smooth``.
+        amplitude: half-range of the random via points around the start (rad).
+        move_time: duration of one move at 1x (s).
+        dwell_time: pause between moves at 1x (s).
+    """
+
+    kind: str = "ramps"
+    amplitude: float = 0.4
+    move_time: float = 1.2
+    dwell_time: float = 0.4
+
+
+@dataclass
+class SpeedConfig:
+    """Args:
+    factor: constant speed-up over the demonstration (1 = demonstration speed).
+    """
+
+    factor: float = 1.0
+
+
+@dataclass
+class RetimerConfig:
+    """Args:
+    method: a retiming method of ``rtvla.models.retiming.METHODS``.
+    """
+
+    method: str = "uniform"
+
+
+@dataclass
+class ExecutorConfig:
+    """The client's plan.
+
+    Args:
+        horizon: N, the controller's horizon in servo ticks (DESIGN §5: 15).
+        trigger_remaining: ask for a chunk when this much plan is left (s).
+        predicted_latency: the client's estimate of request-to-chunk time (s).
+        capacity: plan buffer in ticks; 0 sizes it from the slowest chunk.
+        on_invalid_chunk: ``reject`` (keep the plan, record it) or ``raise``.
+    """
+
+    horizon: int = 15
+    trigger_remaining: float = 0.25
+    predicted_latency: float = 0.07
+    capacity: int = 0
+    on_invalid_chunk: str = "reject"
+
+
+@dataclass
+class CommandConfig:
+    """Args:
+    kind: ``reference`` -- the baseline, command = reference.
+    """
+
+    kind: str = "reference"
+
+
+@dataclass
+class Scenario:
+    """One episode.
+
+    Args:
+        name: a label, written into the results.
+        duration: simulated time (s).
+        seed: seeds everything random (demonstration path, latencies).
+        servo_period: h, the client's clock (s); DESIGN §5: 4 ms (250 Hz).
+        initial_q: the arm's rest pose at t = 0 (rad); empty = the arm's home pose.
+    """
+
+    name: str = "default"
+    duration: float = 10.0
+    seed: int = 0
+    servo_period: float = 0.004
+    initial_q: list[float] = field(default_factory=list)
+    plant: PlantConfig = field(default_factory=PlantConfig)
+    delays: DelaysConfig = field(default_factory=DelaysConfig)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    policy: PolicyConfig = field(default_factory=PolicyConfig)
+    demo: DemoConfig = field(default_factory=DemoConfig)
+    speed: SpeedConfig = field(default_factory=SpeedConfig)
+    retimer: RetimerConfig = field(default_factory=RetimerConfig)
+    executor: ExecutorConfig = field(default_factory=ExecutorConfig)
+    command: CommandConfig = field(default_factory=CommandConfig)
+
+
+# ------------------------------------------------------------------ loading
+
+def scenario_dir() -> Path:
+    return Path(str(resources.files("rtvla.diagrams") / "scenarios"))
+
+
+def scenario_names() -> list[str]:
+    return sorted(p.stem for p in scenario_dir().glob("*.yaml"))
+
+
+def load_scenario(name: str = "default", overrides: typing.Optional[str] = None) -> Scenario:
+    """The named scenario (or a YAML file path), with YAML ``overrides`` applied, validated."""
+    path = Path(name)
+    if path.suffix in (".yaml", ".yml"):
+        if not path.is_file():
+            raise ScenarioError(f"scenario file {name!r} does not exist")
+    else:
+        path = scenario_dir() / f"{name}.yaml"
+        if not path.is_file():
+            raise ScenarioError(f"unknown scenario {name!r}; the named scenarios are: {', '.join(scenario_names())}")
+    scenario = apply_overrides(Scenario(), path.read_text(), source=str(path))
+    if overrides:
+        scenario = apply_overrides(scenario, overrides, source="override")
+    validate(scenario)
+    return scenario
+
+
+def apply_overrides(scenario: Scenario, text: str, source: str = "override") -> Scenario:
+    """``scenario`` with the YAML mapping ``text`` applied on top (not validated)."""
+    try:
+        data = yaml_load(data=text) if text.strip() else {}
+    except Exception as e:  # the YAML parser's own message says where
+        raise ScenarioError(f"{source}: not valid YAML: {e}") from None
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ScenarioError(f"{source}: expected a YAML mapping of scenario fields, got {type(data).__name__}")
+    _check_keys(Scenario, data, "", source)
+    try:
+        return yaml_load_typed(schema=Scenario, data=text, defaults=scenario)
+    except Exception as e:
+        raise ScenarioError(f"{source}: {e}") from None
+
+
+def _check_keys(schema, data: dict, prefix: str, source: str) -> None:
+    hints = typing.get_type_hints(schema)
+    names = [f.name for f in dataclasses.fields(schema)]
+    for key, value in data.items():
+        where = f"{prefix}{key}"
+        if key not in names:
+            raise ScenarioError(f"{source}: unknown key {where!r}; valid keys"
+                                f"{' under ' + repr(prefix[:-1]) if prefix else ''}: {', '.join(names)}")
+        t = hints[key]
+        if dataclasses.is_dataclass(t):
+            if not isinstance(value, dict):
+                raise ScenarioError(f"{source}: {where} must be a mapping, got {value!r}")
+            _check_keys(t, value, where + ".", source)
+        elif t is bool:
+            if not isinstance(value, bool):
+                raise ScenarioError(f"{source}: {where} must be true or false, got {value!r}")
+        elif t is int:
+            if isinstance(value, bool) or not isinstance(value, int):
+                raise ScenarioError(f"{source}: {where} must be an integer, got {value!r}")
+        elif t is float:
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ScenarioError(f"{source}: {where} must be a number, got {value!r}")
+        elif t is str:
+            if not isinstance(value, str):
+                raise ScenarioError(f"{source}: {where} must be a string, got {value!r}")
+        elif typing.get_origin(t) is list:
+            if not isinstance(value, list) or not all(
+                    isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+                raise ScenarioError(f"{source}: {where} must be a list of numbers, got {value!r}")
+
+
+def dump_scenario(scenario: Scenario) -> str:
+    return yaml_dump_typed(scenario)
+
+
+# --------------------------------------------------------------- validation
+
+def _require(ok: bool, field_name: str, message: str, value) -> None:
+    if not ok:
+        raise ScenarioError(f"scenario.{field_name} {message}, got {value!r}")
+
+
+def _positive(s, path: str) -> None:
+    v = _get(s, path)
+    _require(math.isfinite(v) and v > 0, path, "must be a finite number > 0", v)
+
+
+def _nonnegative(s, path: str) -> None:
+    v = _get(s, path)
+    _require(math.isfinite(v) and v >= 0, path, "must be a finite number >= 0", v)
+
+
+def _one_of(s, path: str, options) -> None:
+    v = _get(s, path)
+    _require(v in options, path, f"must be one of {list(options)}", v)
+
+
+def _get(s, path: str):
+    for part in path.split("."):
+        s = getattr(s, part)
+    return s
+
+
+def validate(s: Scenario, num_joints: typing.Optional[int] = None) -> None:
+    """Raise ``ScenarioError`` naming the first field that cannot be used."""
+    from rtvla.models.demo_path import KINDS as DEMO_KINDS
+    from rtvla.models.retiming import METHODS
+
+    for p in ("duration", "servo_period", "plant.tau", "plant.plant_step", "plant.fast_pole",
+              "camera.fps", "policy.dt_demo", "speed.factor", "demo.amplitude", "demo.move_time"):
+        _positive(s, p)
+    for p in ("delays.t_camera", "delays.t_readout", "delays.t_proprio", "policy.latency.mean",
+              "policy.latency.spread", "policy.latency.minimum", "executor.trigger_remaining",
+              "executor.predicted_latency", "demo.dwell_time"):
+        _nonnegative(s, p)
+    _require(0 <= s.camera.phase < 1.0 / s.camera.fps, "camera.phase", "must be in [0, 1/fps)", s.camera.phase)
+    _require(s.seed >= 0, "seed", "must be >= 0", s.seed)
+    _require(s.policy.horizon >= 2, "policy.horizon", "(H) must be >= 2", s.policy.horizon)
+    _require(s.executor.horizon >= 1, "executor.horizon", "(N) must be >= 1", s.executor.horizon)
+    _require(s.executor.capacity == 0 or s.executor.capacity >= 2, "executor.capacity",
+             "must be 0 (automatic) or >= 2 ticks", s.executor.capacity)
+    _one_of(s, "plant.kind", ("arm", "lag"))
+    _one_of(s, "policy.kind", ("scripted",))
+    _one_of(s, "policy.latency.kind", ("constant", "uniform", "normal"))
+    _one_of(s, "demo.kind", DEMO_KINDS)
+    _one_of(s, "retimer.method", sorted(METHODS))
+    _one_of(s, "executor.on_invalid_chunk", ("reject", "raise"))
+    _one_of(s, "command.kind", ("reference",))
+    if s.policy.latency.kind == "uniform":
+        _require(s.policy.latency.spread <= s.policy.latency.mean, "policy.latency.spread",
+                 "must not exceed policy.latency.mean for a uniform latency", s.policy.latency.spread)
+    if s.plant.kind == "arm":
+        r = s.servo_period / s.plant.plant_step
+        _require(abs(r - round(r)) < 1e-6 and round(r) >= 1, "servo_period",
+                 f"must be a whole multiple of plant.plant_step ({s.plant.plant_step} s)", s.servo_period)
+    if num_joints is not None and s.initial_q:
+        _require(len(s.initial_q) == num_joints, "initial_q", f"must have {num_joints} entries (or be empty)",
+                 s.initial_q)
+    _require(all(math.isfinite(x) for x in s.initial_q), "initial_q", "must be finite", s.initial_q)

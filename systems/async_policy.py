@@ -1,0 +1,189 @@
+"""AsyncPolicy: a policy server that is triggered, thinks, and answers late.
+
+This is the server half of the seam (DESIGN §2). Every servo tick it checks its
+``request`` input (a real server would check its socket). When a new request
+arrives and it is idle, it takes the observation it has at that instant -- the
+newest camera ``Frame`` and the newest joint reading -- asks its chunk model
+for ``H`` waypoints starting where the plan will be when the chunk starts
+(``s_start`` / ``q_start`` of the request: the end of the prefix that runs
+meanwhile), and publishes the chunk once its inference latency has passed.
+While it thinks, the arm keeps moving on the old plan.
+
+The chunk model is a plain object (see ``rtvla.models.scripted_policy``)::
+
+    model.horizon, model.dt_demo, model.num_joints
+    model.make_chunk(s_start, q_start, frame_content, reading) -> (H, n) array
+
+so a scripted path follower, a surrogate VLA, or a client for a real policy
+server plug in without touching the timing.
+
+Timing: the request issued by the executor's update at tick ``t_k`` is seen
+here at ``t_{k+1}`` and a chunk published at tick ``t_j`` is seen by the
+executor at ``t_{j+1}``: one servo tick of transport each way, deterministic.
+The chunk is published at the first tick at or after ``t_seen + latency``.
+
+Ports:
+
+- input  ``frame`` (abstract ``Frame`` or ``None``): the camera's output.
+- input  ``joint_reading`` (1 + n): ``[stamp, q...]``.
+- input  ``request`` (4 + n): see ``RequestLayout``.
+- output ``chunk`` (abstract ``ActionChunk`` or ``None``): the newest published
+  chunk; ``None`` before the first.
+- output ``status`` (6): ``[chunk_id, busy, served_request_id, n_inferences,
+  t_answer_pending, last_latency]`` -- ``chunk_id`` is the newest published
+  chunk's id (0 before the first); a state output port.
+
+Args:
+    model: the chunk model.
+    period: servo period h (s) at which requests are polled.
+    latency: an ``InferenceLatency``.
+    seed: seeds the latency draws (one independent draw per request id).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem
+
+from rtvla.systems.messages import ActionChunk, RequestLayout
+
+_EPS = 1e-9
+_KINDS = ("constant", "uniform", "normal")
+
+
+@dataclass(frozen=True)
+class InferenceLatency:
+    """How long one inference takes (s).
+
+    ``constant``: always ``mean``. ``uniform``: in ``[mean - spread, mean +
+    spread]``. ``normal``: ``mean + spread * N(0, 1)``, clipped to
+    ``[minimum, mean + 4 spread]``. ``minimum`` bounds every draw from below.
+    """
+
+    kind: str = "constant"
+    mean: float = 0.05
+    spread: float = 0.0
+    minimum: float = 0.0
+
+    def __post_init__(self):
+        if self.kind not in _KINDS:
+            raise ValueError(f"InferenceLatency.kind must be one of {_KINDS}, got {self.kind!r}")
+        for name in ("mean", "spread", "minimum"):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ValueError(f"InferenceLatency.{name} must be a finite number >= 0 s, got {v!r}")
+        if self.kind == "uniform" and self.spread > self.mean:
+            raise ValueError(f"InferenceLatency.spread ({self.spread}) must not exceed mean ({self.mean}) for uniform")
+
+    def draw(self, seed: int, request_id: int) -> float:
+        """One latency, a pure function of (seed, request_id)."""
+        if self.kind == "constant":
+            return max(self.mean, self.minimum)
+        rng = np.random.default_rng([int(seed), int(request_id)])
+        if self.kind == "uniform":
+            x = self.mean + self.spread * (2.0 * rng.random() - 1.0)
+        else:
+            x = min(self.mean + self.spread * rng.standard_normal(), self.mean + 4.0 * self.spread)
+        return max(float(x), self.minimum)
+
+
+# Layout of a stored chunk: metadata, then H*n waypoints.
+_META = ("chunk_id", "request_id", "s_start", "t_start", "t_request", "t_answer",
+         "frame_index", "frame_stamp", "reading_stamp")
+_M = len(_META)
+
+
+class AsyncPolicy(LeafSystem):
+    STATUS_FIELDS = ("chunk_id", "busy", "served_request_id", "n_inferences", "t_answer_pending", "last_latency")
+
+    def __init__(self, model, period: float, latency: InferenceLatency, seed: int = 0):
+        super().__init__()
+        self.model = model
+        self.horizon = H = int(model.horizon)
+        self.num_joints = n = int(model.num_joints)
+        self.dt_demo = float(model.dt_demo)
+        if H < 2:
+            raise ValueError(f"AsyncPolicy: the model's horizon H must be >= 2, got {H}")
+        self.period = float(period)
+        self.latency = latency
+        self.seed = int(seed)
+
+        self._frame = self.DeclareAbstractInputPort("frame", AbstractValue.Make(None))
+        self._reading = self.DeclareVectorInputPort("joint_reading", 1 + n)
+        self._request = self.DeclareVectorInputPort("request", RequestLayout.size(n))
+        self._status = self.DeclareDiscreteState(np.zeros(len(self.STATUS_FIELDS)))
+        self._pending = self.DeclareDiscreteState(_M + H * n)
+        self._published = self.DeclareDiscreteState(_M + H * n)
+        self.DeclareAbstractOutputPort(
+            "chunk", lambda: AbstractValue.Make(None), self._calc_chunk,
+            prerequisites_of_calc={self.discrete_state_ticket(self._published)})
+        self.DeclareStateOutputPort("status", self._status)
+        self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._poll)
+
+    def _poll(self, context, discrete_state):
+        t = context.get_time()
+        status = discrete_state.get_mutable_value(self._status)
+        busy = status[1] > 0.5
+        if busy and t + _EPS >= status[4]:
+            # Publish the finished inference.
+            published = discrete_state.get_mutable_value(self._published)
+            published[:] = discrete_state.get_value(self._pending)
+            published[0] = status[0] + 1.0  # chunk_id
+            published[5] = t  # t_answer: when it actually became available
+            status[0] += 1.0
+            status[1] = 0.0
+            busy = False
+        if busy:
+            return
+        request = self._request.Eval(context)
+        if request[RequestLayout.REQUEST_ID] > status[2] + 0.5:
+            self._start_inference(context, t, request, int(request[RequestLayout.REQUEST_ID] + 0.5), status,
+                                  discrete_state.get_mutable_value(self._pending))
+
+    def _start_inference(self, context, t, request, request_id, status, pending):
+        L = RequestLayout
+        frame = self._frame.Eval(context)
+        reading = self._reading.Eval(context)
+        s_start = float(request[L.S_START])
+        q_start = np.asarray(request[L.Q_START:])
+        waypoints = np.asarray(self.model.make_chunk(
+            s_start=s_start, q_start=q_start,
+            frame_content=None if frame is None else frame.content, reading=reading), dtype=float)
+        if waypoints.shape != (self.horizon, self.num_joints):
+            raise ValueError(
+                f"AsyncPolicy: the chunk model returned waypoints of shape {waypoints.shape}, "
+                f"expected (H, n) = ({self.horizon}, {self.num_joints})")
+        latency = self.latency.draw(self.seed, request_id)
+        meta = [0.0, request_id, s_start, request[L.T_START], request[L.T_REQUEST], math.nan,
+                -1 if frame is None else frame.index, math.nan if frame is None else frame.stamp, reading[0]]
+        pending[:_M] = meta
+        # Non-finite values are passed on as they are: rejecting a bad chunk is
+        # the executor's job (it keeps the plan it has), as on a real client.
+        pending[_M:] = waypoints.reshape(-1)
+        status[1] = 1.0
+        status[2] = request_id
+        status[3] += 1.0
+        status[4] = t + latency
+        status[5] = latency
+
+    def _calc_chunk(self, context, output):
+        x = context.get_discrete_state(self._published).value()
+        if x[0] < 0.5:
+            output.set_value(None)
+            return
+        output.set_value(chunk_from_vector(x, self.horizon, self.num_joints, self.dt_demo))
+
+
+def chunk_from_vector(x: np.ndarray, horizon: int, num_joints: int, dt_demo: float) -> ActionChunk:
+    meta = dict(zip(_META, x[:_M]))
+    return ActionChunk(
+        chunk_id=int(round(meta["chunk_id"])), request_id=int(round(meta["request_id"])),
+        waypoints=x[_M:].reshape(horizon, num_joints), dt_demo=dt_demo,
+        s_start=float(meta["s_start"]), t_start=float(meta["t_start"]),
+        t_request=float(meta["t_request"]), t_answer=float(meta["t_answer"]),
+        frame_index=int(round(meta["frame_index"])), frame_stamp=float(meta["frame_stamp"]),
+        reading_stamp=float(meta["reading_stamp"]))

@@ -1,0 +1,290 @@
+"""ChunkExecutor: the client's plan -- splices chunks in and feeds the controller.
+
+Client side. It holds the current time-stamped plan, already resampled onto
+the servo grid, and every servo tick:
+
+1. if the server has published a new chunk, fetches the ``TimedChunk``,
+   validates it and splices it into the plan at the tick it was predicted to
+   start (``chunk.t_start``; if the chunk arrives after that, at the next
+   tick, skipping the part that is already in the past);
+2. outputs the reference over the controller's horizon for the next tick,
+   padded with the plan's last sample where the plan is shorter;
+3. asks for the next chunk when the plan left is at most
+   ``trigger_remaining`` seconds and no request is outstanding. The request
+   says when the new chunk is predicted to start (``t_request +
+   predicted_latency``, on the servo grid) and where the plan will be then,
+   so the policy continues the plan from the end of the prefix that runs
+   while it thinks.
+
+A chunk with a non-finite waypoint or duration, the wrong shape, or one too
+long for the plan buffer is rejected with a clear message: with
+``on_invalid_chunk="reject"`` (default) the plan already executing is not
+touched, the rejection is counted in ``status`` and recorded in the splice
+log (``splice_log(context)``) and the next request goes out; with ``"raise"``
+the simulation stops with an ``InvalidChunkError``.
+
+Resampling is linear between waypoints (a first-order hold, as the retimer's
+durations define it); the plan ends on the chunk's last waypoint exactly,
+and is held there once it runs out.
+
+Timing: the update at tick ``t_k`` writes the reference for ``t_{k+1}``,
+which is what the servo samples at ``t_{k+1}``: the state output adds no lag.
+
+Ports:
+
+- input  ``timed_chunk`` (abstract ``TimedChunk`` or ``None``): the server's
+  newest chunk; only read when ``chunk_id`` says there is a new one.
+- input  ``chunk_id`` (1): the id of the server's newest chunk (0 = none); a
+  cheap notification, so the payload is fetched once per chunk.
+- output ``reference`` ((N+1) n, rad): ``r_0 .. r_N`` for ticks
+  ``t_{k+1} .. t_{k+1+N}``, row-major (sample-major).
+- output ``request`` (4 + n): see ``RequestLayout``.
+- output ``status``: see ``STATUS_FIELDS``.
+
+All outputs are state output ports (no direct feedthrough).
+
+Args:
+    num_joints: n.
+    period: servo period h (s).
+    horizon: N, the controller's horizon in ticks (>= 1).
+    capacity: plan buffer length in ticks (must hold the longest chunk plus
+        the prefix still to run when it arrives).
+    trigger_remaining: request a new chunk when at most this much plan is left (s).
+    predicted_latency: the executor's estimate of request-to-chunk time (s).
+    initial_q: where the arm rests at t = 0 (rad).
+    on_invalid_chunk: ``"reject"`` or ``"raise"``.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem, ValueProducer
+
+from rtvla.systems.messages import RequestLayout, TimedChunk
+
+_EPS = 1e-9
+
+
+class InvalidChunkError(ValueError):
+    """A chunk the executor cannot run."""
+
+
+class ChunkExecutor(LeafSystem):
+    STATUS_FIELDS = ("active_chunk_id", "plan_remaining", "s", "holding", "n_splices",
+                     "n_rejected", "request_id", "last_splice_late", "last_splice_jump")
+    _T0, _NVALID, _SEEN, _ANSWERED = range(4)
+
+    def __init__(self, num_joints: int, period: float, horizon: int, capacity: int,
+                 trigger_remaining: float, predicted_latency: float, initial_q,
+                 on_invalid_chunk: str = "reject"):
+        super().__init__()
+        n = self.num_joints = int(num_joints)
+        if int(horizon) != horizon or horizon < 1:
+            raise ValueError(f"ChunkExecutor: horizon N must be an integer >= 1, got {horizon!r}")
+        if int(capacity) != capacity or capacity < 2:
+            raise ValueError(f"ChunkExecutor: capacity must be an integer >= 2 ticks, got {capacity!r}")
+        for name, v in (("period", period), ("trigger_remaining", trigger_remaining),
+                        ("predicted_latency", predicted_latency)):
+            if not (math.isfinite(v) and v >= 0) or (name == "period" and v <= 0):
+                raise ValueError(f"ChunkExecutor: {name} must be a finite number "
+                                 f"{'> 0' if name == 'period' else '>= 0'} s, got {v!r}")
+        if on_invalid_chunk not in ("reject", "raise"):
+            raise ValueError(f"ChunkExecutor: on_invalid_chunk must be 'reject' or 'raise', got {on_invalid_chunk!r}")
+        q0 = np.asarray(initial_q, dtype=float)
+        if q0.shape != (n,) or not np.all(np.isfinite(q0)):
+            raise ValueError(f"ChunkExecutor: initial_q must be {n} finite values, got {initial_q!r}")
+        self.period = h = float(period)
+        self.horizon = int(horizon)
+        self.capacity = int(capacity)
+        self.trigger_remaining = float(trigger_remaining)
+        self.predicted_latency = float(predicted_latency)
+        self.on_invalid_chunk = on_invalid_chunk
+        self.initial_q = q0.copy()
+        self._w = 1 + n  # plan row: [s, q...]
+        self._offsets = np.arange(self.horizon + 1)
+
+        self._timed = self.DeclareAbstractInputPort("timed_chunk", AbstractValue.Make(None))
+        self._chunk_id = self.DeclareVectorInputPort("chunk_id", 1)
+        plan0, ref0, req0, status0 = self._initial_state(q0)
+        # [meta (4) | plan (capacity x (1+n))] in one group: the hot path pays
+        # per pybind call (~1.5 us each here), not per byte.
+        self._plan = self.DeclareDiscreteState(plan0)
+        self._ref = self.DeclareDiscreteState(ref0)
+        self._req = self.DeclareDiscreteState(req0)
+        self._status = self.DeclareDiscreteState(status0)
+        self.DeclareStateOutputPort("reference", self._ref)
+        self.DeclareStateOutputPort("request", self._req)
+        self.DeclareStateOutputPort("status", self._status)
+        # The splice log lives in the context, like VectorLogSink's log.
+        self._log = self.DeclareCacheEntry(
+            "splice_log", ValueProducer(allocate=lambda: AbstractValue.Make([]), calc=lambda context, value: None),
+            prerequisites_of_calc={self.nothing_ticket()})
+        self.DeclareInitializationDiscreteUpdateEvent(self._on_initialize)
+        self.DeclarePeriodicDiscreteUpdateEvent(h, 0.0, self._tick)
+
+    # ----------------------------------------------------------------- state
+    def _initial_state(self, q0):
+        n = self.num_joints
+        plan = np.zeros(self.capacity * self._w)
+        plan[1:1 + n] = q0  # one sample: rest at q0, demonstration time 0
+        meta = np.array([0.0, 1.0, 0.0, 0.0])  # t0, n_valid, seen chunk id, answered request id
+        ref = np.tile(q0, self.horizon + 1)
+        req = np.zeros(RequestLayout.size(n))
+        status = np.zeros(len(self.STATUS_FIELDS))
+        status[self.STATUS_FIELDS.index("holding")] = 1.0
+        return np.concatenate([meta, plan]), ref, req, status
+
+    def set_initial_q(self, context, q) -> None:
+        """Start (this executor's ``context``) at rest at ``q``."""
+        q = np.asarray(q, dtype=float)
+        if q.shape != (self.num_joints,) or not np.all(np.isfinite(q)):
+            raise ValueError(f"ChunkExecutor.set_initial_q: q must be {self.num_joints} finite values, got {q!r}")
+        for group, value in zip((self._plan, self._ref, self._req, self._status), self._initial_state(q)):
+            context.SetDiscreteState(group, value)
+
+    def splice_log(self, context) -> list:
+        """Records of every chunk received this episode (dicts), in order."""
+        return list(self._log_list(context))
+
+    def _log_list(self, context) -> list:
+        # Like VectorLogSink's log: a cache entry that is never computed (so it
+        # stays "out of date", which is what makes its value writable) and
+        # that Drake never overwrites, since nothing is its prerequisite.
+        return self._log.get_mutable_cache_entry_value(context).GetMutableValueOrThrow()
+
+    def _on_initialize(self, context, discrete_state):
+        self._log_list(context).clear()
+
+    # ------------------------------------------------------------ validation
+    def validate(self, tc: TimedChunk) -> None:
+        """Raise ``InvalidChunkError`` saying what is wrong with ``tc``, if anything."""
+        if not isinstance(tc, TimedChunk):
+            raise InvalidChunkError(f"expected a TimedChunk, got {type(tc).__name__}")
+        w = tc.chunk.waypoints
+        cid = tc.chunk_id
+        if w.ndim != 2 or w.shape[1] != self.num_joints or w.shape[0] < 2:
+            raise InvalidChunkError(f"chunk {cid}: waypoints must be (H >= 2, n = {self.num_joints}), got {w.shape}")
+        bad = ~np.isfinite(w)
+        if np.any(bad):
+            i, j = (int(x) for x in np.argwhere(bad)[0])
+            raise InvalidChunkError(f"chunk {cid}: waypoints[{i}, {j}] is {w[i, j]!r}, not a finite position")
+        dt = tc.step_durations
+        if dt.shape != (w.shape[0] - 1,):
+            raise InvalidChunkError(f"chunk {cid}: step_durations must have H-1 = {w.shape[0] - 1} entries, got {dt.shape}")
+        badt = ~(np.isfinite(dt) & (dt > 0))
+        if np.any(badt):
+            i = int(np.flatnonzero(badt)[0])
+            raise InvalidChunkError(f"chunk {cid}: step_durations[{i}] is {dt[i]!r}, not a finite duration > 0 s")
+        if not math.isfinite(tc.chunk.t_start):
+            raise InvalidChunkError(f"chunk {cid}: t_start is {tc.chunk.t_start!r}")
+
+    # ------------------------------------------------------------------ tick
+    def _tick(self, context, discrete_state):
+        # Hot path (every servo tick): one state view per group; float
+        # arithmetic on Python floats (rounding numpy scalars is slow).
+        h = self.period
+        t = context.get_time()
+        t_next = t + h
+        x = discrete_state.get_mutable_value(self._plan)
+        meta = x[:4]
+        status = discrete_state.get_mutable_value(self._status)
+        new_id = float(self._chunk_id.Eval(context)[0])
+        if new_id > meta[self._SEEN] + 0.5:
+            self._receive(context, discrete_state, meta, status, t, t_next, int(new_id + 0.5))
+
+        plan = x[4:].reshape(self.capacity, self._w)
+        t0, valid = float(meta[self._T0]), int(meta[self._NVALID])
+        j = int((t_next - t0) / h + 0.5)
+        last = valid - 1
+        if j + self.horizon <= last:
+            samples = plan[j:j + self.horizon + 1]
+        else:
+            samples = plan[np.minimum(self._offsets + j, last)]
+        discrete_state.get_mutable_value(self._ref)[:] = samples[:, 1:].reshape(-1)
+        remaining = max(0, last - j) * h
+        status[1] = remaining
+        status[2] = samples[0, 0]
+        status[3] = 1.0 if j >= last else 0.0
+
+        outstanding = meta[self._ANSWERED] < status[6] - 0.5
+        if not outstanding and remaining <= self.trigger_remaining + _EPS:
+            self._request(discrete_state, plan, t0, valid, t, status)
+
+    def _request(self, discrete_state, plan, t0, valid, t, status):
+        h = self.period
+        js = int(math.ceil((t + self.predicted_latency - t0) / h - _EPS))
+        t_start = t0 + js * h
+        row = plan[min(js, valid - 1)]
+        status[6] += 1.0
+        req = discrete_state.get_mutable_value(self._req)
+        req[RequestLayout.REQUEST_ID] = status[6]
+        req[RequestLayout.T_REQUEST] = t
+        req[RequestLayout.T_START] = t_start
+        req[RequestLayout.S_START] = row[0]
+        req[RequestLayout.Q_START:] = row[1:]
+
+    def _receive(self, context, discrete_state, meta, status, t, t_next, new_id):
+        tc = self._timed.Eval(context)
+        meta[self._SEEN] = new_id
+        record = {"chunk_id": new_id, "t_received": t}
+        if tc is not None:
+            meta[self._ANSWERED] = max(meta[self._ANSWERED], tc.chunk.request_id)
+            record.update(request_id=tc.chunk.request_id, t_request=tc.chunk.t_request,
+                          t_answer=tc.chunk.t_answer, t_start=tc.chunk.t_start, timed_chunk=tc)
+        try:
+            if tc is None:
+                raise InvalidChunkError(f"the server announced chunk {new_id} but sent none")
+            if tc.chunk_id != new_id:
+                raise InvalidChunkError(f"the server announced chunk {new_id} but sent chunk {tc.chunk_id}")
+            self.validate(tc)
+            record.update(self._splice(discrete_state, meta, tc, t_next))
+            status[0] = new_id
+            status[4] += 1.0
+            status[7] = record["late"]
+            status[8] = record["jump"]
+            record["rejected"] = ""
+        except InvalidChunkError as e:
+            record["rejected"] = str(e)
+            status[5] += 1.0
+            self._log_list(context).append(record)
+            if self.on_invalid_chunk == "raise":
+                raise
+            return
+        self._log_list(context).append(record)
+
+    def _splice(self, discrete_state, meta, tc: TimedChunk, t_next: float) -> dict:
+        h, cap, w = self.period, self.capacity, self._w
+        plan = discrete_state.get_mutable_value(self._plan)[4:].reshape(cap, w)
+        t0, valid = meta[self._T0], int(meta[self._NVALID])
+        j = int(round((t_next - t0) / h))  # the first tick still to run
+        k = int(math.ceil((tc.chunk.t_start - t0) / h - _EPS))  # the tick the chunk starts at
+        late = max(0.0, (j - k) * h)
+        k = max(k, j)
+        # Old plan from the next tick up to the splice, held at its end if it ran out.
+        keep = plan[np.minimum(np.arange(j, k), valid - 1)]
+        old_at_splice = plan[min(k, valid - 1)].copy()  # plan is overwritten below
+        times, grid0 = tc.times, t0 + k * h
+        m = max(1, int(math.ceil((times[-1] - grid0) / h - _EPS)) + 1)
+        if keep.shape[0] + m > cap:
+            raise InvalidChunkError(
+                f"chunk {tc.chunk_id}: needs {keep.shape[0] + m} ticks of plan buffer, capacity is {cap} "
+                f"(raise executor capacity)")
+        new = resample(times, np.column_stack([tc.demo_times, tc.chunk.waypoints]), grid0 + h * np.arange(m))
+        combined = np.vstack([keep, new])
+        plan[:combined.shape[0]] = combined
+        meta[self._T0] = t_next
+        meta[self._NVALID] = combined.shape[0]
+        jump = float(np.max(np.abs(new[0, 1:] - old_at_splice[1:])))
+        return {"t_splice": grid0, "late": late, "jump": jump, "n_samples": m}
+
+
+def resample(times: np.ndarray, values: np.ndarray, grid: np.ndarray) -> np.ndarray:
+    """Linear interpolation of ``values`` (H, c) at ``times`` (H,, increasing)
+    onto ``grid`` (m,), held constant outside ``[times[0], times[-1]]``."""
+    idx = np.clip(np.searchsorted(times, grid, side="right") - 1, 0, times.size - 2)
+    span = times[idx + 1] - times[idx]
+    a = np.clip((grid - times[idx]) / span, 0.0, 1.0)[:, None]
+    return values[idx] + a * (values[idx + 1] - values[idx])

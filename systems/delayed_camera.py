@@ -1,0 +1,98 @@
+"""DelayedCamera: frames that are late, and stamped later than they were taken.
+
+A real camera exposes at ``t_exp``, stamps the frame ``t_exp + t_camera`` and
+delivers it ``t_readout`` after the stamp (paper, section 3.1; DESIGN §5:
+55 ms and 33 ms for a RealSense D435 at 30 fps). The content of a frame is a
+snapshot of the world vector at ``t_exp`` (the value a sampler sees at that
+instant, before any discrete update at ``t_exp``; see ``ProprioSensor``).
+
+Exposures happen at ``t_exp = phase + k / fps``, k = 0, 1, ...
+
+Ports:
+
+- input  ``world`` (m): the world state to photograph (e.g. true joint
+  positions and object poses).
+- output ``frame`` (abstract ``Frame`` or ``None``): the newest frame with
+  ``t_available <= t``; ``None`` before the first frame arrives. Computed
+  from the stored frames and the current time, so a frame is never seen early
+  and is seen from the first instant it is available.
+- output ``last_capture`` (4 + m): ``[index, t_exposure, stamp, t_available,
+  content...]`` of the newest exposure (available or not), for logging; index
+  -1 before the first exposure. A state output port.
+
+Args:
+    world_size: m.
+    fps: frames per second (> 0).
+    t_camera: exposure-to-stamp delay (s, >= 0).
+    t_readout: stamp-to-arrival delay (s, >= 0).
+    phase: time of the first exposure (s, in [0, 1/fps)).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem
+
+from rtvla.systems.messages import Frame
+
+_EPS = 1e-9
+
+
+class DelayedCamera(LeafSystem):
+    def __init__(self, world_size: int, fps: float, t_camera: float, t_readout: float, phase: float = 0.0):
+        super().__init__()
+        for name, value in (("t_camera", t_camera), ("t_readout", t_readout)):
+            if not (math.isfinite(value) and value >= 0):
+                raise ValueError(f"DelayedCamera: {name} must be a finite delay >= 0 s, got {value!r}")
+        if not (math.isfinite(fps) and fps > 0):
+            raise ValueError(f"DelayedCamera: fps must be > 0, got {fps!r}")
+        if not (math.isfinite(phase) and 0 <= phase < 1.0 / fps):
+            raise ValueError(f"DelayedCamera: phase must be in [0, 1/fps) = [0, {1.0 / fps}) s, got {phase!r}")
+        self.world_size = m = int(world_size)
+        self.fps = float(fps)
+        self.t_camera = float(t_camera)
+        self.t_readout = float(t_readout)
+        self.phase = float(phase)
+        self._row = 4 + m
+        # Frames in flight at once: those exposed in the last (t_camera + t_readout).
+        self._slots = int(math.ceil((t_camera + t_readout) * fps)) + 2
+
+        self._world = self.DeclareVectorInputPort("world", m)
+        self._ring = self.DeclareDiscreteState(np.full(self._slots * self._row, -1.0))
+        self._last = self.DeclareDiscreteState(np.concatenate([[-1.0, np.nan, np.nan, np.nan], np.zeros(m)]))
+        self._count = self.DeclareDiscreteState(1)
+        self.DeclareAbstractOutputPort(
+            "frame", lambda: AbstractValue.Make(None), self._calc_frame,
+            prerequisites_of_calc={self.time_ticket(), self.xd_ticket()})
+        self.DeclareStateOutputPort("last_capture", self._last)
+        self.DeclarePeriodicDiscreteUpdateEvent(1.0 / fps, phase, self._expose)
+
+    def exposure_time(self, index: int) -> float:
+        return self.phase + index / self.fps
+
+    def _expose(self, context, discrete_state):
+        k = int(context.get_discrete_state(self._count).GetAtIndex(0))
+        t_exp = self.exposure_time(k)
+        if abs(t_exp - context.get_time()) > 1e-6:
+            raise RuntimeError(f"DelayedCamera: exposure {k} fired at {context.get_time()} s, expected {t_exp} s")
+        stamp = t_exp + self.t_camera
+        row = np.concatenate([[k, t_exp, stamp, stamp + self.t_readout], self._world.Eval(context)])
+        ring = discrete_state.get_mutable_vector(self._ring).get_mutable_value()
+        slot = k % self._slots
+        ring[slot * self._row:(slot + 1) * self._row] = row
+        discrete_state.get_mutable_vector(self._last).SetFromVector(row)
+        discrete_state.get_mutable_vector(self._count).SetAtIndex(0, k + 1.0)
+
+    def _calc_frame(self, context, output):
+        ring = context.get_discrete_state(self._ring).value().reshape(self._slots, self._row)
+        t = context.get_time()
+        ok = (ring[:, 0] >= 0) & (ring[:, 3] <= t + _EPS)
+        if not np.any(ok):
+            output.set_value(None)
+            return
+        r = ring[np.flatnonzero(ok)[np.argmax(ring[ok, 0])]]
+        output.set_value(Frame(index=int(r[0]), t_exposure=float(r[1]), stamp=float(r[2]),
+                               t_available=float(r[3]), content=r[4:]))

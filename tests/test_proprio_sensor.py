@@ -1,0 +1,87 @@
+"""ProprioSensor: ports, and the exact delay of its readings."""
+
+import math
+
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import VectorLogSink, ZeroOrderHold
+from pydrake.trajectories import PiecewisePolynomial
+from pydrake.systems.primitives import TrajectorySource
+
+from rtvla.systems.proprio_sensor import ProprioSensor
+
+
+def test_ports_and_feedthrough():
+    s = ProprioSensor(6, 0.001, 0.004, 0.05)
+    assert s.GetInputPort("q_true").size() == 6
+    assert s.GetOutputPort("reading").size() == 7
+    assert not s.HasAnyDirectFeedthrough()
+
+
+def test_initial_reading_is_the_rest_pose():
+    s = ProprioSensor(3, 0.004, 0.004, 0.05)
+    c = s.CreateDefaultContext()
+    s.set_initial_q(c, [0.1, 0.2, 0.3])
+    s.GetInputPort("q_true").FixValue(c, np.zeros(3))
+    np.testing.assert_array_equal(s.GetOutputPort("reading").Eval(c), [0.0, 0.1, 0.2, 0.3])
+
+
+@pytest.mark.parametrize("dt,h,t_proprio", [
+    (0.001, 0.004, 0.050),   # DESIGN §5 figures on the arm's 1 ms step
+    (0.001, 0.004, 0.0473),  # not a multiple of the step
+    (0.004, 0.004, 0.050),   # LagPlant: sampled at the servo period
+    (0.001, 0.004, 0.0),     # no delay
+    (0.001, 0.004, 0.0015),  # one step
+    (0.002, 0.004, 0.0),
+])
+def test_reading_holds_q_delayed_by_t_proprio(dt, h, t_proprio):
+    """A piecewise-constant plant output (a ZOH of a fast ramp at dt) through
+    the sensor: the reading stamped t holds q(t - t_proprio) exactly, with
+    q(s) the value a sampler sees at s (constant on (t_{j-1}, t_j])."""
+    rate = 1000.0
+    b = DiagramBuilder()
+    src = b.AddSystem(TrajectorySource(PiecewisePolynomial.FirstOrderHold([0.0, 10.0], [[1.0, 1.0 + rate * 10.0]])))
+    plant = b.AddSystem(ZeroOrderHold(dt, 1))  # value changes just after each t_j to u(t_j)
+    sensor = b.AddSystem(ProprioSensor(1, dt, h, t_proprio))
+    b.Connect(src.get_output_port(), plant.get_input_port())
+    b.Connect(plant.get_output_port(), sensor.GetInputPort("q_true"))
+    log_q = b.AddSystem(VectorLogSink(1, dt))
+    log_r = b.AddSystem(VectorLogSink(2, h))
+    b.Connect(plant.get_output_port(), log_q.get_input_port())
+    b.Connect(sensor.GetOutputPort("reading"), log_r.get_input_port())
+    d = b.Build()
+    sim = Simulator(d)
+    sensor.set_initial_q(sensor.GetMyMutableContextFromRoot(sim.get_mutable_context()), [1.0])
+    plant_ctx = plant.GetMyMutableContextFromRoot(sim.get_mutable_context())
+    plant_ctx.SetDiscreteState([1.0])
+    sim.AdvanceTo(0.2)
+    c = sim.get_context()
+    tq = log_q.FindLog(c).sample_times()
+    q = log_q.FindLog(c).data()[0]
+    reading = log_r.FindLog(c).data()
+    checked = 0
+    for stamp, value in zip(reading[0], reading[1]):
+        if stamp < h / 2:
+            continue  # the very first hold value is the rest pose, stamped 0
+        s = stamp - t_proprio
+        tj = math.ceil(s / dt - 1e-9) * dt
+        if tj < 0:
+            expected = 1.0
+        else:
+            expected = q[int(round(tj / dt))]
+            assert abs(tq[int(round(tj / dt))] - tj) < 1e-12
+        assert value == pytest.approx(expected, abs=1e-9), (stamp, s, tj)
+        checked += 1
+    assert checked > 30
+    # The stamps are the servo ticks.
+    stamps = reading[0][1:]
+    np.testing.assert_allclose(np.diff(stamps), h, atol=1e-12)
+
+
+def test_bad_arguments_name_the_field():
+    with pytest.raises(ValueError, match="t_proprio"):
+        ProprioSensor(6, 0.001, 0.004, -0.01)
+    with pytest.raises(ValueError, match="period"):
+        ProprioSensor(6, 0.003, 0.004, 0.05)
