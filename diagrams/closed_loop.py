@@ -27,7 +27,7 @@ from typing import Callable
 import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import Demultiplexer, Multiplexer, VectorLogSink
+from pydrake.systems.primitives import Multiplexer, VectorLogSink
 
 from rtvla.diagrams.scenario import Scenario, validate
 from rtvla.models import arm
@@ -115,8 +115,9 @@ def build(s: Scenario) -> ClosedLoop:
     else:
         plant = LagPlant(n, tau=s.plant.tau, period=h, initial_q=q0)
         sample_period = h
-    b.AddNamedSystem("plant", plant)
-    sensor = b.AddNamedSystem("proprio", ProprioSensor(n, sample_period, h, s.delays.t_proprio, q0))
+    b.AddNamedSystem("plant", plant.diagram)
+    sensor = ProprioSensor(n, sample_period, h, s.delays.t_proprio, q0)
+    b.AddNamedSystem("proprio", sensor.diagram)
     camera = b.AddNamedSystem("camera", DelayedCamera(n, s.camera.fps, s.delays.t_camera,
                                                        s.delays.t_readout, s.camera.phase))
     path = generate_demo_path(s.seed, q0, duration=s.duration * s.speed.factor + s.policy.horizon * s.policy.dt_demo,
@@ -132,7 +133,8 @@ def build(s: Scenario) -> ClosedLoop:
     executor = b.AddNamedSystem("executor", ChunkExecutor(
         n, h, s.executor.horizon, plan_capacity(s), s.executor.trigger_remaining,
         s.executor.predicted_latency, q0, s.executor.on_invalid_chunk))
-    command = b.AddNamedSystem("command", ReferenceCommand(n, s.executor.horizon))
+    command = ReferenceCommand(n, s.executor.horizon)
+    b.AddNamedSystem("command", command.diagram)
 
     # Plant and sensing.
     b.Connect(plant.GetOutputPort("q"), sensor.GetInputPort("q_true"))
@@ -146,23 +148,19 @@ def build(s: Scenario) -> ClosedLoop:
     b.Connect(adapter.GetOutputPort("speed_factors"), retimer.GetInputPort("speed_factors"))
     # Client.
     b.Connect(retimer.GetOutputPort("timed_chunk"), executor.GetInputPort("timed_chunk"))
-    chunk_id = b.AddNamedSystem("chunk_id", Demultiplexer([1, len(AsyncPolicy.STATUS_FIELDS) - 1]))
-    b.Connect(policy.GetOutputPort("status"), chunk_id.get_input_port())
-    b.Connect(chunk_id.get_output_port(0), executor.GetInputPort("chunk_id"))
+    b.Connect(policy.GetOutputPort("chunk_id"), executor.GetInputPort("chunk_id"))
     b.Connect(executor.GetOutputPort("reference"), command.GetInputPort("reference"))
     b.Connect(sensor.GetOutputPort("reading"), command.GetInputPort("joint_reading"))
     b.Connect(command.GetOutputPort("command"), plant.GetInputPort("command"))
 
     # One logger for every vector signal (a C++ Multiplexer + VectorLogSink:
     # no Python callback per logged tick).
-    ref_split = b.AddNamedSystem("reference_r0", Demultiplexer([n, s.executor.horizon * n]))
-    b.Connect(executor.GetOutputPort("reference"), ref_split.get_input_port())
     signals = [
         (plant.GetOutputPort("q"), _indexed("plant.q", n)),
         (plant.GetOutputPort("v"), _indexed("plant.v", n)),
         (command.GetOutputPort("command"), _indexed("command.y", n)),
-        (ref_split.get_output_port(0), _indexed("executor.reference", n)),
-        (executor.GetOutputPort("status"), [f"executor.{f}" for f in ChunkExecutor.STATUS_FIELDS]),
+        (executor.GetOutputPort("status"),
+         [f"executor.{f}" for f in ChunkExecutor.STATUS_FIELDS] + _indexed("executor.reference", n)),
         (executor.GetOutputPort("request"),
          ["executor.request_id", "executor.t_request", "executor.t_start", "executor.s_start"]
          + _indexed("executor.q_start", n)),
@@ -172,7 +170,6 @@ def build(s: Scenario) -> ClosedLoop:
          ["camera.index", "camera.t_exposure", "camera.stamp", "camera.t_available"]
          + _indexed("camera.content", n)),
     ]
-    assert signals[5][0].size() == RequestLayout.size(n)
     mux = b.AddNamedSystem("log_mux", Multiplexer([port.size() for port, _ in signals]))
     columns: list[str] = []
     for i, (port, names) in enumerate(signals):

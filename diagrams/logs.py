@@ -2,11 +2,12 @@
 
 ``log`` -- one row per servo tick:
 
-- ``time`` (s): the tick ``t_k``. A row holds every signal as it stands just
-  after the updates at ``t_k``, i.e. the values in effect until ``t_{k+1}``:
-  ``executor.reference`` and ``command.y`` are what the servo samples at
-  ``t_{k+1}``, and ``plant.q`` is where the arm is at ``t_{k+1}``, so the two
-  compare like for like.
+- ``time`` (s): the tick ``t_k``. A row holds every signal as a sampler sees
+  it at ``t_k``, before the updates of that instant (Drake's loggers publish
+  then): ``executor.reference`` and ``command.y`` are what the servo samples
+  at ``t_k``, ``plant.q`` is where the arm is at ``t_k``, ``proprio.*`` is the
+  newest reading that has arrived (stamped ``t_{k-1}``), so the columns of one
+  row compare like for like.
 - ``<system>.<signal>[<i>]`` for vector signals, ``<system>.<signal>`` for scalars:
   ``plant.q``, ``plant.v`` (true joint position, rad, and velocity, rad/s);
   ``command.y`` (position command, rad); ``executor.reference`` (reference

@@ -30,8 +30,9 @@ Ports:
 - output ``chunk`` (abstract ``ActionChunk`` or ``None``): the newest published
   chunk; ``None`` before the first.
 - output ``status`` (6): ``[chunk_id, busy, served_request_id, n_inferences,
-  t_answer_pending, last_latency]`` -- ``chunk_id`` is the newest published
-  chunk's id (0 before the first); a state output port.
+  t_answer_pending, last_latency]``; a state output port.
+- output ``chunk_id`` (1): the newest published chunk's id (0 before the
+  first): the notification the executor polls; a state output port.
 
 Args:
     model: the chunk model.
@@ -118,17 +119,21 @@ class AsyncPolicy(LeafSystem):
         self._status = self.DeclareDiscreteState(np.zeros(len(self.STATUS_FIELDS)))
         self._pending = self.DeclareDiscreteState(_M + H * n)
         self._published = self.DeclareDiscreteState(_M + H * n)
+        self._chunk_id = self.DeclareDiscreteState(1)
         self.DeclareAbstractOutputPort(
             "chunk", lambda: AbstractValue.Make(None), self._calc_chunk,
             prerequisites_of_calc={self.discrete_state_ticket(self._published)})
         self.DeclareStateOutputPort("status", self._status)
+        self.DeclareStateOutputPort("chunk_id", self._chunk_id)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._poll)
 
     def _poll(self, context, discrete_state):
-        t = context.get_time()
+        # Hot path (every servo tick); the idle case costs two pybind calls.
         status = discrete_state.get_mutable_value(self._status)
-        busy = status[1] > 0.5
-        if busy and t + _EPS >= status[4]:
+        if status[1] > 0.5:  # busy
+            t = context.get_time()
+            if t + _EPS < status[4]:
+                return
             # Publish the finished inference.
             published = discrete_state.get_mutable_value(self._published)
             published[:] = discrete_state.get_value(self._pending)
@@ -136,13 +141,11 @@ class AsyncPolicy(LeafSystem):
             published[5] = t  # t_answer: when it actually became available
             status[0] += 1.0
             status[1] = 0.0
-            busy = False
-        if busy:
-            return
+            discrete_state.get_mutable_value(self._chunk_id)[0] = status[0]
         request = self._request.Eval(context)
         if request[RequestLayout.REQUEST_ID] > status[2] + 0.5:
-            self._start_inference(context, t, request, int(request[RequestLayout.REQUEST_ID] + 0.5), status,
-                                  discrete_state.get_mutable_value(self._pending))
+            self._start_inference(context, context.get_time(), request, int(request[RequestLayout.REQUEST_ID] + 0.5),
+                                  status, discrete_state.get_mutable_value(self._pending))
 
     def _start_inference(self, context, t, request, request_id, status, pending):
         L = RequestLayout

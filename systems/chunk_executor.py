@@ -28,7 +28,8 @@ durations define it); the plan ends on the chunk's last waypoint exactly,
 and is held there once it runs out.
 
 Timing: the update at tick ``t_k`` writes the reference for ``t_{k+1}``,
-which is what the servo samples at ``t_{k+1}``: the state output adds no lag.
+which is what the servo samples at ``t_{k+1}`` (a sampler at an instant sees
+the values from before that instant's updates): the state output adds no lag.
 
 Ports:
 
@@ -39,7 +40,7 @@ Ports:
 - output ``reference`` ((N+1) n, rad): ``r_0 .. r_N`` for ticks
   ``t_{k+1} .. t_{k+1+N}``, row-major (sample-major).
 - output ``request`` (4 + n): see ``RequestLayout``.
-- output ``status``: see ``STATUS_FIELDS``.
+- output ``status`` (9 + n): ``STATUS_FIELDS``, then ``r_0`` (n).
 
 All outputs are state output ports (no direct feedthrough).
 
@@ -73,6 +74,8 @@ class InvalidChunkError(ValueError):
 
 
 class ChunkExecutor(LeafSystem):
+    # status = STATUS_FIELDS, then r_0 (n): the reference for the next tick,
+    # repeated from ``reference`` so a log needs no extra system to pick it.
     STATUS_FIELDS = ("active_chunk_id", "plan_remaining", "s", "holding", "n_splices",
                      "n_rejected", "request_id", "last_splice_late", "last_splice_jump")
     _T0, _NVALID, _SEEN, _ANSWERED = range(4)
@@ -103,13 +106,15 @@ class ChunkExecutor(LeafSystem):
         self.predicted_latency = float(predicted_latency)
         self.on_invalid_chunk = on_invalid_chunk
         self.initial_q = q0.copy()
-        self._w = 1 + n  # plan row: [s, q...]
-        self._offsets = np.arange(self.horizon + 1)
+        # Plan rows: capacity, plus N + 1 rows of padding that repeat the last
+        # sample, so the horizon is always one contiguous slice.
+        self._rows = self.capacity + self.horizon + 1
+        self._inv_h = 1.0 / h
 
         self._timed = self.DeclareAbstractInputPort("timed_chunk", AbstractValue.Make(None))
         self._chunk_id = self.DeclareVectorInputPort("chunk_id", 1)
         plan0, ref0, req0, status0 = self._initial_state(q0)
-        # [meta (4) | plan (capacity x (1+n))] in one group: the hot path pays
+        # [meta (4) | s (rows) | q (rows x n)] in one group: the hot path pays
         # per pybind call (~1.5 us each here), not per byte.
         self._plan = self.DeclareDiscreteState(plan0)
         self._ref = self.DeclareDiscreteState(ref0)
@@ -127,15 +132,20 @@ class ChunkExecutor(LeafSystem):
 
     # ----------------------------------------------------------------- state
     def _initial_state(self, q0):
-        n = self.num_joints
-        plan = np.zeros(self.capacity * self._w)
-        plan[1:1 + n] = q0  # one sample: rest at q0, demonstration time 0
+        n, rows = self.num_joints, self._rows
         meta = np.array([0.0, 1.0, 0.0, 0.0])  # t0, n_valid, seen chunk id, answered request id
+        plan_s = np.zeros(rows)  # one sample (padded): rest at q0, demonstration time 0
+        plan_q = np.tile(q0, rows)
         ref = np.tile(q0, self.horizon + 1)
         req = np.zeros(RequestLayout.size(n))
-        status = np.zeros(len(self.STATUS_FIELDS))
+        status = np.concatenate([np.zeros(len(self.STATUS_FIELDS)), q0])
         status[self.STATUS_FIELDS.index("holding")] = 1.0
-        return np.concatenate([meta, plan]), ref, req, status
+        return np.concatenate([meta, plan_s, plan_q]), ref, req, status
+
+    def _views(self, x):
+        """(meta, s, q) views into the plan group: (4,), (rows,), (rows, n)."""
+        rows = self._rows
+        return x[:4], x[4:4 + rows], x[4 + rows:].reshape(rows, self.num_joints)
 
     def set_initial_q(self, context, q) -> None:
         """Start (this executor's ``context``) at rest at ``q``."""
@@ -183,50 +193,48 @@ class ChunkExecutor(LeafSystem):
 
     # ------------------------------------------------------------------ tick
     def _tick(self, context, discrete_state):
-        # Hot path (every servo tick): one state view per group; float
-        # arithmetic on Python floats (rounding numpy scalars is slow).
-        h = self.period
+        # Hot path (every servo tick). Each pybind call costs ~1.5 us on our
+        # machines, so state is touched through three views, the horizon is
+        # one contiguous slice (the plan is padded), and the common case does
+        # no numpy indexing beyond it.
         t = context.get_time()
-        t_next = t + h
         x = discrete_state.get_mutable_value(self._plan)
-        meta = x[:4]
         status = discrete_state.get_mutable_value(self._status)
-        new_id = float(self._chunk_id.Eval(context)[0])
-        if new_id > meta[self._SEEN] + 0.5:
-            self._receive(context, discrete_state, meta, status, t, t_next, int(new_id + 0.5))
-
-        plan = x[4:].reshape(self.capacity, self._w)
-        t0, valid = float(meta[self._T0]), int(meta[self._NVALID])
-        j = int((t_next - t0) / h + 0.5)
-        last = valid - 1
-        if j + self.horizon <= last:
-            samples = plan[j:j + self.horizon + 1]
-        else:
-            samples = plan[np.minimum(self._offsets + j, last)]
-        discrete_state.get_mutable_value(self._ref)[:] = samples[:, 1:].reshape(-1)
-        remaining = max(0, last - j) * h
+        if self._chunk_id.Eval(context)[0] > x[2] + 0.5:
+            self._receive(context, discrete_state, x, status, t)
+        n, rows = self.num_joints, self._rows
+        last = int(x[1]) - 1
+        j = int((t - x[0]) * self._inv_h + 1.5)  # plan index of the next tick
+        k = j if j < last else last
+        q0 = 4 + rows + k * n
+        discrete_state.get_mutable_value(self._ref)[:] = x[q0:q0 + (self.horizon + 1) * n]
+        status[9:] = x[q0:q0 + n]
+        remaining = (last - k) * self.period
         status[1] = remaining
-        status[2] = samples[0, 0]
+        status[2] = x[4 + k]
         status[3] = 1.0 if j >= last else 0.0
+        if x[3] > status[6] - 0.5 and remaining <= self.trigger_remaining + _EPS:
+            self._request(discrete_state, x, t, status)  # nothing outstanding, plan running out
 
-        outstanding = meta[self._ANSWERED] < status[6] - 0.5
-        if not outstanding and remaining <= self.trigger_remaining + _EPS:
-            self._request(discrete_state, plan, t0, valid, t, status)
-
-    def _request(self, discrete_state, plan, t0, valid, t, status):
+    def _request(self, discrete_state, x, t, status):
+        meta, plan_s, plan_q = self._views(x)
         h = self.period
+        t0, last = float(meta[self._T0]), int(meta[self._NVALID]) - 1
         js = int(math.ceil((t + self.predicted_latency - t0) / h - _EPS))
         t_start = t0 + js * h
-        row = plan[min(js, valid - 1)]
+        row = min(js, last)
         status[6] += 1.0
         req = discrete_state.get_mutable_value(self._req)
         req[RequestLayout.REQUEST_ID] = status[6]
         req[RequestLayout.T_REQUEST] = t
         req[RequestLayout.T_START] = t_start
-        req[RequestLayout.S_START] = row[0]
-        req[RequestLayout.Q_START:] = row[1:]
+        req[RequestLayout.S_START] = plan_s[row]
+        req[RequestLayout.Q_START:] = plan_q[row]
 
-    def _receive(self, context, discrete_state, meta, status, t, t_next, new_id):
+    def _receive(self, context, discrete_state, x, status, t):
+        new_id = int(self._chunk_id.Eval(context)[0] + 0.5)
+        meta = x[:4]
+        t_next = t + self.period
         tc = self._timed.Eval(context)
         meta[self._SEEN] = new_id
         record = {"chunk_id": new_id, "t_received": t}
@@ -240,7 +248,7 @@ class ChunkExecutor(LeafSystem):
             if tc.chunk_id != new_id:
                 raise InvalidChunkError(f"the server announced chunk {new_id} but sent chunk {tc.chunk_id}")
             self.validate(tc)
-            record.update(self._splice(discrete_state, meta, tc, t_next))
+            record.update(self._splice(x, tc, t_next))
             status[0] = new_id
             status[4] += 1.0
             status[7] = record["late"]
@@ -255,29 +263,35 @@ class ChunkExecutor(LeafSystem):
             return
         self._log_list(context).append(record)
 
-    def _splice(self, discrete_state, meta, tc: TimedChunk, t_next: float) -> dict:
-        h, cap, w = self.period, self.capacity, self._w
-        plan = discrete_state.get_mutable_value(self._plan)[4:].reshape(cap, w)
-        t0, valid = meta[self._T0], int(meta[self._NVALID])
+    def _splice(self, x, tc: TimedChunk, t_next: float) -> dict:
+        h, cap = self.period, self.capacity
+        meta, plan_s, plan_q = self._views(x)
+        t0, last = float(meta[self._T0]), int(meta[self._NVALID]) - 1
         j = int(round((t_next - t0) / h))  # the first tick still to run
         k = int(math.ceil((tc.chunk.t_start - t0) / h - _EPS))  # the tick the chunk starts at
         late = max(0.0, (j - k) * h)
         k = max(k, j)
         # Old plan from the next tick up to the splice, held at its end if it ran out.
-        keep = plan[np.minimum(np.arange(j, k), valid - 1)]
-        old_at_splice = plan[min(k, valid - 1)].copy()  # plan is overwritten below
+        keep = np.minimum(np.arange(j, k), last)
+        keep_s, keep_q = plan_s[keep], plan_q[keep]
+        old_at_splice = plan_q[min(k, last)].copy()  # the plan is overwritten below
         times, grid0 = tc.times, t0 + k * h
         m = max(1, int(math.ceil((times[-1] - grid0) / h - _EPS)) + 1)
-        if keep.shape[0] + m > cap:
+        total = keep.size + m
+        if total > cap:
             raise InvalidChunkError(
-                f"chunk {tc.chunk_id}: needs {keep.shape[0] + m} ticks of plan buffer, capacity is {cap} "
+                f"chunk {tc.chunk_id}: needs {total} ticks of plan buffer, capacity is {cap} "
                 f"(raise executor capacity)")
         new = resample(times, np.column_stack([tc.demo_times, tc.chunk.waypoints]), grid0 + h * np.arange(m))
-        combined = np.vstack([keep, new])
-        plan[:combined.shape[0]] = combined
+        plan_s[:keep.size] = keep_s
+        plan_q[:keep.size] = keep_q
+        plan_s[keep.size:total] = new[:, 0]
+        plan_q[keep.size:total] = new[:, 1:]
+        plan_s[total:] = new[-1, 0]  # padding: the horizon past the end holds the last sample
+        plan_q[total:] = new[-1, 1:]
         meta[self._T0] = t_next
-        meta[self._NVALID] = combined.shape[0]
-        jump = float(np.max(np.abs(new[0, 1:] - old_at_splice[1:])))
+        meta[self._NVALID] = total
+        jump = float(np.max(np.abs(new[0, 1:] - old_at_splice)))
         return {"t_splice": grid0, "late": late, "jump": jump, "n_samples": m}
 
 

@@ -15,7 +15,9 @@ Ports:
 - output ``frame`` (abstract ``Frame`` or ``None``): the newest frame with
   ``t_available <= t``; ``None`` before the first frame arrives. Computed
   from the stored frames and the current time, so a frame is never seen early
-  and is seen from the first instant it is available.
+  and is seen from the first instant it is available (with zero total delay:
+  from just after its exposure, since a sampler at an instant sees the world
+  before that instant's updates).
 - output ``last_capture`` (4 + m): ``[index, t_exposure, stamp, t_available,
   content...]`` of the newest exposure (available or not), for logging; index
   -1 before the first exposure. A state output port.

@@ -23,11 +23,14 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder
+
 from pydrake.systems.primitives import Demultiplexer, LinearSystem
 
+from rtvla.systems.primitive_diagram import PrimitiveDiagram
 
-class LagPlant(Diagram):
+
+class LagPlant(PrimitiveDiagram):
     """First-order lag ``q[k+1] = a q[k] + (1-a) y[k]`` with ``a = exp(-h/tau)``.
 
     Args:
@@ -38,7 +41,6 @@ class LagPlant(Diagram):
     """
 
     def __init__(self, num_joints: int, tau: float, period: float, initial_q=None):
-        super().__init__()
         if int(num_joints) != num_joints or num_joints < 1:
             raise ValueError(f"LagPlant: num_joints must be a positive integer, got {num_joints!r}")
         if not (math.isfinite(tau) and tau > 0):
@@ -72,7 +74,7 @@ class LagPlant(Diagram):
         builder.Connect(lin.get_output_port(), demux.get_input_port())
         builder.ExportOutput(demux.get_output_port(0), "q")
         builder.ExportOutput(demux.get_output_port(1), "v")
-        builder.BuildInto(self)
+        self._finish(builder, "lag_plant")
 
     def set_initial_q(self, context, q) -> None:
         """Put the arm at rest at ``q``; ``context`` is this plant's own context
@@ -80,4 +82,4 @@ class LagPlant(Diagram):
         q = np.asarray(q, dtype=float)
         if q.shape != (self.num_joints,) or not np.all(np.isfinite(q)):
             raise ValueError(f"LagPlant.set_initial_q: q must be {self.num_joints} finite values, got {q!r}")
-        self.GetMutableSubsystemContext(self._lin, context).SetDiscreteState(np.concatenate([q, q]))
+        self.diagram.GetMutableSubsystemContext(self._lin, context).SetDiscreteState(np.concatenate([q, q]))

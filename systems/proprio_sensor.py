@@ -16,9 +16,9 @@ A reading stamped ``t_k`` is taken at ``t_k`` and is on the output from just
 after that instant, so a sampler at ``t_{k+1}`` sees the reading stamped
 ``t_k`` (data never arrives before its stamp).
 
-Built from Drake's C++ primitives (a delay line, a clock and a zero-order
-hold) so a reading costs no Python callback -- at a 1 ms plant step a Python
-history buffer cost more than the arm itself.
+Built from Drake's C++ primitives (holds, delay lines and a clock), mostly
+at the servo period, so a reading costs no Python callback -- at a 1 ms
+plant step a Python history buffer cost more than the arm itself.
 
 Ports:
 
@@ -38,9 +38,10 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import DiscreteTimeDelay, Multiplexer, TrajectorySource, ZeroOrderHold
-from pydrake.trajectories import PiecewisePolynomial
+from pydrake.systems.framework import DiagramBuilder
+
+from rtvla.systems.primitive_diagram import PrimitiveDiagram
+from pydrake.systems.primitives import AffineSystem, DiscreteTimeDelay, Multiplexer, PassThrough, ZeroOrderHold
 
 _EPS = 1e-9  # tolerance on floating-point times, far below any physical step
 
@@ -54,15 +55,17 @@ def integer_ratio(num: float, den: float, what: str) -> int:
     return k
 
 
-def clock_source() -> TrajectorySource:
-    """A C++ source whose output is the current time (s), for ~30 years."""
-    horizon = 1e9
-    return TrajectorySource(PiecewisePolynomial.FirstOrderHold([0.0, horizon], [[0.0, horizon]]))
+def tick_clock(period: float) -> AffineSystem:
+    """A C++ clock for the servo grid: a discrete counter whose output, as a
+    sampler at the tick ``t_k = k h`` sees it, is exactly ``k * h`` (the same
+    floating-point value as Drake's own event time for that tick). Cheaper
+    than a TrajectorySource, whose polynomial evaluation costs ~10 us."""
+    return AffineSystem(A=[[1.0]], B=np.zeros((1, 0)), f0=[1.0], C=[[period]], D=np.zeros((1, 0)), y0=[0.0],
+                        time_period=period)
 
 
-class ProprioSensor(Diagram):
+class ProprioSensor(PrimitiveDiagram):
     def __init__(self, num_joints: int, sample_period: float, period: float, t_proprio: float, initial_q=None):
-        super().__init__()
         if not (math.isfinite(t_proprio) and t_proprio >= 0):
             raise ValueError(f"ProprioSensor: t_proprio must be a finite delay >= 0 s, got {t_proprio!r}")
         if not (math.isfinite(sample_period) and sample_period > 0):
@@ -75,30 +78,42 @@ class ProprioSensor(Diagram):
         q0 = np.zeros(n) if initial_q is None else np.asarray(initial_q, dtype=float)
         if q0.shape != (n,):
             raise ValueError(f"ProprioSensor: initial_q must have {n} entries, got {initial_q!r}")
-        # Plant steps between the true position and the reading.
+        # Plant steps between the true position and the reading, split into
+        # whole servo periods m and a remainder of r plant steps.
         self.delay_steps = D = int(math.floor(t_proprio / sample_period + _EPS))
+        ratio = integer_ratio(period, sample_period, "ProprioSensor: period")
+        m, r = divmod(D, ratio)
 
+        # A sampler at t sees the value from before t's updates, so a
+        # ZeroOrderHold(p) delays by one period p and DiscreteTimeDelay(p, d)
+        # by d + 1 (checked exactly in tests/test_proprio_sensor.py). The
+        # whole servo periods run at h; only the remainder (< h) needs the
+        # plant step. (A hold at an offset inside the period would avoid that,
+        # but offset event times are not bit-equal to the plant's step times,
+        # so its samples would jitter by a step.)
         b = DiagramBuilder()
-        # Each discrete element sampled at dt adds exactly one step for a
-        # sampler downstream: a ZeroOrderHold adds 1, DiscreteTimeDelay(d)
-        # adds d + 1 (checked exactly in tests/test_proprio_sensor.py).
-        if D == 0:
-            line = b.AddNamedSystem("pass", _identity(n))
-        elif D == 1:
-            line = b.AddNamedSystem("delay", ZeroOrderHold(sample_period, n))
-        else:
-            line = b.AddNamedSystem("delay", DiscreteTimeDelay(sample_period, D - 1, n))
-        self._line = line
-        clock = b.AddNamedSystem("clock", clock_source())
+        chain = []
+        for name, steps, p in (("remainder", r, sample_period), ("delay", m, period)):
+            if steps == 1:
+                chain.append(b.AddNamedSystem(name, ZeroOrderHold(p, n)))
+            elif steps >= 2:
+                chain.append(b.AddNamedSystem(name, DiscreteTimeDelay(p, steps - 1, n)))
+        if not chain:
+            chain.append(b.AddNamedSystem("pass", PassThrough(n)))
+        for up, down in zip(chain, chain[1:]):
+            b.Connect(up.get_output_port(), down.get_input_port())
+        self._chain = chain
+        clock = b.AddNamedSystem("clock", tick_clock(period))
+        self._clock = clock
         mux = b.AddNamedSystem("stamp_and_q", Multiplexer([1, n]))
         hold = b.AddNamedSystem("reading", ZeroOrderHold(period, 1 + n))
         self._hold = hold
         b.Connect(clock.get_output_port(), mux.get_input_port(0))
-        b.Connect(line.get_output_port(), mux.get_input_port(1))
+        b.Connect(chain[-1].get_output_port(), mux.get_input_port(1))
         b.Connect(mux.get_output_port(), hold.get_input_port())
-        b.ExportInput(line.get_input_port(), "q_true")
+        b.ExportInput(chain[0].get_input_port(), "q_true")
         b.ExportOutput(hold.get_output_port(), "reading")
-        b.BuildInto(self)
+        self._finish(b, "proprio_sensor")
         self.initial_q = q0
 
     def set_initial_q(self, context, q) -> None:
@@ -109,15 +124,12 @@ class ProprioSensor(Diagram):
         q = np.asarray(q, dtype=float)
         if q.shape != (self.num_joints,):
             raise ValueError(f"ProprioSensor.set_initial_q: q must have {self.num_joints} entries, got {q!r}")
-        line_ctx = self.GetMutableSubsystemContext(self._line, context)
-        if isinstance(self._line, ZeroOrderHold):
-            line_ctx.SetDiscreteState(q)
-        elif isinstance(self._line, DiscreteTimeDelay):
-            line_ctx.SetDiscreteState(np.tile(q, self.delay_steps))  # its buffer holds d + 1 = D samples
-        self.GetMutableSubsystemContext(self._hold, context).SetDiscreteState(np.concatenate([[0.0], q]))
-
-
-def _identity(n: int):
-    from pydrake.systems.primitives import PassThrough
-
-    return PassThrough(n)
+        for element in self._chain:
+            ctx = self.diagram.GetMutableSubsystemContext(element, context)
+            if isinstance(element, ZeroOrderHold):
+                ctx.SetDiscreteState(q)
+            elif isinstance(element, DiscreteTimeDelay):
+                size = ctx.get_discrete_state_vector().size()
+                ctx.SetDiscreteState(np.tile(q, size // self.num_joints))
+        self.diagram.GetMutableSubsystemContext(self._hold, context).SetDiscreteState(np.concatenate([[0.0], q]))
+        self.diagram.GetMutableSubsystemContext(self._clock, context).SetDiscreteState([0.0])

@@ -22,16 +22,17 @@ Args:
 from __future__ import annotations
 
 import numpy as np
-from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder
+
+from rtvla.systems.primitive_diagram import PrimitiveDiagram
 from pydrake.systems.primitives import MatrixGain, PassThrough
 
 
-class ReferenceCommand(Diagram):
+class ReferenceCommand(PrimitiveDiagram):
     # Built from C++ primitives (a MatrixGain that picks r_0) so the baseline
     # costs no Python callback per tick; the joint reading goes into a
     # PassThrough only so that the port exists with the MPC's name and size.
     def __init__(self, num_joints: int, horizon: int):
-        super().__init__()
         self.num_joints = n = int(num_joints)
         self.horizon = int(horizon)
         b = DiagramBuilder()
@@ -42,4 +43,4 @@ class ReferenceCommand(Diagram):
         b.ExportInput(gain.get_input_port(), "reference")
         b.ExportInput(sink.get_input_port(), "joint_reading")
         b.ExportOutput(gain.get_output_port(), "command")
-        b.BuildInto(self)
+        self._finish(b, "reference_command")

@@ -1,0 +1,202 @@
+"""ChunkExecutor alone: ports, splicing at the predicted tick, triggering,
+padding, and rejecting bad chunks without disturbing the running plan."""
+
+import math
+
+import numpy as np
+import pytest
+from pydrake.common.value import AbstractValue
+from pydrake.systems.analysis import Simulator
+
+from rtvla.systems.chunk_executor import ChunkExecutor, InvalidChunkError
+from rtvla.systems.messages import ActionChunk, InferenceRequest, TimedChunk
+
+H_SERVO = 0.004
+N = 5
+Q0 = np.array([0.1, -0.2, 0.3])
+
+
+def make_executor(**kw):
+    args = dict(num_joints=3, period=H_SERVO, horizon=N, capacity=200, trigger_remaining=0.1,
+                predicted_latency=0.03, initial_q=Q0)
+    args.update(kw)
+    return ChunkExecutor(**args)
+
+
+def make_chunk(chunk_id, t_start, waypoints, dt=0.02, request_id=None, s_start=0.0):
+    w = np.asarray(waypoints, dtype=float)
+    c = ActionChunk(chunk_id=chunk_id, request_id=chunk_id if request_id is None else request_id,
+                    waypoints=w, dt_demo=dt, s_start=s_start, t_start=t_start, t_request=0.0, t_answer=0.0)
+    return TimedChunk(chunk=c, step_durations=np.full(w.shape[0] - 1, dt),
+                      speed_factors=np.ones(w.shape[0] - 1), method="uniform")
+
+
+class Harness:
+    def __init__(self, ex):
+        self.ex = ex
+        self.sim = Simulator(ex)
+        self.ctx = self.sim.get_mutable_context()
+        self.set_chunk(None, 0)
+        self.sim.Initialize()
+
+    def set_chunk(self, tc, chunk_id):
+        self.ex.GetInputPort("timed_chunk").FixValue(self.ctx, AbstractValue.Make(tc))
+        self.ex.GetInputPort("chunk_id").FixValue(self.ctx, [float(chunk_id)])
+
+    def at(self, t):
+        self.sim.AdvanceTo(t)
+        return self
+
+    def reference(self):
+        return self.ex.GetOutputPort("reference").Eval(self.ctx).reshape(N + 1, 3)
+
+    def status(self):
+        v = self.ex.GetOutputPort("status").Eval(self.ctx)
+        return dict(zip(ChunkExecutor.STATUS_FIELDS, v))
+
+    def request(self):
+        return InferenceRequest.from_vector(self.ex.GetOutputPort("request").Eval(self.ctx))
+
+
+def test_ports_sizes_and_no_feedthrough():
+    ex = make_executor()
+    assert ex.GetOutputPort("reference").size() == (N + 1) * 3
+    assert ex.GetOutputPort("request").size() == 4 + 3
+    assert ex.GetOutputPort("status").size() == len(ChunkExecutor.STATUS_FIELDS) + 3
+    assert ex.GetInputPort("chunk_id").size() == 1
+    assert not ex.HasAnyDirectFeedthrough()
+    c = ex.CreateDefaultContext()
+    np.testing.assert_array_equal(ex.GetOutputPort("reference").Eval(c), np.tile(Q0, N + 1))
+
+
+def test_first_tick_requests_a_chunk_starting_after_the_predicted_latency():
+    h = Harness(make_executor())
+    h.at(H_SERVO / 2)  # the update at t = 0 has run
+    r = h.request()
+    assert r.request_id == 1 and r.t_request == 0.0
+    assert r.t_start == pytest.approx(math.ceil(0.03 / H_SERVO - 1e-9) * H_SERVO)
+    assert r.s_start == 0.0
+    np.testing.assert_array_equal(r.q_start, Q0)
+    # Only one request is outstanding at a time.
+    h.at(0.02)
+    assert h.request().request_id == 1
+
+
+def test_splices_at_the_predicted_tick_and_pads_the_horizon():
+    h = Harness(make_executor())
+    h.at(0.01)
+    t_start = h.request().t_start  # 0.032
+    w = np.array([Q0, Q0 + 0.02, Q0 + 0.04])
+    h.set_chunk(make_chunk(1, t_start, w), 1)
+    h.at(0.02)
+    st = h.status()
+    assert st["active_chunk_id"] == 1 and st["n_splices"] == 1 and st["last_splice_late"] == 0.0
+    assert st["last_splice_jump"] == pytest.approx(0.0, abs=1e-12)
+    # Sampled exactly at t_start the reference is waypoint 0; 5 ticks (20 ms) later, waypoint 1.
+    h.at(t_start)
+    ref = h.reference()
+    np.testing.assert_allclose(ref[0], w[0], atol=1e-12)
+    np.testing.assert_allclose(ref[5], w[1], atol=1e-12)
+    np.testing.assert_allclose(ref[2], w[0] + 0.4 * (w[1] - w[0]), atol=1e-12)
+    # Past the end, the horizon holds the last waypoint exactly.
+    h.at(t_start + 0.036)
+    ref = h.reference()
+    np.testing.assert_allclose(ref[-1], w[-1], atol=1e-12)
+    h.at(t_start + 0.2)
+    np.testing.assert_allclose(h.reference(), np.tile(w[-1], (N + 1, 1)), atol=1e-12)
+    assert h.status()["holding"] == 1.0
+
+
+def test_a_late_chunk_starts_at_the_next_tick_and_skips_the_past():
+    h = Harness(make_executor())
+    h.at(0.1)
+    w = np.array([Q0, Q0 + 0.1, Q0 + 0.2])
+    h.set_chunk(make_chunk(1, 0.04, w), 1)  # predicted start long past
+    h.at(0.1 + H_SERVO / 2)  # the update at 0.1 spliced it for the tick at 0.104
+    st = h.status()
+    assert st["last_splice_late"] == pytest.approx(0.104 - 0.04, abs=1e-9)
+    h.at(0.104)
+    np.testing.assert_allclose(h.reference()[0], w[-1], atol=1e-12)  # 0.104 is past the chunk's end (0.08)
+
+
+def test_requests_when_the_plan_runs_low_with_the_prefix_end():
+    h = Harness(make_executor(trigger_remaining=0.1))
+    h.at(0.01)
+    w = Q0 + np.outer(np.arange(11) * 0.01, np.ones(3))  # 10 steps of 20 ms: 0.2 s
+    h.set_chunk(make_chunk(1, 0.032, w, s_start=0.0), 1)
+    h.at(0.0322)
+    assert h.request().request_id == 1
+    # Plan ends at 0.232; the request goes out once at most 0.1 s is left.
+    h.at(0.2)
+    r = h.request()
+    assert r.request_id == 2
+    assert 0.232 - r.t_request <= 0.1 + H_SERVO + 1e-9
+    assert r.t_request > 0.232 - 0.1 - 2 * H_SERVO
+    # It says where the plan will be when the new chunk starts.
+    assert r.t_start == pytest.approx(r.t_request + 0.03, abs=H_SERVO)
+    frac = (r.t_start - 0.032) / 0.02
+    np.testing.assert_allclose(r.q_start, Q0 + 0.01 * frac, atol=1e-9)
+    assert r.s_start == pytest.approx(0.02 * frac, abs=1e-9)
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_non_finite_waypoint_is_rejected_and_the_plan_is_not_disturbed(bad):
+    def run(inject):
+        h = Harness(make_executor())
+        h.at(0.01)
+        w = np.array([Q0, Q0 + 0.05, Q0 + 0.1, Q0 + 0.15])
+        h.set_chunk(make_chunk(1, 0.032, w), 1)
+        h.at(0.05)
+        if inject:
+            w2 = np.array([Q0, Q0, Q0])
+            w2[1, 2] = bad
+            h.set_chunk(make_chunk(2, 0.06, w2, request_id=1), 2)
+        refs = []
+        for k in range(20):
+            h.at(0.05 + 0.004 * (k + 1))
+            refs.append(h.reference().copy())
+        return h, np.array(refs)
+
+    clean_h, clean = run(False)
+    bad_h, refs = run(True)
+    np.testing.assert_array_equal(refs, clean)
+    st = bad_h.status()
+    assert st["n_rejected"] == 1 and st["active_chunk_id"] == 1
+    log = bad_h.ex.splice_log(bad_h.ctx)
+    assert log[-1]["chunk_id"] == 2
+    assert "waypoints[1, 2]" in log[-1]["rejected"] and "not a finite position" in log[-1]["rejected"]
+
+
+def test_raise_mode_stops_with_a_clear_error():
+    h = Harness(make_executor(on_invalid_chunk="raise"))
+    w = np.array([Q0, Q0, Q0])
+    w[2, 0] = np.nan
+    h.set_chunk(make_chunk(1, 0.03, w), 1)
+    with pytest.raises(Exception, match=r"waypoints\[2, 0\]"):
+        h.at(0.02)
+
+
+def test_wrong_shape_and_bad_durations_are_rejected():
+    ex = make_executor()
+    with pytest.raises(InvalidChunkError, match="waypoints must be"):
+        ex.validate(make_chunk(1, 0.0, np.zeros((3, 4))))
+    tc = make_chunk(1, 0.0, np.zeros((3, 3)))
+    bad = TimedChunk(chunk=tc.chunk, step_durations=np.array([0.02, 0.0]), speed_factors=np.ones(2), method="x")
+    with pytest.raises(InvalidChunkError, match=r"step_durations\[1\]"):
+        ex.validate(bad)
+
+
+def test_a_chunk_too_long_for_the_buffer_is_rejected():
+    h = Harness(make_executor(capacity=10))
+    h.set_chunk(make_chunk(1, 0.032, np.tile(Q0, (5, 1))), 1)  # 4 x 20 ms = 20 ticks
+    h.at(0.01)
+    assert "capacity" in h.ex.splice_log(h.ctx)[-1]["rejected"]
+
+
+def test_bad_construction_arguments_name_the_field():
+    with pytest.raises(ValueError, match="horizon"):
+        make_executor(horizon=0)
+    with pytest.raises(ValueError, match="initial_q"):
+        make_executor(initial_q=[0.0, np.nan, 0.0])
+    with pytest.raises(ValueError, match="on_invalid_chunk"):
+        make_executor(on_invalid_chunk="ignore")

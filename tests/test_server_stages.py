@@ -1,0 +1,80 @@
+"""SpeedAdapter, TemporalRetimer and the baseline command stage, each alone."""
+
+import numpy as np
+import pytest
+from pydrake.common.value import AbstractValue
+
+from rtvla.models.retiming import uniform_squeeze
+from rtvla.systems.messages import ActionChunk, SpeedProfile, TimedChunk
+from rtvla.systems.reference_command import ReferenceCommand
+from rtvla.systems.speed_adapter import SpeedAdapter
+from rtvla.systems.temporal_retimer import TemporalRetimer
+
+
+def chunk(H=6, n=2, cid=4):
+    w = np.cumsum(np.ones((H, n)) * 0.01, axis=0)
+    return ActionChunk(chunk_id=cid, request_id=3, waypoints=w, dt_demo=0.025, s_start=1.0,
+                       t_start=2.0, t_request=1.9, t_answer=1.95)
+
+
+def test_speed_adapter_constant_factor():
+    a = SpeedAdapter(2.5)
+    c = a.CreateDefaultContext()
+    a.GetInputPort("chunk").FixValue(c, AbstractValue.Make(None))
+    assert a.GetOutputPort("speed_factors").Eval(c) is None
+    a.GetInputPort("chunk").FixValue(c, AbstractValue.Make(chunk()))
+    p = a.GetOutputPort("speed_factors").Eval(c)
+    assert isinstance(p, SpeedProfile) and p.chunk_id == 4
+    np.testing.assert_array_equal(p.factors, np.full(5, 2.5))
+    assert a.HasDirectFeedthrough(0, 0)
+    for bad in (0.0, -1.0, float("nan"), float("inf")):
+        with pytest.raises(ValueError, match="factor"):
+            SpeedAdapter(bad)
+
+
+def test_retimer_uniform_squeeze_keeps_waypoints_and_divides_durations():
+    r = TemporalRetimer("uniform")
+    c = r.CreateDefaultContext()
+    ch = chunk()
+    r.GetInputPort("chunk").FixValue(c, AbstractValue.Make(ch))
+    r.GetInputPort("speed_factors").FixValue(c, AbstractValue.Make(SpeedProfile(4, np.full(5, 2.0))))
+    tc = r.GetOutputPort("timed_chunk").Eval(c)
+    assert isinstance(tc, TimedChunk) and tc.method == "uniform"
+    np.testing.assert_array_equal(tc.chunk.waypoints, ch.waypoints)
+    np.testing.assert_allclose(tc.step_durations, 0.0125)
+    np.testing.assert_allclose(tc.times, 2.0 + 0.0125 * np.arange(6))
+    np.testing.assert_allclose(tc.demo_times, 1.0 + 0.025 * np.arange(6))
+    assert tc.duration == pytest.approx(5 * 0.0125)
+    r.GetInputPort("speed_factors").FixValue(c, AbstractValue.Make(SpeedProfile(5, np.full(5, 2.0))))
+    with pytest.raises(Exception, match="speed factors are for chunk 5"):
+        r.GetOutputPort("timed_chunk").Eval(c)
+    with pytest.raises(ValueError, match="method"):
+        TemporalRetimer("qp-that-does-not-exist")
+
+
+def test_uniform_squeeze_validates_its_inputs():
+    w = np.zeros((4, 2))
+    with pytest.raises(ValueError, match=r"speed_factors\[1\]"):
+        uniform_squeeze(w, 0.02, [1.0, 0.0, 1.0])
+    with pytest.raises(ValueError, match="H-1 = 3"):
+        uniform_squeeze(w, 0.02, [1.0, 1.0])
+    with pytest.raises(ValueError, match="H >= 2"):
+        uniform_squeeze(np.zeros((1, 2)), 0.02, [])
+    with pytest.raises(ValueError, match="dt_demo"):
+        uniform_squeeze(w, -0.02, [1.0, 1.0, 1.0])
+
+
+def test_reference_command_is_r0_with_feedthrough_from_reference_only():
+    cmd = ReferenceCommand(3, 4)
+    assert cmd.GetInputPort("reference").size() == 15
+    assert cmd.GetInputPort("joint_reading").size() == 4
+    assert cmd.GetOutputPort("command").size() == 3
+    ref_i = cmd.GetInputPort("reference").get_index()
+    jr_i = cmd.GetInputPort("joint_reading").get_index()
+    out = cmd.GetOutputPort("command").get_index()
+    assert cmd.HasDirectFeedthrough(ref_i, out)
+    assert not cmd.HasDirectFeedthrough(jr_i, out)
+    c = cmd.CreateDefaultContext()
+    cmd.GetInputPort("reference").FixValue(c, np.arange(15.0))
+    cmd.GetInputPort("joint_reading").FixValue(c, np.zeros(4))
+    np.testing.assert_array_equal(cmd.GetOutputPort("command").Eval(c), [0.0, 1.0, 2.0])
