@@ -1,4 +1,4 @@
-"""The closed loop: every stage of the deployment stack in one Drake diagram.
+r"""The closed loop: every stage of the deployment stack in one Drake diagram.
 
 ::
 
@@ -162,8 +162,8 @@ def build(s: Scenario) -> ClosedLoop:
         (executor.GetOutputPort("status"),
          [f"executor.{f}" for f in ChunkExecutor.STATUS_FIELDS] + _indexed("executor.reference", n)),
         (executor.GetOutputPort("request"),
-         ["executor.request_id", "executor.t_request", "executor.t_start", "executor.s_start"]
-         + _indexed("executor.q_start", n)),
+         ["executor.request.request_id", "executor.request.t_request", "executor.request.t_start",
+          "executor.request.s_start"] + _indexed("executor.request.q_start", n)),
         (sensor.GetOutputPort("reading"), ["proprio.stamp"] + _indexed("proprio.q", n)),
         (policy.GetOutputPort("status"), [f"policy.{f}" for f in AsyncPolicy.STATUS_FIELDS]),
         (camera.GetOutputPort("last_capture"),
@@ -176,6 +176,8 @@ def build(s: Scenario) -> ClosedLoop:
         assert port.size() == len(names), names[0]
         b.Connect(port, mux.get_input_port(i))
         columns += names
+    if len(set(columns)) != len(columns):
+        raise AssertionError(f"duplicate log columns: {sorted(c for c in columns if columns.count(c) > 1)}")
     logger = b.AddNamedSystem("logger", VectorLogSink(mux.get_output_port().size(), h))
     b.Connect(mux.get_output_port(), logger.get_input_port())
 

@@ -11,7 +11,8 @@
 - ``<system>.<signal>[<i>]`` for vector signals, ``<system>.<signal>`` for scalars:
   ``plant.q``, ``plant.v`` (true joint position, rad, and velocity, rad/s);
   ``command.y`` (position command, rad); ``executor.reference`` (reference
-  ``r_0``, rad) and the executor's status and request fields; ``proprio.stamp``
+  ``r_0``, rad), the executor's status fields (``executor.<field>``) and its
+  latest request (``executor.request.<field>``, see ``RequestLayout``); ``proprio.stamp``
   and ``proprio.q`` (the delayed joint reading); ``policy.*`` status fields;
   ``camera.*`` (the newest exposure: index, exposure time, stamp, arrival
   time, content).

@@ -1,0 +1,50 @@
+"""The command line, as a user runs it."""
+
+import json
+import subprocess
+import sys
+
+import pandas as pd
+
+from rtvla.cli import main
+
+
+def test_help_explains_every_command(capsys):
+    assert main([]) == 2
+    out = capsys.readouterr().out
+    assert "simulate" in out and "scenarios" in out
+    r = subprocess.run([sys.executable, "-m", "rtvla.cli", "simulate", "--help"], capture_output=True, text=True)
+    assert r.returncode == 0
+    for word in ("--scenario", "--set", "--out", "log.parquet", "summary.json"):
+        assert word in r.stdout
+
+
+def test_simulate_writes_the_episode(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["simulate", "--scenario", "lag", "--set", "{duration: 2.0}", "--out", str(out), "--quiet"]) == 0
+    printed = capsys.readouterr().out
+    assert "tracking error" in printed and "wrote log" in printed
+    for f in ("log.parquet", "chunks.parquet", "frames.parquet", "scenario.yaml", "summary.json"):
+        assert (out / f).is_file()
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["scenario"] == "lag" and summary["duration"] == 2.0
+    assert len(pd.read_parquet(out / "log.parquet")) == 501
+    assert "duration: 2.0" in (out / "scenario.yaml").read_text()
+
+
+def test_bad_input_is_a_clear_error_not_a_traceback(tmp_path, capsys):
+    assert main(["simulate", "--scenario", "nope", "--out", str(tmp_path)]) == 2
+    assert "unknown scenario 'nope'" in capsys.readouterr().err
+    assert main(["simulate", "--set", "{camera: {fps: 0}}", "--out", str(tmp_path)]) == 2
+    assert "scenario.camera.fps" in capsys.readouterr().err
+    assert main(["simulate", "--set", "{speed: {fatcor: 2}}", "--out", str(tmp_path)]) == 2
+    assert "unknown key 'speed.fatcor'" in capsys.readouterr().err
+    assert not any(tmp_path.iterdir())
+
+
+def test_scenarios_lists_and_resolves(capsys):
+    assert main(["scenarios"]) == 0
+    assert {"default", "lag", "fast3x"} <= set(capsys.readouterr().out.split())
+    assert main(["scenarios", "fast3x", "--set", "{seed: 3}"]) == 0
+    out = capsys.readouterr().out
+    assert "factor: 3.0" in out and "seed: 3" in out

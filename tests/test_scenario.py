@@ -1,0 +1,81 @@
+"""Scenarios: defaults, named files, overrides, and errors that name the field."""
+
+import pytest
+
+from rtvla.diagrams.scenario import (Scenario, ScenarioError, apply_overrides, dump_scenario, load_scenario,
+                                     scenario_names, validate)
+
+
+def test_defaults_are_the_papers_figures():
+    s = load_scenario("default")
+    assert (s.delays.t_readout, s.delays.t_camera, s.delays.t_proprio) == (0.033, 0.055, 0.050)
+    assert s.plant.tau == 0.15 and s.servo_period == 0.004 and s.plant.plant_step == 0.001
+    assert s.executor.horizon == 15 and s.policy.horizon == 50 and s.camera.fps == 30.0
+
+
+def test_every_named_scenario_loads_and_validates():
+    names = scenario_names()
+    assert {"default", "lag", "fast3x"} <= set(names)
+    for name in names:
+        validate(load_scenario(name))
+    assert load_scenario("lag").plant.kind == "lag"
+    assert load_scenario("fast3x").speed.factor == 3.0
+
+
+def test_overrides_apply_and_round_trip_through_yaml(tmp_path):
+    s = load_scenario("default", "{speed: {factor: 2.5}, policy: {latency: {mean: 0.08}}, seed: 4}")
+    assert s.speed.factor == 2.5 and s.policy.latency.mean == 0.08 and s.seed == 4
+    assert s.delays.t_camera == 0.055  # untouched fields keep their values
+    f = tmp_path / "resolved.yaml"
+    f.write_text(dump_scenario(s))
+    assert load_scenario(str(f)) == s
+
+
+@pytest.mark.parametrize("override,field", [
+    ("{delays: {t_camera: -0.01}}", "delays.t_camera"),
+    ("{delays: {t_proprio: -1}}", "delays.t_proprio"),
+    ("{delays: {t_readout: .nan}}", "delays.t_readout"),
+    ("{camera: {fps: 0}}", "camera.fps"),
+    ("{camera: {fps: -30}}", "camera.fps"),
+    ("{policy: {horizon: 1}}", "policy.horizon"),
+    ("{executor: {horizon: 0}}", "executor.horizon"),
+    ("{speed: {factor: 0}}", "speed.factor"),
+    ("{duration: 0}", "duration"),
+    ("{plant: {kind: rubber}}", "plant.kind"),
+    ("{servo_period: 0.0045}", "servo_period"),
+    ("{policy: {latency: {kind: uniform, mean: 0.01, spread: 0.02}}}", "policy.latency.spread"),
+])
+def test_bad_values_name_the_field(override, field):
+    with pytest.raises(ScenarioError, match=f"scenario.{field}"):
+        load_scenario("default", override)
+
+
+@pytest.mark.parametrize("override,words", [
+    ("{delays: {t_cam: 0.01}}", ["unknown key 'delays.t_cam'", "t_camera"]),
+    ("{camra: {fps: 10}}", ["unknown key 'camra'"]),
+    ("{camera: 30}", ["camera must be a mapping"]),
+    ("{camera: {fps: fast}}", ["camera.fps must be a number"]),
+    ("{policy: {horizon: 2.5}}", ["policy.horizon must be an integer"]),
+    ("{plant: {gravity_compensation: 1}}", ["plant.gravity_compensation must be true or false"]),
+    ("{initial_q: [0, a]}", ["initial_q must be a list of numbers"]),
+    ("[1, 2]", ["expected a YAML mapping"]),
+    ("{seed: [1", ["not valid YAML"]),
+])
+def test_bad_overrides_name_the_key(override, words):
+    with pytest.raises(ScenarioError) as e:
+        load_scenario("default", override)
+    for w in words:
+        assert w in str(e.value)
+
+
+def test_unknown_scenario_name_lists_the_known_ones(tmp_path):
+    with pytest.raises(ScenarioError, match="unknown scenario 'nope'.*default"):
+        load_scenario("nope")
+    with pytest.raises(ScenarioError, match="does not exist"):
+        load_scenario(str(tmp_path / "missing.yaml"))
+
+
+def test_initial_q_length_is_checked_against_the_arm():
+    s = apply_overrides(Scenario(), "{initial_q: [0.0, 0.1]}")
+    with pytest.raises(ScenarioError, match="scenario.initial_q must have 6 entries"):
+        validate(s, num_joints=6)
