@@ -1,0 +1,51 @@
+"""Tool kinematics of the rtvla arm: forward kinematics and inverse kinematics.
+
+One small, separate MultibodyPlant (no SceneGraph, no dynamics stepping) with
+its own context, so a task monitor or a policy can ask where the tool is, or
+which joint positions reach a point, without touching a simulation's plant.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.multibody.inverse_kinematics import InverseKinematics
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.solvers import Solve
+
+from rtvla.models import arm
+
+
+class ToolKinematics:
+    """Forward and inverse kinematics of the tool frame ``arm.TOOL_FRAME``."""
+
+    def __init__(self):
+        self.plant = MultibodyPlant(0.0)
+        arm.add_arm(self.plant)
+        self.plant.Finalize()
+        self._context = self.plant.CreateDefaultContext()
+        self._tool = self.plant.GetFrameByName(arm.TOOL_FRAME)
+        self._world = self.plant.world_frame()
+        self.limits = arm.joint_limits()
+
+    def position(self, q) -> np.ndarray:
+        """Tool position (3,) in the world (m) at joint positions ``q``."""
+        self.plant.SetPositions(self._context, np.asarray(q, float))
+        return self._tool.CalcPoseInWorld(self._context).translation().copy()
+
+    def inverse(self, goal, q_seed=None, tolerance: float = 1e-6):
+        """Joint positions putting the tool at ``goal`` (m), within the joint
+        limits and close to ``q_seed`` (default home); ``None`` if unreachable."""
+        seed = arm.HOME_Q if q_seed is None else np.asarray(q_seed, float)
+        ik = InverseKinematics(self.plant, with_joint_limits=True)
+        g = np.asarray(goal, float)
+        ik.AddPositionConstraint(self._tool, np.zeros(3), self._world, g - tolerance, g + tolerance)
+        prog = ik.get_mutable_prog()
+        prog.AddQuadraticErrorCost(np.eye(arm.NUM_JOINTS), seed, ik.q())
+        prog.SetInitialGuess(ik.q(), seed)
+        result = Solve(prog)
+        if not result.is_success():
+            return None
+        q = result.GetSolution(ik.q())
+        if np.linalg.norm(self.position(q) - g) > 10 * tolerance:
+            return None
+        return q
