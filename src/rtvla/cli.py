@@ -5,6 +5,8 @@ Commands:
 - ``rtvla simulate --scenario NAME [--set YAML] --out DIR``: run one closed-loop
   episode and write its logs (see README, "Output files").
 - ``rtvla scenarios [NAME]``: list the named scenarios, or print one resolved.
+- ``rtvla calibrate led|sway ...``: estimate the delays from a calibration
+  recording and write a YAML of delays that a scenario accepts.
 
 Every command is a thin layer over the library (``rtvla.diagrams``), so what
 it does can be done from Python too.
@@ -62,6 +64,15 @@ def _scenarios(args) -> int:
     return 0
 
 
+def _calibrate(args) -> int:
+    if not getattr(args, "what", None):
+        args.calibrate_parser.print_help()
+        return 2
+    from rtvla.analysis.calibration.command import run
+
+    return run(args)
+
+
 def make_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="rtvla",
@@ -89,6 +100,48 @@ def make_parser() -> argparse.ArgumentParser:
     sc.add_argument("name", nargs="?", help="a named scenario or a scenario YAML file")
     sc.add_argument("--set", metavar="YAML", default=None, help="overrides as YAML text")
     sc.set_defaults(func=_scenarios)
+    cal = sub.add_parser(
+        "calibrate", help="estimate the delays from calibration recordings; write a delays YAML",
+        description="Estimate the system's delays (paper, section 3.2) from recordings of the calibration rigs "
+                    "and write them as a YAML override that `rtvla simulate --set \"$(cat delays.yaml)\"` "
+                    "accepts (uncertainties, standard errors, as comments). Formats: rtvla/analysis/calibration/"
+                    "readers.py.")
+    cal.set_defaults(func=_calibrate, calibrate_parser=cal)
+    cal_sub = cal.add_subparsers(dest="what", metavar="RIG")
+    led = cal_sub.add_parser(
+        "led", help="t_camera (and t_readout) from a folder of LED-strip frames",
+        description="t_camera from a folder of frames of the LED strip (images + frames.csv with file, stamp "
+                    "and optionally t_available, which also gives t_readout).")
+    led.add_argument("frames", metavar="FRAMES_DIR", help="folder of frames with frames.csv")
+    sway = cal_sub.add_parser(
+        "sway", help="t_proprio and tau from a film of the sway (folder) or a joint log (CSV/parquet)",
+        description="SOURCE is a folder of frames of the sway rig (needs --t-camera or --led-frames: the "
+                    "t_camera of the camera that filmed it) or a joint log with the commanded and reported "
+                    "positions (needs --columns and --frequency).")
+    sway.add_argument("source", metavar="SOURCE", help="folder of frames, or a .csv/.tsv/.txt/.parquet joint log")
+    sway.add_argument("--columns", metavar="MAP", help="joint log: ROLE=COLUMN pairs, roles time, commanded, "
+                      "reported [, reported_stamp]; COLUMN a header name or a 0-based index")
+    sway.add_argument("--units", metavar="MAP", help="joint log: time=s|ms|us|ns, position=rad|deg|mrad "
+                      "(default s, rad)")
+    sway.add_argument("--header", choices=("auto", "yes", "no"), default="auto",
+                      help="joint log: does the CSV have a header line (default: auto)")
+    sway.add_argument("--frequency", type=float, metavar="HZ",
+                      help="the sway's frequency (film: default from layout.yaml)")
+    sway.add_argument("--servo-period", type=float, metavar="S", help="servo period h (default 0.004)")
+    sway.add_argument("--t-camera", type=float, metavar="S", help="film: this camera's t_camera (s)")
+    sway.add_argument("--t-camera-se", type=float, metavar="S", help="film: its standard error (s)")
+    sway.add_argument("--led-frames", metavar="DIR", help="film: LED-strip frames from the same camera, for t_camera")
+    sway.add_argument("--time-phase", type=float, metavar="RAD", help="film: the time bar's phase at t = 0")
+    sway.add_argument("--fit-frequency", action="store_true", help="film: refine the frequency on the time bar")
+    sway.add_argument("--t-proprio", type=float, metavar="S", help="joint log: known t_proprio (s); tau from phase")
+    sway.add_argument("--t-proprio-se", type=float, metavar="S", help="joint log: its standard error (s)")
+    for a in (led, sway):
+        a.add_argument("--layout", metavar="FILE", help="layout.yaml of the recording (default: FRAMES_DIR/layout.yaml, "
+                       "else the simulated rig's)")
+        a.add_argument("--stamp-unit", default="s", choices=("s", "ms", "us", "ns"),
+                       help="unit of the stamps in frames.csv (default s)")
+        a.add_argument("--out", metavar="YAML", help="write the delays here")
+        a.add_argument("--merge", action="store_true", help="update --out, keeping the entries not re-estimated")
     return p
 
 

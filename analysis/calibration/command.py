@@ -1,0 +1,155 @@
+"""``rtvla calibrate``: the estimators on recordings, writing a delays YAML.
+
+- ``rtvla calibrate led FRAMES_DIR [--layout F] [--out delays.yaml]``:
+  ``t_camera`` from a folder of LED-strip frames (``readers.read_frames``),
+  and ``t_readout`` if ``frames.csv`` has a ``t_available`` column.
+- ``rtvla calibrate sway SOURCE ...``: SOURCE is either
+  a *folder* of frames of the sway rig -- the paper's method: needs this
+  camera's ``t_camera`` (``--t-camera`` or ``--led-frames DIR`` filmed by the
+  same camera); gives ``t_proprio``, ``tau`` (and the screen latency,
+  ``t_motion`` as comments) -- or a *joint log* (CSV / parquet, with
+  ``--columns`` and ``--units``): gives ``tau`` and ``t_proprio`` split by the
+  first-order lag's gain, or with ``--t-proprio`` given, ``tau`` from the phase.
+
+The output (``delays_yaml``) is accepted by ``rtvla simulate --set "$(cat
+delays.yaml)"``; ``--merge`` updates an existing file instead of replacing it.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+from rtvla.analysis.calibration.delays_yaml import write_delays_yaml
+from rtvla.analysis.calibration.estimate import Estimate
+
+
+def _led_layout(folder: Path, layout_arg):
+    from rtvla.analysis.calibration.readers import LAYOUT_FILE, LedLayoutFile, led_layout_from_file, load_layout
+    from rtvla.systems.led_strip import LedStripLayout
+
+    path = Path(layout_arg) if layout_arg else folder / LAYOUT_FILE
+    if not path.is_file():
+        if layout_arg:
+            raise ValueError(f"layout file {str(path)!r} does not exist")
+        return LedStripLayout(), None
+    f = load_layout(path)
+    if not isinstance(f, LedLayoutFile):
+        raise ValueError(f"{path}: is a {f.kind!r} layout, expected an 'led' layout")
+    return led_layout_from_file(f)
+
+
+def _led_estimates(folder, layout_arg, stamp_unit):
+    from rtvla.analysis.calibration.led import estimate_t_camera
+    from rtvla.analysis.calibration.readers import read_frames
+    from rtvla.analysis.calibration.readout import estimate_t_readout
+
+    folder = Path(folder)
+    frames = read_frames(folder, stamp_unit)
+    layout, boxes = _led_layout(folder, layout_arg)
+    cam = estimate_t_camera(frames.images, frames.stamps, layout, boxes)
+    ro = estimate_t_readout(frames.stamps, frames.t_available) if frames.t_available is not None else None
+    return cam, ro
+
+
+def _print(e: Estimate, note: str = "") -> None:
+    print(f"  {e.name:<16} {e.value * 1e3:10.3f} ms  +- {e.uncertainty * 1e3:.3f} ms (standard error, n = {e.n})"
+          + (f"  {note}" if note else ""))
+
+
+def run_led(args) -> int:
+    cam, ro = _led_estimates(args.frames, args.layout, args.stamp_unit)
+    print(f"LED strip film {args.frames}:")
+    found = [cam] + ([ro] if ro is not None else [])
+    for e in found:
+        _print(e)
+    if ro is None:
+        print("  (no t_available column in frames.csv: t_readout not estimated)")
+    if args.out:
+        write_delays_yaml(args.out, found, "led", merge=args.merge)
+        print(f"wrote {args.out}")
+    return 0
+
+
+def _sway_layout(folder: Path, layout_arg):
+    from rtvla.analysis.calibration.readers import LAYOUT_FILE, SwayLayoutFile, load_layout, sway_tracks_from_file
+
+    path = Path(layout_arg) if layout_arg else folder / LAYOUT_FILE
+    if not path.is_file():
+        if layout_arg:
+            raise ValueError(f"layout file {str(path)!r} does not exist")
+        return None, None
+    f = load_layout(path)
+    if not isinstance(f, SwayLayoutFile):
+        raise ValueError(f"{path}: is a {f.kind!r} layout, expected a 'sway' layout")
+    return f, sway_tracks_from_file(f)
+
+
+def run_sway(args) -> int:
+    source = Path(args.source)
+    if not source.exists():
+        raise ValueError(f"sway: {str(source)!r} does not exist (a folder of frames, or a joint log file)")
+    extras, notes = [], []
+    if source.is_dir():
+        from rtvla.analysis.calibration.readers import read_frames
+        from rtvla.analysis.calibration.sway import estimate_sway, extract_tracks
+
+        lf, tracks = _sway_layout(source, args.layout)
+        freq = args.frequency or (lf.frequency if lf else None)
+        period = args.servo_period or (lf.servo_period if lf else 0.004)
+        phase = args.time_phase if args.time_phase is not None else (lf.time_phase if lf else 0.0)
+        if not freq:
+            raise ValueError("sway: give --frequency (Hz), or a layout.yaml with 'frequency'")
+        if args.t_camera is not None:
+            cam = Estimate("t_camera", args.t_camera, args.t_camera_se or 0.0, 0, method="given")
+        elif args.led_frames:
+            cam, _ = _led_estimates(args.led_frames, None, args.stamp_unit)
+        else:
+            raise ValueError("sway: the film needs the t_camera of the camera that filmed it: give --t-camera "
+                             "SECONDS or --led-frames DIR (LED strip filmed by the same camera)")
+        frames = read_frames(source, args.stamp_unit)
+        est = estimate_sway(frames.stamps, extract_tracks(frames.images, tracks), freq, period, cam,
+                            time_phase=phase, fit_frequency=args.fit_frequency)
+        print(f"sway film {source} ({len(frames)} frames, {est.frequency:g} Hz; this camera's t_camera "
+              f"{cam.value * 1e3:.3f} ms):")
+        for e in (est.screen_latency, est.t_motion, est.t_proprio, est.tau):
+            _print(e)
+        print(f"  ramp lag of the fitted lag model: {est.ramp_lag * 1e3:.3f} ms")
+        found = [est.t_proprio, est.tau]
+        extras = [est.screen_latency, est.t_motion, Estimate("sway_camera_t_camera", cam.value, cam.uncertainty,
+                                                             cam.n)]
+        source_name = "sway film"
+    else:
+        from rtvla.analysis.calibration.lag_log import estimate_lag_from_log
+        from rtvla.analysis.calibration.readers import read_joint_log
+
+        if not args.columns:
+            raise ValueError("sway: a joint log needs --columns time=...,commanded=...,reported=...")
+        if not args.frequency:
+            raise ValueError("sway: give --frequency, the sway's frequency (Hz)")
+        header = {"auto": "auto", "yes": True, "no": False}[args.header]
+        log = read_joint_log(source, args.columns, args.units, header)
+        tp = None if args.t_proprio is None else Estimate("t_proprio", args.t_proprio, args.t_proprio_se or 0.0, 0)
+        est = estimate_lag_from_log(log, args.frequency, args.servo_period or 0.004, tp)
+        print(f"sway log {source} ({log.t_commanded.size} commands, {log.t_reported.size} readings, "
+              f"{args.frequency:g} Hz; split: {est.split}):")
+        for e in (est.total, est.t_motion, est.t_proprio, est.tau):
+            _print(e)
+        print(f"  gain reported/commanded {est.gain:.5f} +- {est.gain_se:.5f}; ramp lag {est.ramp_lag * 1e3:.3f} ms")
+        found = [est.tau] if tp is not None else [est.t_proprio, est.tau]
+        extras = [est.total, est.t_motion]
+        if tp is None:
+            notes = ["t_proprio and tau split by the gain of a first-order lag (no camera)"]
+        source_name = "sway log"
+    if args.out:
+        write_delays_yaml(args.out, found, source_name, extras, notes, merge=args.merge)
+        print(f"wrote {args.out}")
+    return 0
+
+
+def run(args) -> int:
+    try:
+        return {"led": run_led, "sway": run_sway}[args.what](args)
+    except ValueError as e:
+        print(f"rtvla: error: {e}", file=sys.stderr)
+        return 2

@@ -1,0 +1,96 @@
+"""``rtvla calibrate``: recordings in, a delays YAML a scenario accepts out."""
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from rtvla.analysis.calibration.delays_yaml import delays_yaml, parse
+from rtvla.analysis.calibration.estimate import Estimate
+from rtvla.cli import main
+from rtvla.diagrams.scenario import load_scenario
+
+FIX = Path(__file__).resolve().parent / "fixtures"
+TRUTH = {k: float(v) for k, v in (line.split(": ") for line in (FIX / "truth.yaml").read_text().splitlines()
+                                  if line and not line.startswith("#"))}
+
+
+def test_help_names_both_rigs():
+    r = subprocess.run([sys.executable, "-m", "rtvla.cli", "calibrate", "sway", "--help"], capture_output=True,
+                       text=True)
+    assert r.returncode == 0
+    for word in ("--columns", "--units", "--t-camera", "--led-frames", "--out", "--merge"):
+        assert word in r.stdout
+    assert main(["calibrate"]) == 2
+
+
+def test_led_then_sway_film_build_one_delays_file(tmp_path, capsys):
+    out = tmp_path / "delays.yaml"
+    assert main(["calibrate", "led", str(FIX / "led_frames"), "--out", str(out)]) == 0
+    assert main(["calibrate", "sway", str(FIX / "sway_frames"), "--led-frames", str(FIX / "sway_led_frames"),
+                 "--out", str(out), "--merge"]) == 0
+    printed = capsys.readouterr().out
+    assert "screen_latency" in printed and "wrote" in printed
+    text = out.read_text()
+    assert "# +- " in text and "standard errors" in text and "not a scenario field: screen_latency" in text
+    s = load_scenario("default", text)  # what `rtvla simulate --set "$(cat delays.yaml)"` does
+    assert abs(s.delays.t_camera - TRUTH["led_t_camera"]) < 2e-4
+    assert abs(s.delays.t_readout - TRUTH["led_t_readout"]) < 3e-4
+    assert abs(s.delays.t_proprio - TRUTH["t_proprio"]) < 5e-4
+    assert abs(s.plant.tau - TRUTH["tau"]) < 6e-4
+    entries, _ = parse(text)
+    assert set(entries) == {("delays", "t_camera"), ("delays", "t_readout"), ("delays", "t_proprio"),
+                            ("plant", "tau")}
+
+
+def test_sway_log(tmp_path, capsys):
+    out = tmp_path / "d.yaml"
+    assert main(["calibrate", "sway", str(FIX / "sway_log.csv"), "--columns",
+                 "time=t_ms,commanded=cmd_deg,reported=pos_deg", "--units", "time=ms,position=deg",
+                 "--frequency", "0.5", "--out", str(out)]) == 0
+    s = load_scenario("lag", out.read_text())
+    assert abs(s.plant.tau - TRUTH["tau"]) < 2e-4 and abs(s.delays.t_proprio - TRUTH["t_proprio"]) < 2e-4
+    assert "split by the gain" in out.read_text()
+    assert main(["calibrate", "sway", str(FIX / "sway_log.csv"), "--columns",
+                 "time=t_ms,commanded=cmd_deg,reported=pos_deg", "--units", "time=ms,position=deg",
+                 "--frequency", "0.5", "--t-proprio", str(TRUTH["t_proprio"]), "--out", str(out)]) == 0
+    s = load_scenario("lag", out.read_text())
+    assert abs(s.plant.tau - TRUTH["tau"]) < 2e-4 and s.delays.t_proprio == 0.05  # not re-estimated
+
+
+@pytest.mark.parametrize("argv,message", [
+    (["calibrate", "led", "nope"], "does not exist"),
+    (["calibrate", "sway", str(FIX / "sway_frames")], "needs the t_camera of the camera that filmed it"),
+    (["calibrate", "sway", str(FIX / "sway_log.csv"), "--frequency", "0.5"], "needs --columns"),
+    (["calibrate", "sway", str(FIX / "sway_log.csv"), "--columns", "time=t_ms,commanded=cmd,reported=pos_deg",
+      "--frequency", "0.5"], "column 'cmd' \\(commanded\\) not found"),
+    (["calibrate", "sway", str(FIX / "sway_log.csv"), "--columns", "time=t_ms,commanded=cmd_deg,reported=pos_deg",
+      "--frequency", "0.5"], "cannot resolve a 0.5 Hz sinusoid .* right unit"),  # ms read as s
+    (["calibrate", "sway", str(FIX / "sway_log.csv"), "--columns", "time=t_ms,commanded=cmd_deg,reported=t_ms",
+      "--units", "time=ms", "--frequency", "0.5"], "reported: does not look like a 0.5 Hz sinusoid"),
+])
+def test_errors_are_one_line_not_a_traceback(tmp_path, capsys, argv, message):
+    assert main(argv + ["--out", str(tmp_path / "d.yaml")]) == 2
+    import re
+
+    assert re.search(message, capsys.readouterr().err)
+    assert not (tmp_path / "d.yaml").exists()
+
+
+def test_a_log_without_motion(tmp_path, capsys):
+    p = tmp_path / "still.csv"
+    p.write_text("t,y,q\n" + "".join(f"{0.004 * i:.3f},0.1,0.1\n" for i in range(1000)))
+    assert main(["calibrate", "sway", str(p), "--columns", "time=t,commanded=y,reported=q", "--frequency",
+                 "0.5"]) == 2
+    assert "commanded: no motion at 0.5 Hz" in capsys.readouterr().err
+
+
+def test_yaml_rejects_non_scenario_fields_and_merges():
+    e = Estimate("t_camera", 0.05, 1e-5, 10)
+    with pytest.raises(ValueError, match="not a scenario field"):
+        delays_yaml([Estimate("screen_latency", 0.03, 1e-5, 10)], "x")
+    a = delays_yaml([e], "led")
+    b = delays_yaml([Estimate("tau", 0.14, 1e-5, 10)], "sway", merge_into=a)
+    s = load_scenario("default", b)
+    assert s.delays.t_camera == 0.05 and s.plant.tau == 0.14
