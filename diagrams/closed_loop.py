@@ -27,7 +27,7 @@ from typing import Callable
 import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import Multiplexer, VectorLogSink
+from pydrake.systems.primitives import VectorLogSink
 
 from rtvla.diagrams.scenario import Scenario, validate
 from rtvla.models import arm
@@ -42,6 +42,7 @@ from rtvla.systems.messages import RequestLayout
 from rtvla.systems.proprio_sensor import ProprioSensor
 from rtvla.systems.reference_command import ReferenceCommand
 from rtvla.systems.speed_adapter import SpeedAdapter
+from rtvla.systems.stage_wiring import concatenate
 from rtvla.systems.temporal_retimer import TemporalRetimer
 
 
@@ -53,6 +54,11 @@ class ClosedLoop:
         scenario: the scenario it was built from.
         diagram: the Drake diagram.
         plant, sensor, camera, policy, adapter, retimer, executor, command: the stages.
+            The primitive ones (plant, sensor, command) are built into the
+            loop's diagram (their ``.diagram`` is a stand-in, see
+            ``rtvla.systems.stage_wiring``): evaluate one of their ports with
+            the context of the leaf that owns it,
+            ``port.Eval(port.get_system().GetMyContextFromRoot(root))``.
         logger: the one ``VectorLogSink`` that records every vector signal.
         columns: the logger's column names, in order.
         initial_q: the arm's rest pose at t = 0.
@@ -107,17 +113,20 @@ def build(s: Scenario) -> ClosedLoop:
         raise ValueError(f"scenario.initial_q {q0.tolist()} is outside the arm's joint limits")
 
     b = DiagramBuilder()
+    # The primitive stages (plant, sensor, command) are built straight into
+    # this builder (``builder=b``): their leaves join the loop's diagram as
+    # "plant/...", "proprio/...", "command/..." rather than as nested
+    # diagrams, each of which costs ~2 us per simulator step (see
+    # rtvla.systems.stage_wiring) -- four steps per servo tick with ArmPlant.
     if s.plant.kind == "arm":
         plant = ArmPlant(tau=s.plant.tau, period=h, plant_step=s.plant.plant_step, initial_q=q0,
                          fast_pole=s.plant.fast_pole, gravity_compensation=s.plant.gravity_compensation,
-                         effort_saturation=s.plant.effort_saturation)
+                         effort_saturation=s.plant.effort_saturation, builder=b, name="plant")
         sample_period = s.plant.plant_step
     else:
-        plant = LagPlant(n, tau=s.plant.tau, period=h, initial_q=q0)
+        plant = LagPlant(n, tau=s.plant.tau, period=h, initial_q=q0, builder=b, name="plant")
         sample_period = h
-    b.AddNamedSystem("plant", plant.diagram)
-    sensor = ProprioSensor(n, sample_period, h, s.delays.t_proprio, q0)
-    b.AddNamedSystem("proprio", sensor.diagram)
+    sensor = ProprioSensor(n, sample_period, h, s.delays.t_proprio, q0, builder=b, name="proprio")
     camera = b.AddNamedSystem("camera", DelayedCamera(n, s.camera.fps, s.delays.t_camera,
                                                        s.delays.t_readout, s.camera.phase))
     path = generate_demo_path(s.seed, q0, duration=s.duration * s.speed.factor + s.policy.horizon * s.policy.dt_demo,
@@ -133,8 +142,7 @@ def build(s: Scenario) -> ClosedLoop:
     executor = b.AddNamedSystem("executor", ChunkExecutor(
         n, h, s.executor.horizon, plan_capacity(s), s.executor.trigger_remaining,
         s.executor.predicted_latency, q0, s.executor.on_invalid_chunk))
-    command = ReferenceCommand(n, s.executor.horizon)
-    b.AddNamedSystem("command", command.diagram)
+    command = ReferenceCommand(n, s.executor.horizon, builder=b, name="command")
 
     # Plant and sensing.
     b.Connect(plant.GetOutputPort("q"), sensor.GetInputPort("q_true"))
@@ -153,8 +161,10 @@ def build(s: Scenario) -> ClosedLoop:
     b.Connect(sensor.GetOutputPort("reading"), command.GetInputPort("joint_reading"))
     b.Connect(command.GetOutputPort("command"), plant.GetInputPort("command"))
 
-    # One logger for every vector signal (a C++ Multiplexer + VectorLogSink:
-    # no Python callback per logged tick).
+    # One logger for every vector signal: a C++ Selector that stacks them and a
+    # VectorLogSink; no Python callback per logged tick. (``concatenate``, not
+    # a Multiplexer, whose output a change of time alone invalidates; for the
+    # logger alone the difference was within measurement noise.)
     signals = [
         (plant.GetOutputPort("q"), _indexed("plant.q", n)),
         (plant.GetOutputPort("v"), _indexed("plant.v", n)),
@@ -170,7 +180,7 @@ def build(s: Scenario) -> ClosedLoop:
          ["camera.index", "camera.t_exposure", "camera.stamp", "camera.t_available"]
          + _indexed("camera.content", n)),
     ]
-    mux = b.AddNamedSystem("log_mux", Multiplexer([port.size() for port, _ in signals]))
+    mux = b.AddNamedSystem("log_mux", concatenate([port.size() for port, _ in signals]))
     columns: list[str] = []
     for i, (port, names) in enumerate(signals):
         assert port.size() == len(names), names[0]

@@ -25,7 +25,12 @@ balances gravity (both sampled every ``period``)::
     u = Kp (y_h - q) - Kd v + g_h,      applied = clamp(u, +-effort_limit)
 
 i.e. a PD on the desired state ``[y_h, 0]`` against the plant state ``[q, v]``,
-recomputed every plant step.
+recomputed every plant step. The held part ``Kp y_h + g_h`` is the output of
+the hold (a ``LinearSystem``) and drives the plant's actuation input; the
+feedback ``-Kp q - Kd v`` (a ``MatrixGain`` on the plant state) drives the
+arm's model-instance actuation input. MultibodyPlant adds the two before it
+clamps the sum to the effort limits, so no ``Adder`` is needed (one leaf
+fewer on every plant step; the sum is the same to the bit).
 
 *Gains.* One joint alone, gravity compensated, is ``m s^2 + Kd s + Kp``. Its
 poles are placed at ``-1/T1`` (slow, dominant) and ``-p`` (``p = fast_pole``)::
@@ -100,8 +105,14 @@ between the discrete events, even with ``ki = 0``; the PD here is a
 stateless ``MatrixGain``.
 
 Cost (pydrake 1.51.1, one core of the dev VM, ``ArmPlant`` alone driven by a
-``ConstantVectorSource``): ~30 us per 1 ms plant step (26 us without gravity
-compensation), i.e. ~33x real time.
+``ConstantVectorSource``): ~29 us per 1 ms plant step as its own diagram
+(25 us without gravity compensation), ~28 us built into the caller's
+(``builder=``, no nested diagram), i.e. ~35x real time; of that the bare
+plant step is ~20 us. Everything between the plant and its ports is chosen for the
+per-step cost, since the whole diagram is stepped every ``plant_step``: the
+``q`` / ``v`` split is a ``Selector`` (a ``Demultiplexer``'s outputs depend on
+time, so each step would invalidate them and everything downstream), and so
+is the hold's sample of ``[target, g]``; see ``rtvla.systems.stage_wiring``.
 """
 
 from __future__ import annotations
@@ -111,10 +122,10 @@ import math
 import numpy as np
 from pydrake.multibody.plant import DiscreteContactApproximation, MultibodyPlant
 from pydrake.systems.controllers import InverseDynamics
-from pydrake.systems.framework import DiagramBuilder
 
-from pydrake.systems.primitives import Adder, Demultiplexer, LinearSystem, MatrixGain, Multiplexer, Saturation
+from pydrake.systems.primitives import LinearSystem, MatrixGain, Saturation
 
+from rtvla.systems.stage_wiring import concatenate, split, stage_builder
 from rtvla.systems.primitive_diagram import PrimitiveDiagram
 
 from rtvla.models import arm as arm_model
@@ -145,6 +156,10 @@ class ArmPlant(PrimitiveDiagram):
         gravity_compensation: add the gravity feed-forward ``g(q)``.
         effort_saturation: keep the URDF effort limits in the plant (the plant
             clamps the servo torque to them); False removes them.
+        builder, name: build the stage's leaves straight into this
+            ``DiagramBuilder`` as ``"<name>/<element>"`` instead of a diagram of
+            its own (see ``rtvla.systems.stage_wiring``: a nested diagram costs
+            ~2 us per plant step); default: a standalone diagram.
 
     Attributes:
         num_joints, tau, period, plant_step, initial_q, fast_pole: as given.
@@ -164,6 +179,8 @@ class ArmPlant(PrimitiveDiagram):
         fast_pole: float = 150.0,
         gravity_compensation: bool = True,
         effort_saturation: bool = True,
+        builder=None,
+        name: str = "plant",
     ):
         tau = _positive("tau", tau)
         period = _positive("period", period)
@@ -190,9 +207,9 @@ class ArmPlant(PrimitiveDiagram):
         self.effort_saturation = bool(effort_saturation)
         self._limits = limits
 
-        builder = DiagramBuilder()
-        plant = builder.AddNamedSystem("plant", MultibodyPlant(plant_step))
-        arm_model.add_arm(plant)
+        b = stage_builder(builder, name)
+        plant = b.AddNamedSystem("plant", MultibodyPlant(plant_step))
+        instance = arm_model.add_arm(plant)
         # No contact: TAMSI is the cheapest discrete solver; unsampled ports
         # make the step a plain discrete update (see module docstring).
         plant.set_discrete_contact_approximation(DiscreteContactApproximation.kTamsi)
@@ -235,44 +252,46 @@ class ArmPlant(PrimitiveDiagram):
         # The servo clamps its target to the joint position limits (TAMSI does
         # not enforce them; see module docstring). Evaluated only when the hold
         # samples, so it costs nothing per plant step.
-        target = builder.AddNamedSystem("target_limits", Saturation(limits.lower, limits.upper))
-        builder.ExportInput(target.get_input_port(), "command")
+        target = b.AddNamedSystem("target_limits", Saturation(limits.lower, limits.upper))
+        b.ExportInput(target.get_input_port(), "command")
         if self.gravity_compensation:
-            gravity = builder.AddNamedSystem(
+            gravity = b.AddNamedSystem(
                 "gravity_compensation",
                 InverseDynamics(plant, InverseDynamics.InverseDynamicsMode.kGravityCompensation),
             )
-            builder.Connect(plant.get_state_output_port(), gravity.get_input_port_estimated_state())
-            sample = builder.AddNamedSystem("sample", Multiplexer([n, n]))
-            builder.Connect(target.get_output_port(), sample.get_input_port(0))
-            builder.Connect(gravity.get_output_port_generalized_force(), sample.get_input_port(1))
+            b.Connect(plant.get_state_output_port(), gravity.get_input_port_estimated_state())
+            sample = b.AddNamedSystem("sample", concatenate([n, n]))
+            b.Connect(target.get_output_port(), sample.get_input_port(0))
+            b.Connect(gravity.get_output_port_generalized_force(), sample.get_input_port(1))
             # state [y_h; g_h]; output Kp y_h + g_h (the feed-forward part of u)
             hold = LinearSystem(
                 np.zeros((2 * n, 2 * n)), np.eye(2 * n), np.hstack([kp, np.eye(n)]), np.zeros((n, 2 * n)), period
             )
-            hold = builder.AddNamedSystem("hold", hold)
-            builder.Connect(sample.get_output_port(), hold.get_input_port())
+            hold = b.AddNamedSystem("hold", hold)
+            b.Connect(sample.get_output_port(), hold.get_input_port())
         else:
-            hold = builder.AddNamedSystem(
+            hold = b.AddNamedSystem(
                 "hold", LinearSystem(np.zeros((n, n)), np.eye(n), kp, np.zeros((n, n)), period)
             )
-            builder.Connect(target.get_output_port(), hold.get_input_port())
+            b.Connect(target.get_output_port(), hold.get_input_port())
         self._hold = hold
         hold.configure_default_state(self._hold_state(scratch, q0))
 
-        # Feedback part -Kp q - Kd v on the plant state [q; v].
-        feedback = builder.AddNamedSystem("pd_feedback", MatrixGain(-np.hstack([kp, kd])))
-        builder.Connect(plant.get_state_output_port(), feedback.get_input_port())
-        servo = builder.AddNamedSystem("servo", Adder(2, n))
-        builder.Connect(hold.get_output_port(), servo.get_input_port(0))
-        builder.Connect(feedback.get_output_port(), servo.get_input_port(1))
-        builder.Connect(servo.get_output_port(), plant.get_actuation_input_port())
+        # Feedback part -Kp q - Kd v on the plant state [q; v]. The two parts
+        # of u go to the plant's two actuation ports (the full one and the
+        # arm's model-instance one), which MultibodyPlant adds before clamping
+        # the sum to the effort limits: the same u = (Kp y_h + g_h) + (-Kp q -
+        # Kd v) an Adder would form, one leaf fewer on every plant step.
+        feedback = b.AddNamedSystem("pd_feedback", MatrixGain(-np.hstack([kp, kd])))
+        b.Connect(plant.get_state_output_port(), feedback.get_input_port())
+        b.Connect(hold.get_output_port(), plant.get_actuation_input_port())
+        b.Connect(feedback.get_output_port(), plant.get_actuation_input_port(instance))
 
-        split = builder.AddNamedSystem("split", Demultiplexer([n, n]))
-        builder.Connect(plant.get_state_output_port(), split.get_input_port())
-        builder.ExportOutput(split.get_output_port(0), "q")
-        builder.ExportOutput(split.get_output_port(1), "v")
-        self._finish(builder, "arm_plant")
+        qv = b.AddNamedSystem("split", split([n, n], ["q", "v"]))
+        b.Connect(plant.get_state_output_port(), qv.get_input_port())
+        b.ExportOutput(qv.GetOutputPort("q"), "q")
+        b.ExportOutput(qv.GetOutputPort("v"), "v")
+        self._finish(b, "arm_plant")
 
     @staticmethod
     def _check_q(what: str, q, limits) -> np.ndarray:

@@ -128,11 +128,13 @@ class AsyncPolicy(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._poll)
 
     def _poll(self, context, discrete_state):
-        # Hot path (every servo tick); the idle case costs two pybind calls.
+        # Hot path (every servo tick): idle, it costs two pybind calls (~2-3 us
+        # each here) and two scalar compares; while busy, one call and the
+        # clock until the answer is due.
         status = discrete_state.get_mutable_value(self._status)
-        if status[1] > 0.5:  # busy
+        if status.item(1) > 0.5:  # busy
             t = context.get_time()
-            if t + _EPS < status[4]:
+            if t + _EPS < status.item(4):
                 return
             # Publish the finished inference.
             published = discrete_state.get_mutable_value(self._published)
@@ -143,7 +145,7 @@ class AsyncPolicy(LeafSystem):
             status[1] = 0.0
             discrete_state.get_mutable_value(self._chunk_id)[0] = status[0]
         request = self._request.Eval(context)
-        if request[RequestLayout.REQUEST_ID] > status[2] + 0.5:
+        if request.item(RequestLayout.REQUEST_ID) > status.item(2) + 0.5:
             self._start_inference(context, context.get_time(), request, int(request[RequestLayout.REQUEST_ID] + 0.5),
                                   status, discrete_state.get_mutable_value(self._pending))
 

@@ -78,7 +78,15 @@ class ChunkExecutor(LeafSystem):
     # repeated from ``reference`` so a log needs no extra system to pick it.
     STATUS_FIELDS = ("active_chunk_id", "plan_remaining", "s", "holding", "n_splices",
                      "n_rejected", "request_id", "last_splice_late", "last_splice_jump")
-    _T0, _NVALID, _SEEN, _ANSWERED = range(4)
+    # Plan metadata (the head of the plan group): t0 = time of plan row 0;
+    # last = index of the plan's last sample; seen = id of the newest chunk
+    # received; trigger = plan index from which the next request goes out
+    # (+inf while one is outstanding); answered = newest request id answered;
+    # next = plan index of the tick after the last update's (the update at
+    # the tick t_k = t0 + (j - 1) h has next = j; a splice rebases it to 0),
+    # counted rather than recomputed from the clock on every tick.
+    _T0, _LAST, _SEEN, _TRIGGER, _ANSWERED, _NEXT = range(6)
+    _M = 6
 
     def __init__(self, num_joints: int, period: float, horizon: int, capacity: int,
                  trigger_remaining: float, predicted_latency: float, initial_q,
@@ -110,6 +118,12 @@ class ChunkExecutor(LeafSystem):
         # sample, so the horizon is always one contiguous slice.
         self._rows = self.capacity + self.horizon + 1
         self._inv_h = 1.0 / h
+        # Offsets of the plan's s and q rows in the plan group, and the
+        # reference window length; precomputed for the hot path.
+        self._s0 = self._M
+        self._q0 = self._M + self._rows
+        self._window = (self.horizon + 1) * n
+        self._hot = (self._q0, self._s0, n, self._window, h, self._inv_h)
 
         self._timed = self.DeclareAbstractInputPort("timed_chunk", AbstractValue.Make(None))
         self._chunk_id = self.DeclareVectorInputPort("chunk_id", 1)
@@ -133,7 +147,10 @@ class ChunkExecutor(LeafSystem):
     # ----------------------------------------------------------------- state
     def _initial_state(self, q0):
         n, rows = self.num_joints, self._rows
-        meta = np.array([0.0, 1.0, 0.0, 0.0])  # t0, n_valid, seen chunk id, answered request id
+        # t0, last, seen chunk id, trigger (plan row 0: nothing is outstanding,
+        # the one-sample plan has run out), answered request id, next (the
+        # first update, at t = t0, is for plan row 1).
+        meta = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
         plan_s = np.zeros(rows)  # one sample (padded): rest at q0, demonstration time 0
         plan_q = np.tile(q0, rows)
         ref = np.tile(q0, self.horizon + 1)
@@ -143,9 +160,9 @@ class ChunkExecutor(LeafSystem):
         return np.concatenate([meta, plan_s, plan_q]), ref, req, status
 
     def _views(self, x):
-        """(meta, s, q) views into the plan group: (4,), (rows,), (rows, n)."""
+        """(meta, s, q) views into the plan group: (M,), (rows,), (rows, n)."""
         rows = self._rows
-        return x[:4], x[4:4 + rows], x[4 + rows:].reshape(rows, self.num_joints)
+        return x[:self._M], x[self._s0:self._q0], x[self._q0:].reshape(rows, self.num_joints)
 
     def set_initial_q(self, context, q) -> None:
         """Start (this executor's ``context``) at rest at ``q``."""
@@ -193,33 +210,61 @@ class ChunkExecutor(LeafSystem):
 
     # ------------------------------------------------------------------ tick
     def _tick(self, context, discrete_state):
-        # Hot path (every servo tick). Each pybind call costs ~1.5 us on our
-        # machines, so state is touched through three views, the horizon is
-        # one contiguous slice (the plan is padded), and the common case does
-        # no numpy indexing beyond it.
-        t = context.get_time()
+        # Hot path (every servo tick). Each pybind call costs ~2-3 us here and
+        # each numpy slice ~1 us (a scalar ~0.1-0.2 us), so the common case is
+        # four pybind calls, two slice copies and a few scalars: the horizon
+        # is one contiguous slice (the plan is padded), the metadata is read
+        # in one go, the plan index is counted (the clock is read only when a
+        # chunk arrives or a request goes out), the constants come from one
+        # tuple, and the tick at which the next request goes out is found once
+        # per chunk (``_update_trigger``) rather than tested every tick.
         x = discrete_state.get_mutable_value(self._plan)
-        status = discrete_state.get_mutable_value(self._status)
-        if self._chunk_id.Eval(context)[0] > x[2] + 0.5:
-            self._receive(context, discrete_state, x, status, t)
-        n, rows = self.num_joints, self._rows
-        last = int(x[1]) - 1
-        j = int((t - x[0]) * self._inv_h + 1.5)  # plan index of the next tick
+        if self._chunk_id.Eval(context).item(0) > x.item(2) + 0.5:
+            self._receive(context, discrete_state, x, discrete_state.get_mutable_value(self._status),
+                          context.get_time())
+        _, last, _, trigger, _, j = x[:self._M].tolist()
+        q0, s0, n, window, h, _ = self._hot
+        last = int(last)
+        j = int(j) + 1  # plan index of the next tick
+        x[self._NEXT] = j
         k = j if j < last else last
-        q0 = 4 + rows + k * n
-        discrete_state.get_mutable_value(self._ref)[:] = x[q0:q0 + (self.horizon + 1) * n]
-        status[9:] = x[q0:q0 + n]
-        remaining = (last - k) * self.period
-        status[1] = remaining
-        status[2] = x[4 + k]
-        status[3] = 1.0 if j >= last else 0.0
-        if x[3] > status[6] - 0.5 and remaining <= self.trigger_remaining + _EPS:
-            self._request(discrete_state, x, t, status)  # nothing outstanding, plan running out
+        a = q0 + k * n
+        ref = discrete_state.get_mutable_value(self._ref)
+        ref[:] = x[a:a + window]
+        status = discrete_state.get_mutable_value(self._status)
+        status[1] = (last - k) * h  # plan_remaining
+        status[2] = x[s0 + k]  # s
+        status[3] = 1.0 if j >= last else 0.0  # holding
+        status[9:] = ref[:n]  # r_0
+        if j >= trigger:  # nothing outstanding and the plan is running out
+            self._request(discrete_state, x, context.get_time(), status)
+
+    def _update_trigger(self, x, status) -> None:
+        """Set the plan index from which the next request goes out: the first
+        k with ``plan_remaining = (last - k) h <= trigger_remaining``, or
+        +inf while a request is outstanding. ``plan_remaining`` only falls as
+        the plan runs, so testing the index is the same as testing it."""
+        meta = x[:self._M]
+        if meta[self._ANSWERED] < status[6] - 0.5:
+            meta[self._TRIGGER] = math.inf
+            return
+        last = int(meta[self._LAST])
+        limit, h = self.trigger_remaining + _EPS, self.period
+
+        def low_enough(k):  # the product the status reports, compared as _tick did
+            return (last - k) * h <= limit
+
+        k = min(last, max(0, last - int(limit * self._inv_h)))  # within a step of the answer
+        while k > 0 and low_enough(k - 1):
+            k -= 1
+        while not low_enough(k):
+            k += 1
+        meta[self._TRIGGER] = k
 
     def _request(self, discrete_state, x, t, status):
         meta, plan_s, plan_q = self._views(x)
         h = self.period
-        t0, last = float(meta[self._T0]), int(meta[self._NVALID]) - 1
+        t0, last = float(meta[self._T0]), int(meta[self._LAST])
         js = int(math.ceil((t + self.predicted_latency - t0) / h - _EPS))
         t_start = t0 + js * h
         row = min(js, last)
@@ -230,10 +275,11 @@ class ChunkExecutor(LeafSystem):
         req[RequestLayout.T_START] = t_start
         req[RequestLayout.S_START] = plan_s[row]
         req[RequestLayout.Q_START:] = plan_q[row]
+        meta[self._TRIGGER] = math.inf  # outstanding until a chunk answers it
 
     def _receive(self, context, discrete_state, x, status, t):
         new_id = int(self._chunk_id.Eval(context)[0] + 0.5)
-        meta = x[:4]
+        meta = x[:self._M]
         t_next = t + self.period
         tc = self._timed.Eval(context)
         meta[self._SEEN] = new_id
@@ -257,16 +303,18 @@ class ChunkExecutor(LeafSystem):
         except InvalidChunkError as e:
             record["rejected"] = str(e)
             status[5] += 1.0
+            self._update_trigger(x, status)
             self._log_list(context).append(record)
             if self.on_invalid_chunk == "raise":
                 raise
             return
+        self._update_trigger(x, status)
         self._log_list(context).append(record)
 
     def _splice(self, x, tc: TimedChunk, t_next: float) -> dict:
         h, cap = self.period, self.capacity
         meta, plan_s, plan_q = self._views(x)
-        t0, last = float(meta[self._T0]), int(meta[self._NVALID]) - 1
+        t0, last = float(meta[self._T0]), int(meta[self._LAST])
         j = int(round((t_next - t0) / h))  # the first tick still to run
         k = int(math.ceil((tc.chunk.t_start - t0) / h - _EPS))  # the tick the chunk starts at
         late = max(0.0, (j - k) * h)
@@ -290,7 +338,8 @@ class ChunkExecutor(LeafSystem):
         plan_s[total:] = new[-1, 0]  # padding: the horizon past the end holds the last sample
         plan_q[total:] = new[-1, 1:]
         meta[self._T0] = t_next
-        meta[self._NVALID] = total
+        meta[self._LAST] = total - 1
+        meta[self._NEXT] = -1.0  # this tick's update is for t_next, plan row 0
         jump = float(np.max(np.abs(new[0, 1:] - old_at_splice)))
         return {"t_splice": grid0, "late": late, "jump": jump, "n_samples": m}
 

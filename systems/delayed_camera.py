@@ -63,9 +63,11 @@ class DelayedCamera(LeafSystem):
         self._slots = int(math.ceil((t_camera + t_readout) * fps)) + 2
 
         self._world = self.DeclareVectorInputPort("world", m)
-        self._ring = self.DeclareDiscreteState(np.full(self._slots * self._row, -1.0))
+        # [count | ring of slots x (4 + m)] in one group and the newest capture
+        # in its own (it is the ``last_capture`` state port): an exposure then
+        # costs four pybind calls (~2 us each here), not nine.
+        self._ring = self.DeclareDiscreteState(np.concatenate([[0.0], np.full(self._slots * self._row, -1.0)]))
         self._last = self.DeclareDiscreteState(np.concatenate([[-1.0, np.nan, np.nan, np.nan], np.zeros(m)]))
-        self._count = self.DeclareDiscreteState(1)
         self.DeclareAbstractOutputPort(
             "frame", lambda: AbstractValue.Make(None), self._calc_frame,
             prerequisites_of_calc={self.time_ticket(), self.xd_ticket()})
@@ -76,20 +78,24 @@ class DelayedCamera(LeafSystem):
         return self.phase + index / self.fps
 
     def _expose(self, context, discrete_state):
-        k = int(context.get_discrete_state(self._count).GetAtIndex(0))
+        x = discrete_state.get_mutable_value(self._ring)
+        k = int(x[0])
         t_exp = self.exposure_time(k)
         if abs(t_exp - context.get_time()) > 1e-6:
             raise RuntimeError(f"DelayedCamera: exposure {k} fired at {context.get_time()} s, expected {t_exp} s")
         stamp = t_exp + self.t_camera
-        row = np.concatenate([[k, t_exp, stamp, stamp + self.t_readout], self._world.Eval(context)])
-        ring = discrete_state.get_mutable_vector(self._ring).get_mutable_value()
-        slot = k % self._slots
-        ring[slot * self._row:(slot + 1) * self._row] = row
-        discrete_state.get_mutable_vector(self._last).SetFromVector(row)
-        discrete_state.get_mutable_vector(self._count).SetAtIndex(0, k + 1.0)
+        last = discrete_state.get_mutable_value(self._last)
+        last[0] = k
+        last[1] = t_exp
+        last[2] = stamp
+        last[3] = stamp + self.t_readout
+        last[4:] = self._world.Eval(context)
+        a = 1 + (k % self._slots) * self._row
+        x[a:a + self._row] = last
+        x[0] = k + 1.0
 
     def _calc_frame(self, context, output):
-        ring = context.get_discrete_state(self._ring).value().reshape(self._slots, self._row)
+        ring = context.get_discrete_state(self._ring).value()[1:].reshape(self._slots, self._row)
         t = context.get_time()
         ok = (ring[:, 0] >= 0) & (ring[:, 3] <= t + _EPS)
         if not np.any(ok):

@@ -23,10 +23,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import LinearSystem
 
-from pydrake.systems.primitives import Demultiplexer, LinearSystem
-
+from rtvla.systems.stage_wiring import split, stage_builder
 from rtvla.systems.primitive_diagram import PrimitiveDiagram
 
 
@@ -38,9 +37,12 @@ class LagPlant(PrimitiveDiagram):
         tau: lag time constant in seconds (> 0).
         period: servo period h in seconds (> 0); the plant's discrete step.
         initial_q: initial joint positions (n,), rad; the arm starts at rest.
+        builder, name: build the stage's leaves straight into this
+            ``DiagramBuilder`` as ``"<name>/<element>"`` (see
+            ``rtvla.systems.stage_wiring``); default: a standalone diagram.
     """
 
-    def __init__(self, num_joints: int, tau: float, period: float, initial_q=None):
+    def __init__(self, num_joints: int, tau: float, period: float, initial_q=None, builder=None, name: str = "plant"):
         if int(num_joints) != num_joints or num_joints < 1:
             raise ValueError(f"LagPlant: num_joints must be a positive integer, got {num_joints!r}")
         if not (math.isfinite(tau) and tau > 0):
@@ -64,17 +66,18 @@ class LagPlant(PrimitiveDiagram):
         B = np.vstack([(1.0 - a) * eye, zero])
         C = np.block([[eye, zero], [eye / period, -eye / period]])
         D = np.zeros((2 * n, n))
-        builder = DiagramBuilder()
-        lin = builder.AddNamedSystem("lag", LinearSystem(A, B, C, D, period))
+        b = stage_builder(builder, name)
+        lin = b.AddNamedSystem("lag", LinearSystem(A, B, C, D, period))
         lin.configure_default_state(np.concatenate([q0, q0]))
         self._lin = lin
-        builder.ExportInput(lin.get_input_port(), "command")
-        # LinearSystem has one output [q; v]; split it with a Demultiplexer.
-        demux = builder.AddNamedSystem("split", Demultiplexer([n, n]))
-        builder.Connect(lin.get_output_port(), demux.get_input_port())
-        builder.ExportOutput(demux.get_output_port(0), "q")
-        builder.ExportOutput(demux.get_output_port(1), "v")
-        self._finish(builder, "lag_plant")
+        b.ExportInput(lin.get_input_port(), "command")
+        # LinearSystem has one output [q; v]; split it (a Selector, which
+        # unlike a Demultiplexer does not depend on time; see stage_wiring).
+        qv = b.AddNamedSystem("split", split([n, n], ["q", "v"]))
+        b.Connect(lin.get_output_port(), qv.get_input_port())
+        b.ExportOutput(qv.GetOutputPort("q"), "q")
+        b.ExportOutput(qv.GetOutputPort("v"), "v")
+        self._finish(b, "lag_plant")
 
     def set_initial_q(self, context, q) -> None:
         """Put the arm at rest at ``q``; ``context`` is this plant's own context

@@ -16,9 +16,14 @@ A reading stamped ``t_k`` is taken at ``t_k`` and is on the output from just
 after that instant, so a sampler at ``t_{k+1}`` sees the reading stamped
 ``t_k`` (data never arrives before its stamp).
 
-Built from Drake's C++ primitives (holds, delay lines and a clock), mostly
-at the servo period, so a reading costs no Python callback -- at a 1 ms
-plant step a Python history buffer cost more than the arm itself.
+Built from Drake's C++ primitives (delay lines, and one affine system that
+stamps and holds the reading), mostly at the servo period, so a reading costs
+no Python callback -- at a 1 ms plant step a Python history buffer cost more
+than the arm itself. Every element is a leaf the simulator visits on every
+step (~0.6 us each at a 1 ms plant step, plus its events), so there are as
+few as the delay allows: at most a plant-step delay line for the remainder
+of ``t_proprio`` below one servo period, a servo-period delay line, and the
+stamp-and-hold.
 
 Ports:
 
@@ -31,6 +36,9 @@ Args:
     period: the servo period h (s); an integer multiple of ``sample_period``.
     t_proprio: reading delay (s), >= 0.
     initial_q: the rest pose before t = 0 (rad).
+    builder, name: build the stage's leaves straight into this
+        ``DiagramBuilder`` as ``"<name>/<element>"`` (see
+        ``rtvla.systems.stage_wiring``); default: a standalone diagram.
 """
 
 from __future__ import annotations
@@ -38,10 +46,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydrake.systems.framework import DiagramBuilder
-
+from rtvla.systems.stage_wiring import stage_builder
 from rtvla.systems.primitive_diagram import PrimitiveDiagram
-from pydrake.systems.primitives import AffineSystem, DiscreteTimeDelay, Multiplexer, PassThrough, ZeroOrderHold
+from pydrake.systems.primitives import AffineSystem, DiscreteTimeDelay, ZeroOrderHold
 
 _EPS = 1e-9  # tolerance on floating-point times, far below any physical step
 
@@ -55,17 +62,33 @@ def integer_ratio(num: float, den: float, what: str) -> int:
     return k
 
 
-def tick_clock(period: float) -> AffineSystem:
-    """A C++ clock for the servo grid: a discrete counter whose output, as a
-    sampler at the tick ``t_k = k h`` sees it, is exactly ``k * h`` (the same
-    floating-point value as Drake's own event time for that tick). Cheaper
-    than a TrajectorySource, whose polynomial evaluation costs ~10 us."""
-    return AffineSystem(A=[[1.0]], B=np.zeros((1, 0)), f0=[1.0], C=[[period]], D=np.zeros((1, 0)), y0=[0.0],
-                        time_period=period)
+def stamp_and_hold(num_joints: int, period: float) -> AffineSystem:
+    """A C++ sample-and-hold at the servo period that also stamps the sample:
+    state ``[k, c, q_h]`` with ``k <- k + 1`` (a tick counter), ``c <- k`` and
+    ``q_h <- u``; output ``[period * c, q_h]``. Updated at the tick ``t_k =
+    k h`` it outputs ``[k h, u(t_k)]`` from just after ``t_k``, i.e. it is a
+    ``ZeroOrderHold`` of ``[clock, u]``; the stamp ``period * k`` is exactly
+    the floating-point value of Drake's own event time for that tick (an
+    integer times the period), and every other entry of the matrices is 0 or
+    1, so the held positions are the sampled ones bit for bit. One leaf and
+    one event where a clock, a multiplexer and a hold were three."""
+    n = int(num_joints)
+    A = np.zeros((2 + n, 2 + n))
+    A[0, 0] = 1.0  # k <- k + 1 (with f0)
+    A[1, 0] = 1.0  # c <- k
+    B = np.zeros((2 + n, n))
+    B[2:, :] = np.eye(n)  # q_h <- u
+    f0 = np.zeros(2 + n)
+    f0[0] = 1.0
+    C = np.zeros((1 + n, 2 + n))
+    C[0, 1] = period
+    C[1:, 2:] = np.eye(n)
+    return AffineSystem(A=A, B=B, f0=f0, C=C, D=np.zeros((1 + n, n)), y0=np.zeros(1 + n), time_period=period)
 
 
 class ProprioSensor(PrimitiveDiagram):
-    def __init__(self, num_joints: int, sample_period: float, period: float, t_proprio: float, initial_q=None):
+    def __init__(self, num_joints: int, sample_period: float, period: float, t_proprio: float, initial_q=None,
+                 builder=None, name: str = "proprio"):
         if not (math.isfinite(t_proprio) and t_proprio >= 0):
             raise ValueError(f"ProprioSensor: t_proprio must be a finite delay >= 0 s, got {t_proprio!r}")
         if not (math.isfinite(sample_period) and sample_period > 0):
@@ -90,28 +113,27 @@ class ProprioSensor(PrimitiveDiagram):
         # whole servo periods run at h; only the remainder (< h) needs the
         # plant step. (A hold at an offset inside the period would avoid that,
         # but offset event times are not bit-equal to the plant's step times,
-        # so its samples would jitter by a step.)
-        b = DiagramBuilder()
+        # so its samples would jitter by a step; a sample strictly between
+        # two plant steps would be exact but costs a simulator step per tick.)
+        b = stage_builder(builder, name)
         chain = []
         for name, steps, p in (("remainder", r, sample_period), ("delay", m, period)):
             if steps == 1:
                 chain.append(b.AddNamedSystem(name, ZeroOrderHold(p, n)))
             elif steps >= 2:
                 chain.append(b.AddNamedSystem(name, DiscreteTimeDelay(p, steps - 1, n)))
-        if not chain:
-            chain.append(b.AddNamedSystem("pass", PassThrough(n)))
         for up, down in zip(chain, chain[1:]):
             b.Connect(up.get_output_port(), down.get_input_port())
         self._chain = chain
-        clock = b.AddNamedSystem("clock", tick_clock(period))
-        self._clock = clock
-        mux = b.AddNamedSystem("stamp_and_q", Multiplexer([1, n]))
-        hold = b.AddNamedSystem("reading", ZeroOrderHold(period, 1 + n))
+        # The stamp-and-hold samples the delayed position at every tick: the
+        # reading stamped t_k, on the output from just after t_k.
+        hold = b.AddNamedSystem("reading", stamp_and_hold(n, period))
         self._hold = hold
-        b.Connect(clock.get_output_port(), mux.get_input_port(0))
-        b.Connect(chain[-1].get_output_port(), mux.get_input_port(1))
-        b.Connect(mux.get_output_port(), hold.get_input_port())
-        b.ExportInput(chain[0].get_input_port(), "q_true")
+        if chain:
+            b.Connect(chain[-1].get_output_port(), hold.get_input_port())
+            b.ExportInput(chain[0].get_input_port(), "q_true")
+        else:
+            b.ExportInput(hold.get_input_port(), "q_true")
         b.ExportOutput(hold.get_output_port(), "reading")
         self._finish(b, "proprio_sensor")
         self.initial_q = q0
@@ -131,5 +153,5 @@ class ProprioSensor(PrimitiveDiagram):
             elif isinstance(element, DiscreteTimeDelay):
                 size = ctx.get_discrete_state_vector().size()
                 ctx.SetDiscreteState(np.tile(q, size // self.num_joints))
-        self.diagram.GetMutableSubsystemContext(self._hold, context).SetDiscreteState(np.concatenate([[0.0], q]))
-        self.diagram.GetMutableSubsystemContext(self._clock, context).SetDiscreteState([0.0])
+        # Tick counter 0, stamp 0, holding q: the reading before the first tick.
+        self.diagram.GetMutableSubsystemContext(self._hold, context).SetDiscreteState(np.concatenate([[0.0, 0.0], q]))

@@ -17,30 +17,37 @@ Ports:
 Args:
     num_joints: n.
     horizon: N.
+    builder, name: build the stage's leaf straight into this
+        ``DiagramBuilder`` as ``"<name>/pick_r0"`` (see
+        ``rtvla.systems.stage_wiring``); default: a standalone diagram.
 """
 
 from __future__ import annotations
 
-import numpy as np
-from pydrake.systems.framework import DiagramBuilder
-
+from rtvla.systems.stage_wiring import stage_builder
 from rtvla.systems.primitive_diagram import PrimitiveDiagram
-from pydrake.systems.primitives import MatrixGain, PassThrough
+from pydrake.systems.primitives import Selector, SelectorParams
 
 
 class ReferenceCommand(PrimitiveDiagram):
-    # Built from C++ primitives (a MatrixGain that picks r_0) so the baseline
-    # costs no Python callback per tick; the joint reading goes into a
-    # PassThrough only so that the port exists with the MPC's name and size.
-    def __init__(self, num_joints: int, horizon: int):
+    # One C++ Selector, so the baseline costs no Python callback per tick and
+    # a single leaf (the simulator visits every leaf on every step: ~0.6 us
+    # each at a 1 ms plant step). It has both ports, copies r_0 exactly and
+    # reports direct feedthrough from ``reference`` only (its output reads no
+    # element of ``joint_reading``), which is why it replaced a MatrixGain
+    # plus a PassThrough that only gave the joint reading a port to land on.
+    def __init__(self, num_joints: int, horizon: int, builder=None, name: str = "command"):
         self.num_joints = n = int(num_joints)
         self.horizon = int(horizon)
-        b = DiagramBuilder()
-        pick = np.zeros((n, (self.horizon + 1) * n))
-        pick[:, :n] = np.eye(n)
-        gain = b.AddNamedSystem("pick_r0", MatrixGain(pick))
-        sink = b.AddNamedSystem("unused_joint_reading", PassThrough(1 + n))
-        b.ExportInput(gain.get_input_port(), "reference")
-        b.ExportInput(sink.get_input_port(), "joint_reading")
-        b.ExportOutput(gain.get_output_port(), "command")
+        P = SelectorParams
+        params = P(
+            inputs=[P.InputPortParams(name="reference", size=(self.horizon + 1) * n),
+                    P.InputPortParams(name="joint_reading", size=1 + n)],
+            outputs=[P.OutputPortParams(name="command", selections=[
+                P.OutputSelection(input_port_index=0, input_offset=i) for i in range(n)])])
+        b = stage_builder(builder, name)
+        pick = b.AddNamedSystem("pick_r0", Selector(params))
+        b.ExportInput(pick.GetInputPort("reference"), "reference")
+        b.ExportInput(pick.GetInputPort("joint_reading"), "joint_reading")
+        b.ExportOutput(pick.GetOutputPort("command"), "command")
         self._finish(b, "reference_command")

@@ -319,3 +319,78 @@ def test_target_is_clamped_to_position_limits():
     t, q, _, _ = _simulate(ConstantVectorSource(target), 2.0)
     assert q[1].max() <= upper[1] + 1e-3
     assert q[1, -1] == pytest.approx(upper[1], abs=1e-3)
+
+
+# --- built into the caller's diagram --------------------------------------------
+
+
+def _run_both_ways(duration=0.3):
+    """The same step response from a standalone ArmPlant and from one built
+    into the caller's builder (``builder=``): (t, q, v) of each."""
+    target = HOME + np.array([0.05, -0.05, 0.04, 0.1, -0.1, 0.1])
+    out = []
+    for inline in (False, True):
+        builder = DiagramBuilder()
+        plant = ArmPlant(builder=builder, name="arm") if inline else ArmPlant()
+        if not inline:
+            builder.AddSystem(plant.diagram)
+        src = builder.AddSystem(ConstantVectorSource(target))
+        builder.Connect(src.get_output_port(), plant.GetInputPort("command"))
+        log_q = LogVectorOutput(plant.GetOutputPort("q"), builder, 0.001)
+        log_v = LogVectorOutput(plant.GetOutputPort("v"), builder, 0.001)
+        diagram = builder.Build()
+        simulator = Simulator(diagram)
+        context = simulator.get_mutable_context()
+        plant.set_initial_q(plant.GetMyMutableContextFromRoot(context), HOME)
+        simulator.AdvanceTo(duration)
+        out.append((log_q.FindLog(context).sample_times(), log_q.FindLog(context).data(),
+                    log_v.FindLog(context).data(), diagram))
+    return out
+
+
+def test_built_into_the_callers_diagram_it_is_the_same_plant_bit_for_bit():
+    (t0, q0, v0, _), (t1, q1, v1, diagram) = _run_both_ways()
+    np.testing.assert_array_equal(t0, t1)
+    np.testing.assert_array_equal(q0, q1)
+    np.testing.assert_array_equal(v0, v1)
+    assert np.abs(q1[:, -1] - q1[:, 0]).max() > 0.01  # it moved
+    # Its leaves are the caller's, named "<name>/<element>"; no nested diagram.
+    names = {s.get_name() for s in diagram.GetSystems()}
+    assert {"arm/plant", "arm/hold", "arm/pd_feedback", "arm/split"} <= names
+    assert all(type(s).__name__ != "Diagram" for s in diagram.GetSystems())
+
+
+def test_built_into_the_callers_diagram_it_has_the_same_ports_and_no_context_of_its_own():
+    builder = DiagramBuilder()
+    plant = ArmPlant(builder=builder, name="arm")
+    assert plant.GetInputPort("command").size() == N
+    assert plant.GetOutputPort("q").size() == N and plant.GetOutputPort("v").size() == N
+    assert plant.num_input_ports() == 1 and plant.num_output_ports() == 2
+    with pytest.raises(AttributeError, match="no Diagram of its own"):
+        plant.CreateDefaultContext()
+    src = builder.AddSystem(ConstantVectorSource(HOME))
+    builder.Connect(src.get_output_port(), plant.GetInputPort("command"))
+    context = builder.Build().CreateDefaultContext()
+    assert plant.GetMyMutableContextFromRoot(context) is context
+    q1 = HOME + 0.1
+    plant.set_initial_q(plant.GetMyMutableContextFromRoot(context), q1)
+    # A port is evaluated in the context of the leaf that owns it.
+    q = plant.GetOutputPort("q")
+    np.testing.assert_array_equal(q.Eval(q.get_system().GetMyContextFromRoot(context)), q1)
+
+
+def test_outputs_depend_on_the_state_not_on_time():
+    """q and v change only when the plant steps: a change of time alone must
+    not invalidate them (a Multiplexer or Demultiplexer in their path would,
+    and so would everything downstream, on every 1 ms step)."""
+    builder = DiagramBuilder()
+    plant = ArmPlant(builder=builder, name="arm")
+    src = builder.AddSystem(ConstantVectorSource(HOME))
+    builder.Connect(src.get_output_port(), plant.GetInputPort("command"))
+    context = builder.Build().CreateDefaultContext()
+    ports = [plant.GetOutputPort("q"), plant.GetOutputPort("v")]
+    for port in ports:
+        port.Eval(port.get_system().GetMyContextFromRoot(context))
+    context.SetTime(context.get_time() + 1e-4)
+    for port in ports:
+        assert not port.cache_entry().is_out_of_date(port.get_system().GetMyContextFromRoot(context)), port.get_name()

@@ -200,3 +200,41 @@ def test_bad_construction_arguments_name_the_field():
         make_executor(initial_q=[0.0, np.nan, 0.0])
     with pytest.raises(ValueError, match="on_invalid_chunk"):
         make_executor(on_invalid_chunk="ignore")
+
+
+@pytest.mark.parametrize("trigger", [0.0, 0.05, 0.1, 0.1 + 1e-12, 0.5])
+def test_the_request_goes_out_at_the_first_tick_with_little_enough_plan_left(trigger):
+    """The request tick is worked out once per chunk; it must be exactly the
+    first tick at which the reported plan_remaining <= trigger_remaining (and
+    nothing is outstanding), never a tick early or late."""
+    h = Harness(make_executor(trigger_remaining=trigger))
+    h.at(H_SERVO / 2)
+    assert h.request().request_id == 1  # the one-sample rest plan has run out at once
+    w = Q0 + np.outer(np.arange(11) * 0.01, np.ones(3))  # 0.2 s of plan
+    h.set_chunk(make_chunk(1, h.request().t_start, w), 1)
+    seen = []
+    for k in range(1, 80):
+        h.at(k * H_SERVO + H_SERVO / 2)  # just after the update at tick k
+        st = h.status()
+        seen.append((st["plan_remaining"], h.request().request_id, h.request().t_request))
+    assert h.status()["n_splices"] == 1  # spliced at tick 1, so every row above is the new plan
+    first = next(i for i, (rem, _, _) in enumerate(seen) if rem <= trigger + 1e-9)
+    rids = [rid for _, rid, _ in seen]
+    assert rids[first] == 2 and all(r == 1 for r in rids[:first])
+    assert seen[first][2] == pytest.approx((first + 1) * H_SERVO, abs=1e-12)
+
+
+def test_after_a_rejected_chunk_the_next_request_goes_out_from_the_running_plan():
+    h = Harness(make_executor(trigger_remaining=0.05))
+    h.at(0.01)
+    w = Q0 + np.outer(np.arange(11) * 0.01, np.ones(3))  # 0.2 s, from 0.032
+    h.set_chunk(make_chunk(1, 0.032, w), 1)
+    h.at(0.2)
+    assert h.request().request_id == 2  # outstanding
+    bad = w.copy()
+    bad[3, 1] = np.nan
+    h.set_chunk(make_chunk(2, 0.3, bad, request_id=2), 2)
+    h.at(0.2 + H_SERVO)  # rejected at the tick it is seen; the plan left is below the trigger
+    st = h.status()
+    assert st["n_rejected"] == 1 and st["active_chunk_id"] == 1
+    assert h.request().request_id == 3 and h.request().t_request == pytest.approx(0.2, abs=H_SERVO)

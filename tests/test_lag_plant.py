@@ -102,3 +102,39 @@ def test_recursion_holds_exactly():
     a = plant.a
     np.testing.assert_allclose(q[:, 1:], a * q[:, :-1] + (1.0 - a) * y[:, :steps], rtol=0, atol=1e-13)
     np.testing.assert_allclose(v[:, 1:], (q[:, 1:] - q[:, :-1]) / H, rtol=0, atol=1e-10)
+
+
+def test_built_into_the_callers_diagram_it_is_the_same_plant_bit_for_bit():
+    """``builder=``: the leaves join the caller's diagram (no nested diagram);
+    the recursion is the same to the last bit."""
+    rng = np.random.default_rng(3)
+    steps = 50
+    y = rng.uniform(-1.0, 1.0, size=(N, steps + 1))
+    breaks = np.concatenate([[0.0], (np.arange(1, steps + 1) - 0.5) * H, [(steps + 1) * H]])
+    command = PiecewisePolynomial.ZeroOrderHold(breaks, np.column_stack([y, y[:, -1]]))
+    q0 = rng.uniform(-1.0, 1.0, N)
+    runs = []
+    for inline in (False, True):
+        builder = DiagramBuilder()
+        plant = LagPlant(N, TAU, H, builder=builder, name="lag") if inline else LagPlant(N, TAU, H)
+        if not inline:
+            builder.AddSystem(plant.diagram)
+        src = builder.AddSystem(TrajectorySource(command))
+        builder.Connect(src.get_output_port(), plant.GetInputPort("command"))
+        logs = [LogVectorOutput(plant.GetOutputPort(p), builder, H) for p in ("q", "v")]
+        diagram = builder.Build()
+        simulator = Simulator(diagram)
+        context = simulator.get_mutable_context()
+        plant.set_initial_q(plant.GetMyMutableContextFromRoot(context), q0)
+        simulator.AdvanceTo(steps * H)
+        runs.append([log.FindLog(context).data() for log in logs])
+        if inline:
+            assert {"lag/lag", "lag/split"} <= {s.get_name() for s in diagram.GetSystems()}
+            # q and v change when the plant steps, not when time passes.
+            for port in (plant.GetOutputPort("q"), plant.GetOutputPort("v")):
+                owner = port.get_system().GetMyContextFromRoot(context)
+                port.Eval(owner)
+                context.SetTime(context.get_time() + 1e-4)
+                assert not port.cache_entry().is_out_of_date(port.get_system().GetMyContextFromRoot(context))
+    for a, b in zip(*runs):
+        np.testing.assert_array_equal(a, b)

@@ -36,16 +36,19 @@ def test_initial_reading_is_the_rest_pose():
     (0.001, 0.004, 0.0015),  # one step
     (0.002, 0.004, 0.0),
 ])
-def test_reading_holds_q_delayed_by_t_proprio(dt, h, t_proprio):
+@pytest.mark.parametrize("inline", [False, True], ids=["standalone", "inline"])
+def test_reading_holds_q_delayed_by_t_proprio(dt, h, t_proprio, inline):
     """A piecewise-constant plant output (a ZOH of a fast ramp at dt) through
     the sensor: the reading stamped t holds q(t - t_proprio) exactly, with
-    q(s) the value a sampler sees at s (constant on (t_{j-1}, t_j])."""
+    q(s) the value a sampler sees at s (constant on (t_{j-1}, t_j]). The same
+    whether the sensor is its own diagram or built into the caller's."""
     rate = 1000.0
     b = DiagramBuilder()
     src = b.AddSystem(TrajectorySource(PiecewisePolynomial.FirstOrderHold([0.0, 10.0], [[1.0, 1.0 + rate * 10.0]])))
     plant = b.AddSystem(ZeroOrderHold(dt, 1))  # value changes just after each t_j to u(t_j)
-    sensor = ProprioSensor(1, dt, h, t_proprio)
-    b.AddSystem(sensor.diagram)
+    sensor = ProprioSensor(1, dt, h, t_proprio, builder=b if inline else None)
+    if not inline:
+        b.AddSystem(sensor.diagram)
     b.Connect(src.get_output_port(), plant.get_input_port())
     b.Connect(plant.get_output_port(), sensor.GetInputPort("q_true"))
     log_q = b.AddSystem(VectorLogSink(1, dt))
@@ -79,6 +82,25 @@ def test_reading_holds_q_delayed_by_t_proprio(dt, h, t_proprio):
     # The stamps are the servo ticks.
     stamps = reading[0][1:]
     np.testing.assert_allclose(np.diff(stamps), h, atol=1e-12)
+
+
+@pytest.mark.parametrize("dt,t_proprio,elements", [
+    (0.001, 0.050, ["remainder", "delay", "reading"]),  # 12 periods + 2 plant steps
+    (0.001, 0.048, ["delay", "reading"]),                # whole periods: no 1 ms element
+    (0.001, 0.0015, ["remainder", "reading"]),
+    (0.001, 0.0, ["reading"]),
+    (0.004, 0.050, ["delay", "reading"]),                # LagPlant
+])
+def test_only_the_elements_the_delay_needs(dt, t_proprio, elements):
+    """Every element is a leaf the simulator visits on every step, and only the
+    remainder below one servo period runs at the plant step."""
+    s = ProprioSensor(6, dt, 0.004, t_proprio)
+    assert [x.get_name() for x in s.diagram.GetSystems()] == elements
+    assert not s.HasAnyDirectFeedthrough()
+    b = DiagramBuilder()
+    inline = ProprioSensor(6, dt, 0.004, t_proprio, builder=b, name="proprio")
+    assert inline.GetInputPort("q_true").size() == 6 and inline.GetOutputPort("reading").size() == 7
+    assert [x.get_name() for x in b.GetSystems()] == [f"proprio/{e}" for e in elements]
 
 
 def test_bad_arguments_name_the_field():

@@ -78,3 +78,21 @@ def test_reference_command_is_r0_with_feedthrough_from_reference_only():
     cmd.GetInputPort("reference").FixValue(c, np.arange(15.0))
     cmd.GetInputPort("joint_reading").FixValue(c, np.zeros(4))
     np.testing.assert_array_equal(cmd.GetOutputPort("command").Eval(c), [0.0, 1.0, 2.0])
+
+
+def test_reference_command_is_one_leaf_and_the_same_built_into_the_callers_diagram():
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.primitives import ConstantVectorSource
+
+    cmd = ReferenceCommand(3, 4)
+    assert len(cmd.diagram.GetSystems()) == 1
+    b = DiagramBuilder()
+    inline = ReferenceCommand(3, 4, builder=b, name="command")
+    ref = b.AddSystem(ConstantVectorSource(np.arange(15.0)))
+    reading = b.AddSystem(ConstantVectorSource(np.zeros(4)))
+    b.Connect(ref.get_output_port(), inline.GetInputPort("reference"))
+    b.Connect(reading.get_output_port(), inline.GetInputPort("joint_reading"))
+    context = b.Build().CreateDefaultContext()
+    out = inline.GetOutputPort("command")
+    assert out.get_system().get_name() == "command/pick_r0"
+    np.testing.assert_array_equal(out.Eval(out.get_system().GetMyContextFromRoot(context)), [0.0, 1.0, 2.0])
