@@ -37,6 +37,7 @@ from rtvla.systems.arm_plant import ArmPlant
 from rtvla.systems.async_policy import AsyncPolicy, InferenceLatency
 from rtvla.systems.chunk_executor import ChunkExecutor
 from rtvla.systems.delayed_camera import DelayedCamera
+from rtvla.systems.lag_mpc import LagMpc
 from rtvla.systems.lag_plant import LagPlant
 from rtvla.systems.messages import RequestLayout
 from rtvla.systems.proprio_sensor import ProprioSensor
@@ -83,8 +84,9 @@ class ClosedLoop:
         scenario's initial pose). Call on every new or reset context: Drake's
         primitives inside the plant and sensor start at zero otherwise."""
         q = self.initial_q if q is None else np.asarray(q, dtype=float)
-        for system in (self.plant, self.sensor, self.executor):
-            system.set_initial_q(system.GetMyMutableContextFromRoot(root_context), q)
+        for system in (self.plant, self.sensor, self.executor, self.command):
+            if hasattr(system, "set_initial_q"):  # the baseline command stage has no state
+                system.set_initial_q(system.GetMyMutableContextFromRoot(root_context), q)
 
 
 def _indexed(prefix: str, n: int) -> list[str]:
@@ -138,11 +140,17 @@ def build(s: Scenario) -> ClosedLoop:
     policy = b.AddNamedSystem("policy", AsyncPolicy(
         model, h, InferenceLatency(lat.kind, lat.mean, lat.spread, lat.minimum), seed=s.seed))
     adapter = b.AddNamedSystem("speed_adapter", SpeedAdapter(s.speed.factor))
-    retimer = b.AddNamedSystem("retimer", TemporalRetimer(s.retimer.method))
+    retimer = b.AddNamedSystem("retimer", TemporalRetimer(s.retimer.method, limits=s.retimer.limits(),
+                                                          **s.retimer.options()))
     executor = b.AddNamedSystem("executor", ChunkExecutor(
         n, h, s.executor.horizon, plan_capacity(s), s.executor.trigger_remaining,
         s.executor.predicted_latency, q0, s.executor.on_invalid_chunk))
-    command = ReferenceCommand(n, s.executor.horizon, builder=b, name="command")
+    if s.command.kind == "mpc":
+        command = b.AddNamedSystem("command", LagMpc(n, s.executor.horizon, h, t_proprio=s.delays.t_proprio,
+                                                     sample_period=sample_period, initial_q=q0,
+                                                     **s.command.lag_mpc_args()))
+    else:
+        command = ReferenceCommand(n, s.executor.horizon, builder=b, name="command")
 
     # Plant and sensing.
     b.Connect(plant.GetOutputPort("q"), sensor.GetInputPort("q_true"))
@@ -180,6 +188,9 @@ def build(s: Scenario) -> ClosedLoop:
          ["camera.index", "camera.t_exposure", "camera.stamp", "camera.t_available"]
          + _indexed("camera.content", n)),
     ]
+    if s.command.kind == "mpc":
+        signals.append((command.GetOutputPort("status"), [f"command.{f}" for f in LagMpc.STATUS_FIELDS]
+                        + _indexed("command.code", n) + _indexed("command.q_estimate", n)))
     mux = b.AddNamedSystem("log_mux", concatenate([port.size() for port, _ in signals]))
     columns: list[str] = []
     for i, (port, names) in enumerate(signals):

@@ -133,11 +133,54 @@ class SpeedConfig:
 
 @dataclass
 class RetimerConfig:
-    """Args:
-    method: a retiming method of ``rtvla.models.retiming.METHODS``.
+    """The server's temporal retimer (see ``rtvla.models.retiming``).
+
+    Args:
+        method: a retiming method of ``rtvla.models.retiming.METHODS``:
+            ``uniform`` (baseline), ``paper_qp``, ``accel_sqp``, ``toppra``.
+        dt_min: shortest step (s); DESIGN §5: 8 ms.
+        dt_max: longest step (s); DESIGN §5: 25 ms.
+        v_max: joint velocity limits (rad/s), one per joint or one for all;
+            empty = DESIGN §5 (3.14 joints 1-3, 6.28 joints 4-6).
+        a_max: joint acceleration limits (rad/s^2) (``toppra``'s limit,
+            ``accel_sqp``'s unit), one per joint or one for all; empty =
+            ``rtvla.models.retiming.DEFAULT_A_MAX``.
+        lambda_acc: weight of the acceleration term; DESIGN §5: 10.
+        lambda_time: weight of the reference-speed term; DESIGN §5: 1.
+        lambda_jerk: weight of ``accel_sqp``'s jerk term (our addition).
+        keep_duration: ``accel_sqp`` only: keep each chunk's total duration
+            equal to the reference's.
+        splice_aware: ``accel_sqp`` only: enter each chunk at the velocity of
+            the chunk it is spliced into (see ``TemporalRetimer``).
     """
 
     method: str = "uniform"
+    dt_min: float = 0.008
+    dt_max: float = 0.025
+    v_max: list[float] = field(default_factory=list)
+    a_max: list[float] = field(default_factory=list)
+    lambda_acc: float = 10.0
+    lambda_time: float = 1.0
+    lambda_jerk: float = 1.0
+    keep_duration: bool = True
+    splice_aware: bool = True
+
+    def limits(self):
+        """These fields as a ``rtvla.models.retiming.RetimingLimits``."""
+        from rtvla.models.retiming import DEFAULT_A_MAX, DEFAULT_V_MAX, RetimingLimits
+
+        return RetimingLimits(dt_min=self.dt_min, dt_max=self.dt_max,
+                              v_max=tuple(self.v_max) if self.v_max else DEFAULT_V_MAX,
+                              a_max=tuple(self.a_max) if self.a_max else DEFAULT_A_MAX,
+                              lambda_acc=self.lambda_acc, lambda_time=self.lambda_time,
+                              lambda_jerk=self.lambda_jerk)
+
+    def options(self) -> dict:
+        """The rest, for ``TemporalRetimer(method, limits=self.limits(), **self.options())``."""
+        out = {"splice_aware": self.splice_aware}
+        if self.method == "accel_sqp":
+            out["keep_duration"] = self.keep_duration
+        return out
 
 
 @dataclass
@@ -161,11 +204,68 @@ class ExecutorConfig:
 
 @dataclass
 class CommandConfig:
-    """Args:
-    kind: ``reference`` -- the baseline, command = reference.
+    """The command stage between the executor and the servo.
+
+    Args:
+        kind: ``reference`` -- the baseline, command = reference;
+            ``mpc`` -- the lag-compensating MPC (``rtvla.systems.lag_mpc.LagMpc``).
+        backend: the MPC's QP solver (``rtvla.models.mpc_qp.BACKENDS``):
+            ``dense`` (default), ``osqp``, or ``acados`` (optional extra).
+        horizon: the MPC's horizon M in servo ticks; 0 = the executor's N.
+        solve_every: solve the QP every m-th tick (1 = every tick).
+        tau: the lag time constant the MPC assumes (s); DESIGN §5: 0.15 s.
+        lambda_cmd: weight of ``y - r`` (command near the reference).
+        lambda_lag: weight of ``y - q`` (against pre-amplification).
+        lambda_delta: weight of the command's first difference.
+        lambda_delta2: weight of its second difference.
+        lambda_terminal: weight of ``q_N - r_N``. (The defaults, and how
+            they were chosen: ``rtvla.models.mpc_qp.MpcWeights``.)
+        velocity_limit: v_max per joint (rad/s); empty = the arm's URDF limits.
+        acceleration_limit: a_max per joint (rad/s^2); empty =
+            ``rtvla.models.mpc_qp.DEFAULT_ACCELERATION``.
+        deviation_limit: d_max per joint (rad); empty = ``tau * v_max``.
+        position_margin: the command's range is the joint range shrunk by this (rad).
+        on_invalid_input: ``raise`` (stop with a ValueError naming the port)
+            or ``hold`` (brake the command to rest) on a non-finite input.
     """
 
     kind: str = "reference"
+    backend: str = "dense"
+    horizon: int = 0
+    solve_every: int = 1
+    tau: float = 0.15
+    lambda_cmd: float = 0.02
+    lambda_lag: float = 0.0
+    lambda_delta: float = 1.0
+    lambda_delta2: float = 20.0
+    lambda_terminal: float = 10.0
+    velocity_limit: list[float] = field(default_factory=list)
+    acceleration_limit: list[float] = field(default_factory=list)
+    deviation_limit: list[float] = field(default_factory=list)
+    position_margin: float = 0.0
+    on_invalid_input: str = "raise"
+
+    def mpc_limits(self):
+        """These fields as ``rtvla.models.mpc_qp.MpcLimits`` (the arm's defaults where empty)."""
+        from rtvla.models.mpc_qp import MpcLimits
+
+        return MpcLimits.for_arm(tau=self.tau, velocity=self.velocity_limit or None,
+                                 acceleration=self.acceleration_limit or None,
+                                 deviation=self.deviation_limit or None, margin=self.position_margin)
+
+    def mpc_weights(self):
+        """These fields as ``rtvla.models.mpc_qp.MpcWeights``."""
+        from rtvla.models.mpc_qp import MpcWeights
+
+        return MpcWeights(cmd=self.lambda_cmd, lag=self.lambda_lag, delta=self.lambda_delta,
+                          delta2=self.lambda_delta2, terminal=self.lambda_terminal)
+
+    def lag_mpc_args(self) -> dict:
+        """Keyword arguments of ``LagMpc`` from these fields; the caller adds
+        ``num_joints, horizon, period, t_proprio, sample_period, initial_q``."""
+        return dict(tau=self.tau, limits=self.mpc_limits(), weights=self.mpc_weights(), backend=self.backend,
+                    solver_horizon=self.horizon or None, solve_every=self.solve_every,
+                    on_invalid_input=self.on_invalid_input)
 
 
 @dataclass
@@ -326,8 +426,36 @@ def validate(s: Scenario, num_joints: typing.Optional[int] = None) -> None:
     _one_of(s, "policy.latency.kind", ("constant", "uniform", "normal"))
     _one_of(s, "demo.kind", DEMO_KINDS)
     _one_of(s, "retimer.method", sorted(METHODS))
+    _positive(s, "retimer.dt_min")
+    _positive(s, "retimer.dt_max")
+    _require(s.retimer.dt_min <= s.retimer.dt_max, "retimer.dt_min",
+             f"must not exceed retimer.dt_max ({s.retimer.dt_max} s)", s.retimer.dt_min)
+    _nonnegative(s, "retimer.lambda_acc")
+    _nonnegative(s, "retimer.lambda_time")
+    _nonnegative(s, "retimer.lambda_jerk")
+    _require(s.retimer.lambda_acc > 0 or s.retimer.lambda_time > 0, "retimer.lambda_time",
+             "and retimer.lambda_acc must not both be 0", s.retimer.lambda_time)
+    for p in ("retimer.v_max", "retimer.a_max"):
+        v = _get(s, p)
+        _require(all(math.isfinite(x) and x > 0 for x in v), p, "entries must be finite numbers > 0", v)
+        if num_joints is not None:
+            _require(len(v) in (0, 1, num_joints), p, f"must have 0 (default), 1 or {num_joints} entries", v)
     _one_of(s, "executor.on_invalid_chunk", ("reject", "raise"))
-    _one_of(s, "command.kind", ("reference",))
+    _one_of(s, "command.kind", ("reference", "mpc"))
+    _one_of(s, "command.backend", ("dense", "osqp", "acados"))
+    _one_of(s, "command.on_invalid_input", ("raise", "hold"))
+    _positive(s, "command.tau")
+    for p in ("command.lambda_cmd", "command.lambda_lag", "command.lambda_delta", "command.lambda_delta2",
+              "command.lambda_terminal", "command.position_margin"):
+        _nonnegative(s, p)
+    _require(s.command.horizon >= 0, "command.horizon", "must be 0 (the executor's horizon) or >= 1",
+             s.command.horizon)
+    _require(s.command.solve_every >= 1, "command.solve_every", "must be >= 1", s.command.solve_every)
+    for p in ("command.velocity_limit", "command.acceleration_limit", "command.deviation_limit"):
+        v = _get(s, p)
+        _require(all(math.isfinite(x) and x > 0 for x in v), p, "must be finite numbers > 0", v)
+        if num_joints is not None:
+            _require(len(v) in (0, num_joints), p, f"must have {num_joints} entries (or be empty)", v)
     if s.policy.latency.kind == "uniform":
         _require(s.policy.latency.spread <= s.policy.latency.mean, "policy.latency.spread",
                  "must not exceed policy.latency.mean for a uniform latency", s.policy.latency.spread)

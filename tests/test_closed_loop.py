@@ -124,3 +124,14 @@ def test_same_seed_same_numbers_other_seed_other_numbers():
 def test_initial_pose_outside_the_limits_is_refused():
     with pytest.raises(ValueError, match="initial_q"):
         build(load_scenario("lag", "{initial_q: [9, 0, 0, 0, 0, 0]}"))
+
+
+def test_the_mpc_command_stage_cuts_tracking_error_at_3x():
+    base = run(load_scenario("fast3x", "{plant: {kind: lag}, duration: 6.0}"))
+    mpc = run(load_scenario("mpc3x", "{plant: {kind: lag}, duration: 6.0}"))
+    assert mpc.summary["tracking_rms"] <= 0.3 * base.summary["tracking_rms"]
+    assert {"command.n_fallback", "command.q_estimate[0]"} <= set(mpc.log.columns)
+    assert mpc.log["command.n_fallback"].iloc[-1] == 0
+    # The command honours the joint velocity limit of the arm.
+    y = mpc.log[[f"command.y[{i}]" for i in range(6)]].to_numpy()
+    assert np.abs(np.diff(y, axis=0)).max() / 0.004 <= 6.28 + 1e-9
