@@ -1,6 +1,6 @@
 """Benchmark: the retiming methods on a fixed set of 50 x 6 chunks.
 
-Chunks: ``tests/fixtures/retimer_chunks.npz`` (``--fixture``), written by
+Chunks: ``rtvla/analysis/data/retimer_chunks.npz`` (``--fixture``), written by
 ``generate_chunks`` (``--regenerate`` rewrites it; seeded, so the same file
 every time). Until the task policies exist they are generated: windows of 50
 waypoints at ``dt_demo`` = 25 ms of seeded demonstration paths
@@ -71,7 +71,8 @@ from rtvla.models import arm
 from rtvla.models.demo_path import generate_demo_path
 from rtvla.models.retiming import RetimingLimits, make_method, path_derivatives
 
-FIXTURE = Path(__file__).resolve().parents[1] / "tests" / "fixtures" / "retimer_chunks.npz"
+# Shipped as package data, so the bench runs from an installed package too.
+FIXTURE = Path(__file__).resolve().parent / "data" / "retimer_chunks.npz"
 H, DT_DEMO = 50, 0.025
 # (label, method, changes to the DESIGN §5 limits)
 VARIANTS = (
