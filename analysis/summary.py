@@ -11,6 +11,10 @@
 - ``peak_velocity`` / ``peak_acceleration`` / ``peak_jerk``: largest absolute
   joint velocity (rad/s), and its first and second differences over the servo
   period (rad/s^2, rad/s^3), realised path; ``peak_velocity_per_joint``.
+- with a task: ``task``, ``success`` (bool), ``outcome`` (``success``,
+  ``failure`` or ``running`` if the episode ended first), ``cycle_time`` (s,
+  when it succeeded), ``failure_time`` (s), ``failure_phase`` (name),
+  ``failure_cause``, ``progress`` (fraction of phases passed).
 - ``n_chunks`` (chunks spliced into the plan), ``n_rejected_chunks``,
   ``n_inferences`` (inferences the policy started), ``mean_latency`` (s, mean
   request-to-answer time of the spliced chunks), ``max_splice_late`` (s).
@@ -42,6 +46,29 @@ def estimate_lag(t: np.ndarray, reference: np.ndarray, realised: np.ndarray, max
     return best_k * dt
 
 
+def task_outcome(log: pd.DataFrame, scenario) -> dict:
+    """The task monitor's verdict from the log's ``monitor.*`` columns."""
+    from rtvla.models.tasks import get_task
+    from rtvla.systems.task_monitor import CAUSES
+
+    task = get_task(scenario.task.name)
+    last = log.iloc[-1]
+    outcome = {1.0: "success", -1.0: "failure"}.get(float(last["monitor.outcome"]), "running")
+    done = log.index[log["monitor.outcome"] != 0]
+    t_done = float(log.loc[done[0], "time"]) if len(done) else float("nan")
+    failed = outcome == "failure"
+    return {
+        "task": task.name,
+        "success": outcome == "success",
+        "outcome": outcome,
+        "cycle_time": t_done if outcome == "success" else float("nan"),
+        "failure_time": float(last["monitor.failure_time"]) if failed else float("nan"),
+        "failure_phase": task.phases[int(last["monitor.failure_phase"])].name if failed else "",
+        "failure_cause": CAUSES[int(last["monitor.failure_cause"])] if failed else "",
+        "progress": float(last["monitor.progress"]),
+    }
+
+
 def summarize(log: pd.DataFrame, chunks: pd.DataFrame, scenario, wall_time: float = float("nan")) -> dict:
     t = log["time"].to_numpy()
     h = scenario.servo_period
@@ -54,7 +81,8 @@ def summarize(log: pd.DataFrame, chunks: pd.DataFrame, scenario, wall_time: floa
     spliced = chunks[(chunks["rejected"] == "") & (chunks["step"] == 0)] if len(chunks) else chunks
     rejected = chunks[chunks["rejected"] != ""].drop_duplicates("chunk_id") if len(chunks) else chunks
     duration = float(t[-1] - t[0]) if len(t) else 0.0
-    return {
+    out = task_outcome(log, scenario) if scenario.task.name else {}
+    return out | {
         "scenario": scenario.name,
         "seed": scenario.seed,
         "duration": duration,

@@ -27,12 +27,15 @@ from typing import Callable
 import numpy as np
 from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import VectorLogSink
+from pydrake.systems.primitives import ConstantVectorSource, VectorLogSink
 
 from rtvla.diagrams.scenario import Scenario, validate
 from rtvla.models import arm
 from rtvla.models.demo_path import generate_demo_path
+from rtvla.models.arm_kinematics import ToolKinematics
 from rtvla.models.scripted_policy import ScriptedPathPolicy
+from rtvla.models.surrogate_vla import SurrogateVla, SurrogateVlaParams
+from rtvla.models.tasks import get_task
 from rtvla.systems.arm_plant import ArmPlant
 from rtvla.systems.async_policy import AsyncPolicy, InferenceLatency
 from rtvla.systems.chunk_executor import ChunkExecutor
@@ -43,7 +46,8 @@ from rtvla.systems.messages import RequestLayout
 from rtvla.systems.proprio_sensor import ProprioSensor
 from rtvla.systems.reference_command import ReferenceCommand
 from rtvla.systems.speed_adapter import SpeedAdapter
-from rtvla.systems.stage_wiring import concatenate
+from rtvla.systems.stage_wiring import concatenate, split
+from rtvla.systems.task_monitor import TaskMonitor
 from rtvla.systems.temporal_retimer import TemporalRetimer
 
 
@@ -55,6 +59,8 @@ class ClosedLoop:
         scenario: the scenario it was built from.
         diagram: the Drake diagram.
         plant, sensor, camera, policy, adapter, retimer, executor, command: the stages.
+        monitor: the ``TaskMonitor`` (None without a task).
+        objects: the episode's true object positions (empty without a task).
             The primitive ones (plant, sensor, command) are built into the
             loop's diagram (their ``.diagram`` is a stand-in, see
             ``rtvla.systems.stage_wiring``): evaluate one of their ports with
@@ -78,6 +84,8 @@ class ClosedLoop:
     logger: VectorLogSink
     columns: list[str]
     initial_q: np.ndarray
+    monitor: object = None
+    objects: dict = None
 
     def set_initial_state(self, root_context, q=None) -> None:
         """Put every stage of ``root_context`` at rest at ``q`` (default: the
@@ -129,13 +137,23 @@ def build(s: Scenario) -> ClosedLoop:
         plant = LagPlant(n, tau=s.plant.tau, period=h, initial_q=q0, builder=b, name="plant")
         sample_period = h
     sensor = ProprioSensor(n, sample_period, h, s.delays.t_proprio, q0, builder=b, name="proprio")
-    camera = b.AddNamedSystem("camera", DelayedCamera(n, s.camera.fps, s.delays.t_camera,
+    task = get_task(s.task.name) if s.task.name else None
+    objects = task.sample_objects(s.seed) if task else {}
+    # The world the camera films: the arm's joints, then the task's objects.
+    object_vector = np.concatenate([objects[o] for o in task.object_names]) if task else np.zeros(0)
+    camera = b.AddNamedSystem("camera", DelayedCamera(n + object_vector.size, s.camera.fps, s.delays.t_camera,
                                                        s.delays.t_readout, s.camera.phase))
-    path = generate_demo_path(s.seed, q0, duration=s.duration * s.speed.factor + s.policy.horizon * s.policy.dt_demo,
-                              amplitude=s.demo.amplitude, move_time=s.demo.move_time,
-                              dwell_time=s.demo.dwell_time, kind=s.demo.kind,
-                              lower=limits.lower, upper=limits.upper)
-    model = ScriptedPathPolicy(path, s.policy.horizon, s.policy.dt_demo)
+    if task:
+        kin = ToolKinematics()
+        model = SurrogateVla(task, q0, s.policy.horizon, s.policy.dt_demo,
+                             SurrogateVlaParams(s.policy.perception_noise, s.policy.memory, s.policy.tail_drift),
+                             seed=s.seed, kinematics=kin)
+    else:
+        path = generate_demo_path(s.seed, q0, duration=s.duration * s.speed.factor + s.policy.horizon * s.policy.dt_demo,
+                                  amplitude=s.demo.amplitude, move_time=s.demo.move_time,
+                                  dwell_time=s.demo.dwell_time, kind=s.demo.kind,
+                                  lower=limits.lower, upper=limits.upper)
+        model = ScriptedPathPolicy(path, s.policy.horizon, s.policy.dt_demo)
     lat = s.policy.latency
     policy = b.AddNamedSystem("policy", AsyncPolicy(
         model, h, InferenceLatency(lat.kind, lat.mean, lat.spread, lat.minimum), seed=s.seed))
@@ -154,7 +172,26 @@ def build(s: Scenario) -> ClosedLoop:
 
     # Plant and sensing.
     b.Connect(plant.GetOutputPort("q"), sensor.GetInputPort("q_true"))
-    b.Connect(plant.GetOutputPort("q"), camera.GetInputPort("world"))
+    if task:
+        objs = b.AddNamedSystem("objects", ConstantVectorSource(object_vector))
+        world = b.AddNamedSystem("world", concatenate([n, object_vector.size]))
+        b.Connect(plant.GetOutputPort("q"), world.get_input_port(0))
+        b.Connect(objs.get_output_port(), world.get_input_port(1))
+        b.Connect(world.get_output_port(), camera.GetInputPort("world"))
+        time_limit = s.task.time_limit_factor * task.demo_time / s.speed.factor + 2.0
+        monitor = b.AddNamedSystem("monitor", TaskMonitor(task, objects, h, time_limit, kinematics=kin))
+        b.Connect(plant.GetOutputPort("q"), monitor.GetInputPort("q"))
+        b.Connect(plant.GetOutputPort("v"), monitor.GetInputPort("v"))
+        pick_s = b.AddNamedSystem("plan_progress", split(
+            [2, 1, executor.GetOutputPort("status").size() - 3], ["before", "s", "after"]))
+        b.Connect(executor.GetOutputPort("status"), pick_s.get_input_port())
+        b.Connect(pick_s.GetOutputPort("s"), monitor.GetInputPort("progress"))
+        # The executor does not report a policy deadline yet (issue 3): never.
+        no_timeout = b.AddNamedSystem("no_policy_timeout", ConstantVectorSource([0.0]))
+        b.Connect(no_timeout.get_output_port(), monitor.GetInputPort("policy_timeout"))
+    else:
+        monitor = None
+        b.Connect(plant.GetOutputPort("q"), camera.GetInputPort("world"))
     # Server.
     b.Connect(camera.GetOutputPort("frame"), policy.GetInputPort("frame"))
     b.Connect(sensor.GetOutputPort("reading"), policy.GetInputPort("joint_reading"))
@@ -186,11 +223,13 @@ def build(s: Scenario) -> ClosedLoop:
         (policy.GetOutputPort("status"), [f"policy.{f}" for f in AsyncPolicy.STATUS_FIELDS]),
         (camera.GetOutputPort("last_capture"),
          ["camera.index", "camera.t_exposure", "camera.stamp", "camera.t_available"]
-         + _indexed("camera.content", n)),
+         + _indexed("camera.content", camera.world_size)),
     ]
     if s.command.kind == "mpc":
         signals.append((command.GetOutputPort("status"), [f"command.{f}" for f in LagMpc.STATUS_FIELDS]
                         + _indexed("command.code", n) + _indexed("command.q_estimate", n)))
+    if monitor is not None:
+        signals.append((monitor.GetOutputPort("status"), [f"monitor.{f}" for f in TaskMonitor.STATUS_FIELDS]))
     mux = b.AddNamedSystem("log_mux", concatenate([port.size() for port, _ in signals]))
     columns: list[str] = []
     for i, (port, names) in enumerate(signals):
@@ -206,7 +245,8 @@ def build(s: Scenario) -> ClosedLoop:
     diagram.set_name("rtvla_closed_loop")
     return ClosedLoop(scenario=s, diagram=diagram, plant=plant, sensor=sensor, camera=camera,
                       policy=policy, adapter=adapter, retimer=retimer, executor=executor,
-                      command=command, logger=logger, columns=columns, initial_q=q0)
+                      command=command, logger=logger, columns=columns, initial_q=q0, monitor=monitor,
+                      objects=objects)
 
 
 @dataclass
@@ -234,7 +274,8 @@ def simulate(loop: ClosedLoop, progress: Callable[[float], None] | None = None,
              progress_step: float = 0.5) -> tuple[Simulator, float]:
     """Run ``loop`` for its scenario's duration from its default state.
 
-    Returns the simulator (which owns the final context: keep it alive while
+    With a task, the episode ends early (at the next ``progress_step``) once
+    the monitor has judged it. Returns the simulator (which owns the final context: keep it alive while
     reading the context) and the wall time (s). ``progress(t)`` is called
     every ``progress_step`` simulated seconds.
     """
@@ -244,11 +285,15 @@ def simulate(loop: ClosedLoop, progress: Callable[[float], None] | None = None,
     start = _time.perf_counter()
     sim.Initialize()
     t = 0.0
+    monitor = getattr(loop, "monitor", None)  # analysis/bench_mpc.py has its own loop type
+    monitor_ctx = monitor.GetMyContextFromRoot(sim.get_context()) if monitor is not None else None
     while t < t_end - 1e-12:
         t = min(t_end, t + progress_step)
         sim.AdvanceTo(t)
         if progress is not None:
             progress(t)
+        if monitor_ctx is not None and monitor.GetOutputPort("status").Eval(monitor_ctx)[0] != 0:
+            break  # the task succeeded or failed: the episode is over
     wall = _time.perf_counter() - start
     return sim, wall
 

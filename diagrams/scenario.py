@@ -92,17 +92,24 @@ class PolicyConfig:
     """The chunk source.
 
     Args:
-        kind: ``scripted`` -- follows the demonstration path exactly.
+        kind: ``scripted`` -- follows a generated demonstration path exactly
+            (no task); ``surrogate`` -- the surrogate VLA on the scenario's
+            task (``rtvla.models.surrogate_vla``).
         horizon: H, waypoints per chunk (DESIGN §5: 50).
         dt_demo: the demonstration step (s). 25 ms, so that the retimer's
             step bounds [8, 25] ms of DESIGN §5 span 1x to 3x.
         latency: inference latency.
+        perception_noise, memory, tail_drift: the surrogate VLA's parameters
+            (``SurrogateVlaParams``: m, 0..1, rad/s^2).
     """
 
     kind: str = "scripted"
     horizon: int = 50
     dt_demo: float = 0.025
     latency: LatencyConfig = field(default_factory=LatencyConfig)
+    perception_noise: float = 0.002
+    memory: float = 0.5
+    tail_drift: float = 0.02
 
 
 @dataclass
@@ -269,6 +276,22 @@ class CommandConfig:
 
 
 @dataclass
+class TaskConfig:
+    """The task the arm performs (``rtvla.models.tasks``).
+
+    Args:
+        name: a task name (``shirt_folding``, ``place_into_fixture``,
+            ``pick_and_latch``), or empty for no task: the scripted policy
+            then follows a generated demonstration path.
+        time_limit_factor: the episode times out after this many times the
+            demonstration's duration at the scenario's speed, plus 2 s.
+    """
+
+    name: str = ""
+    time_limit_factor: float = 1.5
+
+
+@dataclass
 class Scenario:
     """One episode.
 
@@ -294,6 +317,7 @@ class Scenario:
     retimer: RetimerConfig = field(default_factory=RetimerConfig)
     executor: ExecutorConfig = field(default_factory=ExecutorConfig)
     command: CommandConfig = field(default_factory=CommandConfig)
+    task: TaskConfig = field(default_factory=TaskConfig)
 
 
 # ------------------------------------------------------------------ loading
@@ -422,7 +446,16 @@ def validate(s: Scenario, num_joints: typing.Optional[int] = None) -> None:
     _require(s.executor.capacity == 0 or s.executor.capacity >= 2, "executor.capacity",
              "must be 0 (automatic) or >= 2 ticks", s.executor.capacity)
     _one_of(s, "plant.kind", ("arm", "lag"))
-    _one_of(s, "policy.kind", ("scripted",))
+    _one_of(s, "policy.kind", ("scripted", "surrogate"))
+    from rtvla.models.tasks import tasks as _tasks
+
+    _one_of(s, "task.name", [""] + sorted(_tasks()))
+    _positive(s, "task.time_limit_factor")
+    _require((s.policy.kind == "surrogate") == bool(s.task.name), "policy.kind",
+             "must be 'surrogate' with a task and 'scripted' without one", s.policy.kind)
+    _nonnegative(s, "policy.perception_noise")
+    _nonnegative(s, "policy.tail_drift")
+    _require(0 <= s.policy.memory < 1, "policy.memory", "must be in [0, 1)", s.policy.memory)
     _one_of(s, "policy.latency.kind", ("constant", "uniform", "normal"))
     _one_of(s, "demo.kind", DEMO_KINDS)
     _one_of(s, "retimer.method", sorted(METHODS))

@@ -158,7 +158,12 @@ class SurrogateVla:
         return out
 
     def make_chunk(self, s_start: float, q_start, frame_content, reading) -> np.ndarray:
-        """(H, n) waypoints from ``q_start`` along the believed demonstration."""
+        """(H, n) waypoints from ``q_start`` along the believed demonstration.
+
+        Before the first frame has arrived it has seen nothing, so it holds:
+        H copies of ``q_start`` (the robot waits to see)."""
+        if frame_content is None and self.belief is None:
+            return np.tile(np.asarray(q_start, float), (self.horizon, 1))
         self.observe(frame_content)
         u = self.dt_demo * np.arange(self.horizon)
         path = self.demo_q(s_start + u)

@@ -135,3 +135,28 @@ def test_the_mpc_command_stage_cuts_tracking_error_at_3x():
     # The command honours the joint velocity limit of the arm.
     y = mpc.log[[f"command.y[{i}]" for i in range(6)]].to_numpy()
     assert np.abs(np.diff(y, axis=0)).max() / 0.004 <= 6.28 + 1e-9
+
+
+def test_a_task_episode_is_judged_by_the_monitor_and_ends_when_judged():
+    s = load_scenario("lag", "{task: {name: pick_and_latch}, policy: {kind: surrogate}, duration: 80}")
+    r = run(s)
+    assert {"monitor.outcome", "monitor.failure_cause", "camera.content[6]"} <= set(r.log.columns)
+    out = r.summary
+    assert out["task"] == "pick_and_latch" and out["outcome"] in ("success", "failure")
+    judged = r.log.index[r.log["monitor.outcome"] != 0][0]
+    # The episode stops within one progress step (0.5 s) of the verdict.
+    assert r.log["time"].iloc[-1] - r.log["time"].iloc[judged] <= 0.5 + 1e-9
+    if out["outcome"] == "failure":
+        assert out["failure_cause"] and out["failure_phase"]
+    # The camera films the task's true objects (after the arm's joints).
+    objs = np.concatenate([build(s).objects[o] for o in ("new_fixture", "top_half")])
+    np.testing.assert_allclose(r.frames[[f"content[{i}]" for i in range(6, 12)]].iloc[-1], objs)
+
+
+def test_a_task_needs_the_surrogate_policy():
+    from rtvla.diagrams.scenario import ScenarioError
+
+    with pytest.raises(ScenarioError, match="scenario.policy.kind"):
+        load_scenario("lag", "{task: {name: pick_and_latch}}")
+    with pytest.raises(ScenarioError, match="scenario.task.name"):
+        load_scenario("lag", "{task: {name: laundry}, policy: {kind: surrogate}}")

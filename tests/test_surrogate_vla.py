@@ -69,7 +69,9 @@ def test_bad_inputs_are_named():
     with pytest.raises(ValueError, match="perception_noise"):
         SurrogateVlaParams(perception_noise=-1)
     v = make()
+    # Nothing seen yet: it holds where the plan is.
+    np.testing.assert_array_equal(v.make_chunk(0.0, arm.HOME_Q, None, None), np.tile(arm.HOME_Q, (50, 1)))
     with pytest.raises(ValueError, match="no frame has arrived"):
-        v.make_chunk(0.0, arm.HOME_Q, None, None)
+        v.observe(None)
     with pytest.raises(ValueError, match="expected n \\+ 3K"):
         v.make_chunk(0.0, arm.HOME_Q, np.zeros(7), None)
