@@ -155,8 +155,11 @@ def build(s: Scenario) -> ClosedLoop:
                                   lower=limits.lower, upper=limits.upper)
         model = ScriptedPathPolicy(path, s.policy.horizon, s.policy.dt_demo)
     lat = s.policy.latency
+    align = (dict(t_camera=s.delays.t_camera, t_readout=s.delays.t_readout, t_proprio=s.delays.t_proprio,
+                  fps=s.camera.fps) if s.policy.compensate_delays else None)
     policy = b.AddNamedSystem("policy", AsyncPolicy(
-        model, h, InferenceLatency(lat.kind, lat.mean, lat.spread, lat.minimum), seed=s.seed))
+        model, h, InferenceLatency(lat.kind, lat.mean, lat.spread, lat.minimum), seed=s.seed,
+        align_readings=align))
     adapter = b.AddNamedSystem("speed_adapter", SpeedAdapter(s.speed.factor))
     retimer = b.AddNamedSystem("retimer", TemporalRetimer(s.retimer.method, limits=s.retimer.limits(),
                                                           **s.retimer.options()))

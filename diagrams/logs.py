@@ -22,7 +22,8 @@
 chunk and request ids, request/answer/start times, the splice tick, lateness
 and jump at the splice, whether it was rejected and why, the waypoint's step
 index, its retimed time ``t`` and demonstration time ``s``, the step duration
-that follows it, and ``q[i]``.
+that follows it, ``q[i]``, the retiming method, and what the policy saw
+(``frame_index``, ``frame_stamp``, ``reading_stamp``).
 
 ``frames`` -- one row per camera exposure (taken from the log's ``camera.*``
 columns): ``index, t_exposure, stamp, t_available, content[i]``.
@@ -70,6 +71,11 @@ def chunk_table(splice_log: list, episode: int = 0) -> pd.DataFrame:
         for k, v in reversed(list(meta.items())):
             part.insert(0, k, v)
         part["method"] = tc.method
+        # What the policy saw: the frame, and the stamp of the joint reading
+        # paired with it (the frame's exposure + t_proprio when compensated).
+        part["frame_index"] = tc.chunk.frame_index
+        part["frame_stamp"] = tc.chunk.frame_stamp
+        part["reading_stamp"] = tc.chunk.reading_stamp
         frames.append(part)
     if not frames:
         return pd.DataFrame(columns=list(_CHUNK_META) + ["step"])

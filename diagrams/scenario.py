@@ -101,6 +101,9 @@ class PolicyConfig:
         latency: inference latency.
         perception_noise, memory, tail_drift: the surrogate VLA's parameters
             (``SurrogateVlaParams``: m, 0..1, rad/s^2).
+        compensate_delays: pair each frame with the joint reading of its true
+            exposure (from a history, using the scenario's delays as the
+            calibration) instead of the newest reading (the baseline).
     """
 
     kind: str = "scripted"
@@ -110,6 +113,7 @@ class PolicyConfig:
     perception_noise: float = 0.002
     memory: float = 0.5
     tail_drift: float = 0.02
+    compensate_delays: bool = False
 
 
 @dataclass

@@ -25,6 +25,14 @@ positions through inverse kinematics, and starts exactly at the request's
 between where the plan will be and where the belief says it should be is
 blended out over the chunk, as real-time chunking's inpainting does.
 
+It localises objects *relative to the gripper it sees* and puts them in
+the robot's frame with the joint reading it was given: the frame shows the
+arm at the exposure (``frame_content``'s joints), so a reading from another
+instant shifts every perceived object by the tool's motion in between
+(``FK(reading) - FK(arm in the frame)``). Aligning the reading to the
+exposure (delay compensation) removes that error; pairing the frame with the
+newest reading (the baseline) leaves it -- larger the faster the arm moves.
+
 Inputs per call (``AsyncPolicy``'s chunk-model interface): the request's
 ``s_start`` / ``q_start``, the frame's content ``[q (n), object positions
 (3 K, in task.object_names order)]`` and the joint reading.
@@ -107,8 +115,9 @@ class SurrogateVla:
         self._ik_cache = {}
 
     # ------------------------------------------------------------ perception
-    def observe(self, frame_content) -> np.ndarray:
-        """Update the belief from a frame's content if it is fresh; return it."""
+    def observe(self, frame_content, reading=None) -> np.ndarray:
+        """Update the belief from a frame's content (and the joint reading
+        paired with it, ``[stamp, q]``) if it is fresh; return it."""
         if frame_content is None:
             if self.belief is None:
                 raise ValueError("SurrogateVla: no frame has arrived yet, so it cannot see the objects")
@@ -124,6 +133,9 @@ class SurrogateVla:
         truth = c[self.num_joints:].reshape(k, 3)
         rng = np.random.default_rng([self.seed, 104729, self.n_fresh])
         seen = truth + rng.normal(0.0, self.params.perception_noise, truth.shape)
+        if reading is not None:
+            # Relative to the gripper in the image, placed with the reading given.
+            seen += self.kin.position(np.asarray(reading, float)[1:]) - self.kin.position(c[:self.num_joints])
         m = self.params.memory
         self.belief = seen if self.belief is None else m * self.belief + (1.0 - m) * seen
         self.n_fresh += 1
@@ -164,7 +176,7 @@ class SurrogateVla:
         H copies of ``q_start`` (the robot waits to see)."""
         if frame_content is None and self.belief is None:
             return np.tile(np.asarray(q_start, float), (self.horizon, 1))
-        self.observe(frame_content)
+        self.observe(frame_content, reading)
         u = self.dt_demo * np.arange(self.horizon)
         path = self.demo_q(s_start + u)
         # Real-time chunking's inpainting: start exactly at the prefix end and

@@ -34,11 +34,19 @@ Ports:
 - output ``chunk_id`` (1): the newest published chunk's id (0 before the
   first): the notification the executor polls; a state output port.
 
+Delay compensation (``align_readings``): by default the policy pairs the
+newest frame with the newest joint reading, as an uncompensated deployment
+does. With ``align_readings={t_camera, t_readout, t_proprio, fps}`` (the
+calibrated delays) it keeps a short history of readings (one more periodic
+event per tick) and pairs the frame with the reading of the frame's true
+exposure, interpolated (paper, section 3.2).
+
 Args:
     model: the chunk model.
     period: servo period h (s) at which requests are polled.
     latency: an ``InferenceLatency``.
     seed: seeds the latency draws (one independent draw per request id).
+    align_readings: the calibrated delays for compensation, or None (baseline).
 """
 
 from __future__ import annotations
@@ -101,7 +109,8 @@ _M = len(_META)
 class AsyncPolicy(LeafSystem):
     STATUS_FIELDS = ("chunk_id", "busy", "served_request_id", "n_inferences", "t_answer_pending", "last_latency")
 
-    def __init__(self, model, period: float, latency: InferenceLatency, seed: int = 0):
+    def __init__(self, model, period: float, latency: InferenceLatency, seed: int = 0,
+                 align_readings: dict | None = None):
         super().__init__()
         self.model = model
         self.horizon = H = int(model.horizon)
@@ -120,6 +129,20 @@ class AsyncPolicy(LeafSystem):
         self._pending = self.DeclareDiscreteState(_M + H * n)
         self._published = self.DeclareDiscreteState(_M + H * n)
         self._chunk_id = self.DeclareDiscreteState(1)
+        # Delay compensation (paper, section 3.2): pair each frame with the
+        # joint reading of its true exposure, from a short history of readings.
+        self.align = None
+        if align_readings is not None:
+            self.align = {k: float(align_readings[k]) for k in ("t_camera", "t_readout", "t_proprio", "fps")}
+            for k, v in self.align.items():
+                if not (math.isfinite(v) and v >= 0) or (k == "fps" and v <= 0):
+                    raise ValueError(f"AsyncPolicy: align_readings[{k!r}] must be a finite delay >= 0 (fps > 0), "
+                                     f"got {v!r}")
+            a = self.align
+            # Readings back to the oldest exposure a frame can still be the newest of.
+            self._hist_len = int(math.ceil((a["t_camera"] + a["t_readout"] + 2.0 / a["fps"]) / period)) + 4
+            self._history = self.DeclareDiscreteState(np.zeros(1 + self._hist_len * (1 + n)))
+            self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._record)
         self.DeclareAbstractOutputPort(
             "chunk", lambda: AbstractValue.Make(None), self._calc_chunk,
             prerequisites_of_calc={self.discrete_state_ticket(self._published)})
@@ -149,10 +172,39 @@ class AsyncPolicy(LeafSystem):
             self._start_inference(context, context.get_time(), request, int(request[RequestLayout.REQUEST_ID] + 0.5),
                                   status, discrete_state.get_mutable_value(self._pending))
 
+    def _record(self, context, discrete_state):
+        # Every tick, with compensation on: the newest reading into the ring.
+        x = discrete_state.get_mutable_value(self._history)
+        c = int(x[0])
+        w = 1 + self.num_joints
+        slot = 1 + (c % self._hist_len) * w
+        x[slot:slot + w] = self._reading.Eval(context)
+        x[0] = c + 1
+
+    def aligned_reading(self, context, frame, reading) -> np.ndarray:
+        """``[stamp, q]`` of the reading at ``frame``'s true exposure (see
+        ``rtvla.models.joint_history``), from the history plus the newest
+        ``reading``; held at the nearest reading outside the history."""
+        from rtvla.models.joint_history import aligned_reading
+
+        x = context.get_discrete_state(self._history).value()
+        c, L, w = int(x[0]), self._hist_len, 1 + self.num_joints
+        rows = x[1:].reshape(L, w)
+        order = [(c - L + i) % L for i in range(L)] if c >= L else list(range(c))
+        hist = np.vstack([rows[order], reading[None, :]]) if order else reading[None, :]
+        keep = np.concatenate([np.diff(hist[:, 0]) > 0, [True]])  # repeated stamps: the newest one
+        hist = hist[keep]
+        a = self.align
+        q = aligned_reading(hist[:, 0], hist[:, 1:], t_camera=a["t_camera"], t_proprio=a["t_proprio"],
+                            frame_stamp=frame.stamp, beyond="hold")
+        return np.concatenate([[frame.stamp - a["t_camera"] + a["t_proprio"]], q])
+
     def _start_inference(self, context, t, request, request_id, status, pending):
         L = RequestLayout
         frame = self._frame.Eval(context)
         reading = self._reading.Eval(context)
+        if self.align is not None and frame is not None:
+            reading = self.aligned_reading(context, frame, reading)
         s_start = float(request[L.S_START])
         q_start = np.asarray(request[L.Q_START:])
         waypoints = np.asarray(self.model.make_chunk(

@@ -160,3 +160,17 @@ def test_a_task_needs_the_surrogate_policy():
         load_scenario("lag", "{task: {name: pick_and_latch}}")
     with pytest.raises(ScenarioError, match="scenario.task.name"):
         load_scenario("lag", "{task: {name: laundry}, policy: {kind: surrogate}}")
+
+
+def test_delay_compensation_pairs_each_frame_with_the_reading_of_its_exposure():
+    over = "{task: {name: pick_and_latch}, policy: {kind: surrogate, compensate_delays: %s}, duration: 6.0}"
+    base = run(load_scenario("lag", over % "false"))
+    comp = run(load_scenario("lag", over % "true"))
+    b = base.chunks.drop_duplicates("chunk_id")
+    c = comp.chunks.drop_duplicates("chunk_id")
+    c = c[c["frame_index"] >= 0]
+    # Compensated: the reading stamped exposure + t_proprio = stamp - t_camera + t_proprio.
+    np.testing.assert_allclose(c["reading_stamp"] - c["frame_stamp"], 0.050 - 0.055, atol=1e-9)
+    # Baseline: the newest reading, stamped well after the frame's stamp.
+    b = b[b["frame_index"] >= 0]
+    assert ((b["reading_stamp"] - b["frame_stamp"]) > 0.0).all()
