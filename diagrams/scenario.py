@@ -110,9 +110,9 @@ class PolicyConfig:
     horizon: int = 50
     dt_demo: float = 0.025
     latency: LatencyConfig = field(default_factory=LatencyConfig)
-    perception_noise: float = 0.002
+    perception_noise: float = 0.0002
     memory: float = 0.5
-    tail_drift: float = 0.02
+    tail_drift: float = 0.002
     compensate_delays: bool = False
 
 

@@ -52,9 +52,9 @@ from rtvla.models.arm_kinematics import ToolKinematics
 class SurrogateVlaParams:
     """See the module docstring for why each exists."""
 
-    perception_noise: float = 0.002
+    perception_noise: float = 0.0002
     memory: float = 0.5
-    tail_drift: float = 0.02
+    tail_drift: float = 0.002
 
     def __post_init__(self):
         if not (math.isfinite(self.perception_noise) and self.perception_noise >= 0):

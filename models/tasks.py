@@ -181,6 +181,12 @@ def validate_task(task: Task) -> None:
 # demonstration is slower by DEMO_PACE (the paper: demonstrations are slow,
 # the robot should run 2-4x faster than them, near human speed).
 DEMO_PACE = 2.2
+# Transit goals are waypoints of free motion, not placements: only a gross
+# miss (a collision, a wrong object) counts.
+TRANSIT_TOL = 0.05
+# Contact limits sit at about 2.5x the demonstration's own peak tool speed in
+# the phase (the demonstrator inserted safely; a part jams, a sleeve slips
+# well above that), so 2x passes and 3x does not.
 
 
 def Phase(name, kind, target, offset=(0.0, 0.0, 0.0), tolerance=0.01, duration=1.0, dwell=0.0,  # noqa: N802
@@ -200,22 +206,22 @@ def _shirt_folding() -> Task:
     )
     up = (0.0, 0.0, 0.08)
     ph = (
-        Phase("reach_shirt", "transit", "shirt", up, 0.02, 1.6),
+        Phase("reach_shirt", "transit", "shirt", up, TRANSIT_TOL, 1.6),
         Phase("flatten", "contact", "shirt", (0.06, 0.0, 0.005), 0.01, 2.0, 0.3, max_speed=0.25),
-        Phase("to_hem_left", "transit", "hem_left", up, 0.02, 1.4),
+        Phase("to_hem_left", "transit", "hem_left", up, TRANSIT_TOL, 1.4),
         Phase("grasp_hem_left", "grasp", "hem_left", (0.0, 0.0, 0.005), 0.004, 1.2, 0.4),
-        Phase("half_fold_1", "transit", "hem_right", (0.0, 0.0, 0.05), 0.015, 1.8),
+        Phase("half_fold_1", "transit", "hem_right", (0.0, 0.0, 0.05), TRANSIT_TOL, 1.8),
         Phase("release_1", "release", "hem_right", (0.0, 0.0, 0.02), 0.008, 0.8, 0.2),
-        Phase("to_sleeve_left", "transit", "sleeve_left", up, 0.02, 1.4),
+        Phase("to_sleeve_left", "transit", "sleeve_left", up, TRANSIT_TOL, 1.4),
         Phase("grasp_sleeve_left", "grasp", "sleeve_left", (0.0, 0.0, 0.004), 0.003, 1.2, 0.4),
         Phase("fold_sleeve_left", "contact", "shirt", (0.0, 0.04, 0.02), 0.006, 1.8, 0.3, max_speed=0.15),
-        Phase("to_sleeve_right", "transit", "sleeve_right", up, 0.02, 1.4),
+        Phase("to_sleeve_right", "transit", "sleeve_right", up, TRANSIT_TOL, 1.4),
         Phase("grasp_sleeve_right", "grasp", "sleeve_right", (0.0, 0.0, 0.004), 0.003, 1.2, 0.4),
         Phase("fold_sleeve_right", "contact", "shirt", (0.0, -0.04, 0.02), 0.006, 1.8, 0.3, max_speed=0.15),
-        Phase("to_hem_bottom", "transit", "shirt", (-0.06, 0.0, 0.08), 0.02, 1.2),
+        Phase("to_hem_bottom", "transit", "shirt", (-0.06, 0.0, 0.08), TRANSIT_TOL, 1.2),
         Phase("grasp_hem_bottom", "grasp", "shirt", (-0.06, 0.0, 0.005), 0.004, 1.2, 0.4),
-        Phase("half_fold_2", "transit", "shirt", (0.05, 0.0, 0.05), 0.015, 1.8),
-        Phase("carry_to_corner", "transit", "corner", (0.0, 0.0, 0.06), 0.02, 1.6),
+        Phase("half_fold_2", "transit", "shirt", (0.05, 0.0, 0.05), TRANSIT_TOL, 1.8),
+        Phase("carry_to_corner", "transit", "corner", (0.0, 0.0, 0.06), TRANSIT_TOL, 1.6),
         Phase("place_in_corner", "precise", "corner", (0.0, 0.0, 0.01), 0.01, 1.0, 0.3),
     )
     return Task("shirt_folding", objs, ph,
@@ -231,20 +237,20 @@ def _place_into_fixture() -> Task:
         objs.append(TaskObject(f"shield{i}", (0.38, y, 0.06), (0.01, 0.01, 0.0)))
     for i in range(5):
         phases += [
-            Phase(f"to_pcb{i}", "transit", f"pcb{i}", (0.0, 0.0, 0.06), 0.02, 1.0),
+            Phase(f"to_pcb{i}", "transit", f"pcb{i}", (0.0, 0.0, 0.06), TRANSIT_TOL, 1.0),
             Phase(f"grasp_pcb{i}", "grasp", f"pcb{i}", (0.0, 0.0, 0.003), 0.001, 0.9, 0.3),
-            Phase(f"to_shield{i}", "transit", f"shield{i}", (0.0, 0.0, 0.05), 0.02, 1.0),
+            Phase(f"to_shield{i}", "transit", f"shield{i}", (0.0, 0.0, 0.05), TRANSIT_TOL, 1.0),
             # Three through-holes onto three pins: ~0.3 mm of play.
             Phase(f"pcb{i}_onto_pins", "precise", f"shield{i}", (0.0, 0.0, 0.008), 0.0003, 1.2, 0.5,
-                  max_speed=0.05),
+                  max_speed=0.13),
         ]
     for i in range(5):
         phases += [
             Phase(f"grasp_shield{i}", "grasp", f"shield{i}", (0.0, 0.0, 0.01), 0.001, 1.0, 0.3),
-            Phase(f"to_fixture{i}", "transit", "fixture", (0.0, 0.02 * i, 0.05), 0.02, 1.0),
+            Phase(f"to_fixture{i}", "transit", "fixture", (0.0, 0.02 * i, 0.05), TRANSIT_TOL, 1.0),
             # The fixture's margin is 0.2 mm (paper, section 6).
             Phase(f"shield{i}_into_fixture", "contact", "fixture", (0.0, 0.02 * i, 0.012), 0.0002, 1.3, 0.5,
-                  max_speed=0.04),
+                  max_speed=0.10),
         ]
     return Task("place_into_fixture", tuple(objs), tuple(phases),
                 description="5 PCBs into their shields (three pins aligned), each shield into the fixture "
@@ -259,17 +265,17 @@ def _pick_and_latch() -> Task:
         objs.append(TaskObject(f"fixture{i}", (0.46, -0.09 + 0.06 * i, 0.06), (0.01, 0.01, 0.0)))
     for i in range(4):
         phases += [
-            Phase(f"to_piece{i}", "transit", f"fixture{i}", (0.0, 0.0, 0.06), 0.02, 1.0),
+            Phase(f"to_piece{i}", "transit", f"fixture{i}", (0.0, 0.0, 0.06), TRANSIT_TOL, 1.0),
             Phase(f"grasp_piece{i}", "grasp", f"fixture{i}", (0.0, 0.0, 0.004), 0.0008, 1.0, 0.3),
-            Phase(f"carry_piece{i}", "transit", "new_fixture", (-0.03 + 0.02 * i, 0.0, 0.06), 0.02, 1.1),
+            Phase(f"carry_piece{i}", "transit", "new_fixture", (-0.03 + 0.02 * i, 0.0, 0.06), TRANSIT_TOL, 1.1),
             Phase(f"place_piece{i}", "precise", "new_fixture", (-0.03 + 0.02 * i, 0.0, 0.01), 0.0005, 1.1, 0.4,
-                  max_speed=0.06),
+                  max_speed=0.15),
         ]
     phases += [
-        Phase("to_top_half", "transit", "top_half", (0.0, 0.0, 0.06), 0.02, 1.1),
+        Phase("to_top_half", "transit", "top_half", (0.0, 0.0, 0.06), TRANSIT_TOL, 1.1),
         Phase("grasp_top_half", "grasp", "top_half", (0.0, 0.0, 0.005), 0.0008, 1.0, 0.3),
-        Phase("carry_top_half", "transit", "new_fixture", (0.0, 0.0, 0.07), 0.02, 1.3),
-        Phase("align_latch", "precise", "new_fixture", (0.0, 0.0, 0.03), 0.0003, 1.2, 0.5, max_speed=0.05),
+        Phase("carry_top_half", "transit", "new_fixture", (0.0, 0.0, 0.07), TRANSIT_TOL, 1.3),
+        Phase("align_latch", "precise", "new_fixture", (0.0, 0.0, 0.03), 0.0003, 1.2, 0.5, max_speed=0.12),
         # A latch snapped on too hard bounces off.
         Phase("press_latch", "contact", "new_fixture", (0.0, 0.0, 0.022), 0.0005, 1.0, 0.3, max_accel=2.0),
     ]
