@@ -165,7 +165,7 @@ def build(s: Scenario) -> ClosedLoop:
                                                           **s.retimer.options()))
     executor = b.AddNamedSystem("executor", ChunkExecutor(
         n, h, s.executor.horizon, plan_capacity(s), s.executor.trigger_remaining,
-        s.executor.predicted_latency, q0, s.executor.on_invalid_chunk))
+        s.executor.predicted_latency, q0, s.executor.on_invalid_chunk, s.executor.execute_demo))
     if s.command.kind == "mpc":
         command = b.AddNamedSystem("command", LagMpc(n, s.executor.horizon, h, t_proprio=s.delays.t_proprio,
                                                      sample_period=sample_period, initial_q=q0,

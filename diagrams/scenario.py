@@ -110,8 +110,8 @@ class PolicyConfig:
     horizon: int = 50
     dt_demo: float = 0.025
     latency: LatencyConfig = field(default_factory=LatencyConfig)
-    perception_noise: float = 0.0002
-    memory: float = 0.5
+    perception_noise: float = 0.0001
+    memory: float = 0.3
     tail_drift: float = 0.002
     compensate_delays: bool = False
 
@@ -201,6 +201,8 @@ class ExecutorConfig:
     Args:
         horizon: N, the controller's horizon in servo ticks (DESIGN §5: 15).
         trigger_remaining: ask for a chunk when this much plan is left (s).
+        execute_demo: also ask once this much demonstration time of the newest
+            chunk has run (s; 0 = off): the execution horizon.
         predicted_latency: the client's estimate of request-to-chunk time (s).
         capacity: plan buffer in ticks; 0 sizes it from the slowest chunk.
         on_invalid_chunk: ``reject`` (keep the plan, record it) or ``raise``.
@@ -208,6 +210,7 @@ class ExecutorConfig:
 
     horizon: int = 15
     trigger_remaining: float = 0.25
+    execute_demo: float = 0.25
     predicted_latency: float = 0.07
     capacity: int = 0
     on_invalid_chunk: str = "reject"
@@ -441,7 +444,7 @@ def validate(s: Scenario, num_joints: typing.Optional[int] = None) -> None:
         _positive(s, p)
     for p in ("delays.t_camera", "delays.t_readout", "delays.t_proprio", "policy.latency.mean",
               "policy.latency.spread", "policy.latency.minimum", "executor.trigger_remaining",
-              "executor.predicted_latency", "demo.dwell_time"):
+              "executor.predicted_latency", "demo.dwell_time", "executor.execute_demo"):
         _nonnegative(s, p)
     _require(0 <= s.camera.phase < 1.0 / s.camera.fps, "camera.phase", "must be in [0, 1/fps)", s.camera.phase)
     _require(s.seed >= 0, "seed", "must be >= 0", s.seed)

@@ -41,5 +41,13 @@ class ScriptedPathPolicy:
         self._steps = self.dt_demo * np.arange(self.horizon)
 
     def make_chunk(self, s_start: float, q_start, frame_content, reading) -> np.ndarray:
-        """(H, n) waypoints: ``path(s_start + i * dt_demo)``, held at the path's end."""
-        return self.path(s_start + self._steps)
+        """(H, n) waypoints: ``q_start``, then ``path(s_start + i * dt_demo)``
+        for i >= 1, held at the path's end.
+
+        Waypoint 0 is the request's prefix end itself, not ``path(s_start)``:
+        the plan interpolates linearly between waypoints, so where a path
+        corner falls inside the step being spliced the two differ (by a few
+        mrad), and starting anywhere but where the plan is would be a jump."""
+        w = self.path(s_start + self._steps)
+        w[0] = np.asarray(q_start, dtype=float)
+        return w

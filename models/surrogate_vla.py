@@ -4,9 +4,10 @@ Honest about what a VLA is (DESIGN §3): it acts on what it sees, late; its
 chunk is good near the start and drifts along the horizon; it corrects only
 from fresh observations. Three parameters, each there for one reason:
 
-- ``perception_noise`` (m): the error of one look at an object (a VLA
-  localises from pixels: 1-2 px at 640x480 over half a metre is 1-2 mm).
-  It is what precise phases must average away.
+- ``perception_noise`` (m): the error of one look at an object. Default
+  0.1 mm: a VLA that does 0.2 mm insertions positions the gripper relative
+  to the part it sees far better than its absolute localisation (1-2 px,
+  1-2 mm); it is what the fusion of fresh looks averages away.
 - ``memory`` (0..1): how much of its previous belief a fresh observation
   keeps (a VLA conditions on its recent context). Each *fresh* frame (one it
   has not acted on before) pulls the belief toward the truth; the error of
@@ -52,8 +53,8 @@ from rtvla.models.arm_kinematics import ToolKinematics
 class SurrogateVlaParams:
     """See the module docstring for why each exists."""
 
-    perception_noise: float = 0.0002
-    memory: float = 0.5
+    perception_noise: float = 0.0001
+    memory: float = 0.3
     tail_drift: float = 0.002
 
     def __post_init__(self):

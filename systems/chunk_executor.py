@@ -51,6 +51,10 @@ Args:
     capacity: plan buffer length in ticks (must hold the longest chunk plus
         the prefix still to run when it arrives).
     trigger_remaining: request a new chunk when at most this much plan is left (s).
+    execute_demo: also request one once the plan has run this much
+        demonstration time (s) into the newest chunk (0 = off): real-time
+        chunking's execution horizon, so the tail of a chunk is replaced
+        before it runs, however fast the chunk is played.
     predicted_latency: the executor's estimate of request-to-chunk time (s).
     initial_q: where the arm rests at t = 0 (rad).
     on_invalid_chunk: ``"reject"`` or ``"raise"``.
@@ -90,7 +94,7 @@ class ChunkExecutor(LeafSystem):
 
     def __init__(self, num_joints: int, period: float, horizon: int, capacity: int,
                  trigger_remaining: float, predicted_latency: float, initial_q,
-                 on_invalid_chunk: str = "reject"):
+                 on_invalid_chunk: str = "reject", execute_demo: float = 0.0):
         super().__init__()
         n = self.num_joints = int(num_joints)
         if int(horizon) != horizon or horizon < 1:
@@ -111,6 +115,9 @@ class ChunkExecutor(LeafSystem):
         self.horizon = int(horizon)
         self.capacity = int(capacity)
         self.trigger_remaining = float(trigger_remaining)
+        if not (math.isfinite(execute_demo) and execute_demo >= 0):
+            raise ValueError(f"ChunkExecutor: execute_demo must be a finite number >= 0 s, got {execute_demo!r}")
+        self.execute_demo = float(execute_demo)
         self.predicted_latency = float(predicted_latency)
         self.on_invalid_chunk = on_invalid_chunk
         self.initial_q = q0.copy()
@@ -239,11 +246,14 @@ class ChunkExecutor(LeafSystem):
         if j >= trigger:  # nothing outstanding and the plan is running out
             self._request(discrete_state, x, context.get_time(), status)
 
-    def _update_trigger(self, x, status) -> None:
+    def _update_trigger(self, x, status, s_from: float | None = None) -> None:
         """Set the plan index from which the next request goes out: the first
         k with ``plan_remaining = (last - k) h <= trigger_remaining``, or
         +inf while a request is outstanding. ``plan_remaining`` only falls as
-        the plan runs, so testing the index is the same as testing it."""
+        the plan runs, so testing the index is the same as testing it. With
+        ``execute_demo`` and a new chunk starting at demonstration time
+        ``s_from``, the first plan index whose demonstration time reaches
+        ``s_from + execute_demo`` if that comes earlier."""
         meta = x[:self._M]
         if meta[self._ANSWERED] < status[6] - 0.5:
             meta[self._TRIGGER] = math.inf
@@ -259,6 +269,9 @@ class ChunkExecutor(LeafSystem):
             k -= 1
         while not low_enough(k):
             k += 1
+        if self.execute_demo > 0 and s_from is not None:
+            plan_s = x[self._s0:self._s0 + last + 1]
+            k = min(k, int(np.searchsorted(plan_s, s_from + self.execute_demo - _EPS)))
         meta[self._TRIGGER] = k
 
     def _request(self, discrete_state, x, t, status):
@@ -308,7 +321,7 @@ class ChunkExecutor(LeafSystem):
             if self.on_invalid_chunk == "raise":
                 raise
             return
-        self._update_trigger(x, status)
+        self._update_trigger(x, status, tc.chunk.s_start)
         self._log_list(context).append(record)
 
     def _splice(self, x, tc: TimedChunk, t_next: float) -> dict:

@@ -58,7 +58,9 @@ def test_answers_after_its_latency_with_the_demonstration_from_s_start():
     assert chunk.chunk_id == 1 and chunk.request_id == 1
     assert chunk.t_start == 0.17 and chunk.t_request == 0.1 and chunk.t_answer == pytest.approx(0.148)
     assert chunk.frame_index == 3 and chunk.frame_stamp == 0.055 and chunk.reading_stamp == 0.096
-    np.testing.assert_allclose(chunk.waypoints, path(1.3 + 0.025 * np.arange(8)))
+    # The demonstration from s_start on, starting exactly at the prefix end q_start.
+    np.testing.assert_allclose(chunk.waypoints[1:], path(1.3 + 0.025 * np.arange(8))[1:])
+    np.testing.assert_array_equal(chunk.waypoints[0], Q0)
     assert chunk.s_start == 1.3 and chunk.dt_demo == 0.025
 
 

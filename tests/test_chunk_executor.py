@@ -238,3 +238,21 @@ def test_after_a_rejected_chunk_the_next_request_goes_out_from_the_running_plan(
     st = h.status()
     assert st["n_rejected"] == 1 and st["active_chunk_id"] == 1
     assert h.request().request_id == 3 and h.request().t_request == pytest.approx(0.2, abs=H_SERVO)
+
+
+def test_execute_demo_requests_once_that_much_of_the_new_chunk_has_run():
+    # 20 steps of 20 ms (0.4 s of plan); execute_demo 0.1 s: the next request
+    # goes out when the plan has run 0.1 s of the chunk's demonstration time,
+    # long before only trigger_remaining (0.1 s) is left.
+    h = Harness(make_executor(trigger_remaining=0.1, execute_demo=0.1))
+    h.at(0.01)
+    w = Q0 + np.outer(np.arange(21) * 0.001, np.ones(3))
+    h.set_chunk(make_chunk(1, 0.032, w, s_start=0.5), 1)
+    h.at(0.12)
+    assert h.request().request_id == 1
+    h.at(0.14)
+    r = h.request()
+    assert r.request_id == 2
+    assert r.t_request == pytest.approx(0.032 + 0.1 - 0.004, abs=1e-9)  # the update before the tick at s = 0.6
+    with pytest.raises(ValueError, match="execute_demo"):
+        make_executor(execute_demo=-1.0)
