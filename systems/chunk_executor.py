@@ -68,6 +68,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
+from rtvla.models.retiming import linear_resample as resample  # the retimer's own interpolation
 from rtvla.systems.messages import RequestLayout, TimedChunk
 
 _EPS = 1e-9
@@ -355,12 +356,3 @@ class ChunkExecutor(LeafSystem):
         meta[self._NEXT] = -1.0  # this tick's update is for t_next, plan row 0
         jump = float(np.max(np.abs(new[0, 1:] - old_at_splice)))
         return {"t_splice": grid0, "late": late, "jump": jump, "n_samples": m}
-
-
-def resample(times: np.ndarray, values: np.ndarray, grid: np.ndarray) -> np.ndarray:
-    """Linear interpolation of ``values`` (H, c) at ``times`` (H,, increasing)
-    onto ``grid`` (m,), held constant outside ``[times[0], times[-1]]``."""
-    idx = np.clip(np.searchsorted(times, grid, side="right") - 1, 0, times.size - 2)
-    span = times[idx + 1] - times[idx]
-    a = np.clip((grid - times[idx]) / span, 0.0, 1.0)[:, None]
-    return values[idx] + a * (values[idx + 1] - values[idx])

@@ -12,6 +12,7 @@ from pydrake.common.value import AbstractValue
 from scipy.optimize import Bounds, LinearConstraint, minimize
 
 from rtvla.analysis import bench_retimer
+from rtvla.models.retiming import linear_resample
 from rtvla.models.retiming import (
     METHODS,
     AccelSqp,
@@ -328,6 +329,7 @@ def test_resampling_is_the_executors_and_ends_on_the_last_waypoint(fixture):
     r = AccelSqp().retime(w, dt_ref)
     grid, q = r.resample(0.004, t0=2.0)
     np.testing.assert_allclose(q, resample(r.times(2.0), w, grid), rtol=0, atol=0)
+    assert resample is linear_resample  # one interpolation, shared by the retimer and the executor
     np.testing.assert_array_equal(q[0], w[0])
     np.testing.assert_array_equal(q[-1], w[-1])
     assert grid[-2] < r.times(2.0)[-1] <= grid[-1]  # no tick beyond the one that reaches the end
