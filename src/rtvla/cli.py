@@ -7,6 +7,8 @@ Commands:
 - ``rtvla scenarios [NAME]``: list the named scenarios, or print one resolved.
 - ``rtvla calibrate led|sway ...``: estimate the delays from a calibration
   recording and write a YAML of delays that a scenario accepts.
+- ``rtvla gap MEASURED --scenario S --out DIR``: replay a measured log, name
+  the effect the model lacks, write a report and the fitted effects.
 
 Every command is a thin layer over the library (``rtvla.diagrams``), so what
 it does can be done from Python too.
@@ -71,6 +73,27 @@ def _calibrate(args) -> int:
     from rtvla.analysis.calibration.command import run
 
     return run(args)
+
+
+def _gap(args) -> int:
+    from rtvla.analysis.gap import run_gap
+    from rtvla.analysis.gap.report import write_report
+
+    scenario = load_scenario(args.scenario, args.set)
+    try:
+        result = run_gap(args.measured, scenario, columns=args.columns, units=args.units,
+                         header={"auto": "auto", "yes": True, "no": False}[args.header],
+                         min_improvement=args.min_improvement, max_effects=args.max_effects)
+    except ValueError as e:
+        print(f"rtvla gap: error: {e}", file=sys.stderr)
+        return 2
+    paths = write_report(result, args.out, source=args.measured, scenario=scenario)
+    nom, fin = result.table(result.nominal), result.table(result.final)
+    print(f"found: {', '.join(result.found) or 'no effect needed'}; held-out residual RMS "
+          f"{nom['pooled_rms'] * 1e3:.3f} -> {fin['pooled_rms'] * 1e3:.3f} mrad")
+    for name, path in paths.items():
+        print(f"  wrote {name:<8} {path}")
+    return 0
 
 
 def make_parser() -> argparse.ArgumentParser:
@@ -142,6 +165,25 @@ def make_parser() -> argparse.ArgumentParser:
                        help="unit of the stamps in frames.csv (default s)")
         a.add_argument("--out", metavar="YAML", help="write the delays here")
         a.add_argument("--merge", action="store_true", help="update --out, keeping the entries not re-estimated")
+    gap = sub.add_parser(
+        "gap", help="find where a measured log and the model disagree, and the missing effect",
+        description="Replay the commands of a measured joint log through the scenario's servo model (its "
+                    "LagPlant-equivalent), rank candidate effects by held-out residual reduction, add them in "
+                    "turn, and write gap.md, gap.png, effects.yaml and scenario.yaml into --out. effects.yaml "
+                    "is not read by `rtvla simulate` yet. Format: rtvla/analysis/gap/data.py and the README.")
+    gap.add_argument("measured", metavar="MEASURED", help="the log: .csv/.tsv/.txt (header optional) or .parquet")
+    gap.add_argument("--scenario", default="default", help="a named scenario or a scenario YAML file")
+    gap.add_argument("--set", metavar="YAML", default=None, help="scenario overrides as YAML text")
+    gap.add_argument("--out", required=True, metavar="DIR", help="output folder (created if needed)")
+    gap.add_argument("--columns", metavar="MAP", default=None,
+                     help="ROLE=COLUMNS pairs, e.g. time=0,commanded=1..6,reported=7..12 or "
+                          "time=t,commanded=c0;c1,reported=p0;p1 (default: time, n commanded, n reported)")
+    gap.add_argument("--units", metavar="MAP", default=None, help="time=s|ms|us|ns,position=rad|deg|mrad")
+    gap.add_argument("--header", choices=("auto", "yes", "no"), default="auto", help="does the CSV have a header")
+    gap.add_argument("--min-improvement", type=float, default=0.10,
+                     help="accept an effect only if it cuts the held-out RMS by this fraction (default 0.10)")
+    gap.add_argument("--max-effects", type=int, default=3, help="at most this many effects (default 3)")
+    gap.set_defaults(func=_gap)
     return p
 
 

@@ -1,0 +1,35 @@
+"""Where simulation and measurement disagree, and which missing effect explains it (issue 7).
+
+Pipeline (``run_gap``): read a measured multi-joint log (``data.read_arm_log``,
+built on ``calibration.readers.read_joint_log``) -> replay its commands through
+the scenario's LagPlant-equivalent servo model (``model.ServoModel``) ->
+characterise the residual (``fit.characterise``) -> fit and rank the
+candidate effects (``model.EFFECTS``) on a training split, scored on the
+held-out part (``fit.analyse_gap``), adding the best while it explains a
+significant part -> report (``report.write_report``).
+
+Modules: ``model`` (replay model, effects), ``data`` (log format and reader),
+``fit`` (fitting, ranking, stopping), ``synthetic`` (truth logs with hidden
+effects), ``report`` (markdown, PNG, YAML), ``bench_gap`` (benchmark).
+"""
+
+from __future__ import annotations
+
+
+def run_gap(path, scenario, columns=None, units=None, header="auto", candidates=None,
+            min_improvement: float = 0.10, max_effects: int = 3, train_fraction: float = 0.6):
+    """Read the log at ``path`` and analyse its gap against ``scenario`` (a ``Scenario``).
+
+    Returns a ``fit.GapResult``.
+    """
+    from rtvla.analysis.gap.data import read_arm_log
+    from rtvla.analysis.gap.fit import analyse_gap, arm_gravity, prepare
+    from rtvla.analysis.gap.model import ServoModel
+    from rtvla.models import arm as arm_model
+
+    log = read_arm_log(path, columns, units, header=header, num_joints=arm_model.NUM_JOINTS)
+    nominal = ServoModel(scenario.plant.tau, scenario.servo_period, scenario.delays.t_proprio)
+    data = prepare(log, scenario.servo_period, scenario.delays.t_proprio, train_fraction=train_fraction,
+                   gravity_fn=arm_gravity, tau=scenario.plant.tau)
+    return analyse_gap(data, nominal, candidates=candidates, min_improvement=min_improvement,
+                       max_effects=max_effects)

@@ -1,0 +1,94 @@
+"""Benchmark of the gap workflow on synthetic logs with hidden effects.
+
+For every effect of the library, at each of its magnitudes
+(``synthetic.MAGNITUDES``) and seeds, a log is generated from a truth model
+with that effect hidden (sensor noise, ~5 ms jittered sampling, encoder
+quantisation, dropped samples), plus logs with no hidden effect and,
+optionally, with two hidden effects; the workflow is not told which.
+
+Prints one row per log and a summary, and ends with one line of JSON:
+
+- ``identification_rate``: fraction of one-effect logs whose first named effect is the hidden one;
+- ``median_shrink``, ``min_shrink``: held-out pooled residual RMS shrink (1 - after/before) on those logs;
+- ``fraction_shrink_ge_80``: fraction of them with a shrink >= 80 %;
+- ``false_alarm_rate``: fraction of no-effect logs in which some effect was named;
+- ``two_effect_rate``: fraction of two-effect logs in which both hidden effects were named (or null);
+- ``n_logs``, ``seconds``: counts and wall time.
+
+Usage: ``python -m rtvla.analysis.gap.bench_gap [--seeds 1] [--levels 0,1,2] [--effects a,b] [--none 3]
+[--pairs] [--duration 8] [--jobs 2]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from concurrent.futures import ProcessPoolExecutor
+
+import numpy as np
+
+PAIRS = [("dead_time", "backlash"), ("lag_tau", "coulomb_friction"), ("gravity_sag", "dead_time")]
+
+
+def one_case(case):
+    from rtvla.analysis.gap.fit import analyse_gap, arm_gravity, prepare
+    from rtvla.analysis.gap.model import ServoModel
+    from rtvla.analysis.gap.synthetic import MAGNITUDES, make_log
+
+    hidden_names, level, seed, duration = case
+    hidden = [(n, MAGNITUDES[n][level]) for n in hidden_names]
+    s = make_log(hidden, seed=1000 * seed + 17 * level + len(hidden_names), duration=duration)
+    t = time.perf_counter()
+    data = prepare(s.log, 0.004, 0.05, gravity_fn=arm_gravity)
+    nominal = ServoModel(0.15, 0.004, 0.05)
+    r = analyse_gap(data, nominal)
+    before, after = r.table(nominal)["pooled_rms"], r.table(r.final)["pooled_rms"]
+    return dict(hidden=list(hidden_names), level=level, seed=seed, found=r.found,
+                shrink=1 - after / before, rms_before=before, rms_after=after, seconds=time.perf_counter() - t)
+
+
+def main(argv=None):
+    from rtvla.analysis.gap.model import EFFECTS
+
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--seeds", type=int, default=1)
+    p.add_argument("--levels", default="0,1,2")
+    p.add_argument("--effects", default=",".join(EFFECTS))
+    p.add_argument("--none", type=int, default=3, help="number of no-effect logs")
+    p.add_argument("--pairs", action="store_true", help="also logs with two hidden effects")
+    p.add_argument("--duration", type=float, default=8.0)
+    p.add_argument("--jobs", type=int, default=2)
+    a = p.parse_args(argv)
+    levels = [int(x) for x in a.levels.split(",")]
+    cases = [((e,), lv, s, a.duration) for e in a.effects.split(",") for lv in levels for s in range(a.seeds)]
+    cases += [((), 0, s, a.duration) for s in range(a.none)]
+    if a.pairs:
+        cases += [(pr, 1, 0, a.duration) for pr in PAIRS]
+    t0 = time.perf_counter()
+    with ProcessPoolExecutor(a.jobs) as ex:
+        rows = list(ex.map(one_case, cases))
+    print(f"{'hidden':<40} {'lvl':>3} {'seed':>4}  {'found':<45} {'shrink':>7} {'s':>5}")
+    for r in rows:
+        print(f"{'+'.join(r['hidden']) or '(none)':<40} {r['level']:>3} {r['seed']:>4}  "
+              f"{'+'.join(r['found']) or '(none)':<45} {100 * r['shrink']:6.1f}% {r['seconds']:5.1f}")
+    single = [r for r in rows if len(r["hidden"]) == 1]
+    none = [r for r in rows if not r["hidden"]]
+    pairs = [r for r in rows if len(r["hidden"]) == 2]
+    ok = [bool(r["found"]) and r["found"][0] == r["hidden"][0] for r in single]
+    shr = np.array([r["shrink"] for r in single]) if single else np.array([np.nan])
+    out = dict(identification_rate=float(np.mean(ok)) if ok else None,
+               median_shrink=float(np.median(shr)), min_shrink=float(np.min(shr)),
+               fraction_shrink_ge_80=float(np.mean(shr >= 0.8)),
+               false_alarm_rate=float(np.mean([bool(r["found"]) for r in none])) if none else None,
+               two_effect_rate=float(np.mean([set(r["found"][:2]) == set(r["hidden"]) for r in pairs]))
+               if pairs else None,
+               n_logs=len(rows), seconds=time.perf_counter() - t0)
+    wrong = [(r["hidden"][0], r["level"], r["found"]) for r, k in zip(single, ok) if not k]
+    print(f"identified {sum(ok)}/{len(ok)}; misses: {wrong}")
+    print(json.dumps(out))
+    return out
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,382 @@
+"""The replay model of the servo and the library of candidate effects.
+
+The replay model (``ServoModel``) is the scenario's **LagPlant-equivalent**,
+vectorised over joints and run at the servo period ``h``:
+
+- the servo samples its target every ``h`` on the grid ``t_k = t0 + k h``
+  (``t0`` = the first command's time) and holds it: ``y[k]`` is the latest
+  command sent at or before ``t_k``;
+- ``q[k+1] = a q[k] + (1 - a) y[k]``, ``a = exp(-h / tau)`` -- the MPC's and
+  ``rtvla.systems.lag_plant.LagPlant``'s model, with LagPlant's convention
+  that the value computed at ``t_k`` holds on ``(t_k, t_{k+1}]``
+  (checked bit for bit against LagPlant in ``tests/test_gap_model.py``);
+- a reading stamped ``t`` holds ``q(t - t_proprio)``, as
+  ``rtvla.systems.proprio_sensor.ProprioSensor``.
+
+It is *not* the MultibodyPlant ``ArmPlant``: the gap is measured against the
+first-order lag the controller assumes. Adding a fitted effect to the Drake
+plants, so that ``rtvla simulate`` uses it, is a follow-up (issue 7 item 5);
+the effects here live in the replay model only.
+
+Effects
+-------
+Each effect is a small class: a name, parameters (``Param``: name, unit,
+bounds, initial guess) given per joint, the stage of the model it changes,
+and a docstring saying what physical cause it models. The stages run in this
+order: servo *dynamics* (on the grid) -> *output* (the measured link side,
+on the grid) -> *reading* (at each reading's stamp). Effects compose: a model
+holds any set of them, at most one of each.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Optional
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class Param:
+    """One parameter of an effect (given per joint).
+
+    Attributes:
+        name: its name; unit: its unit; lower, upper: bounds for fitting;
+        init: initial guess; fmt_scale, fmt_unit: how the report prints it.
+    """
+
+    name: str
+    unit: str
+    lower: float
+    upper: float
+    init: float
+    fmt_scale: float = 1.0
+    fmt_unit: str = ""
+    starts: tuple = ()  # extra starting points for the fit (a saturation at init may be inactive)
+
+
+class Effect:
+    """A named, parameterised addition to the replay model (see module doc)."""
+
+    name: str = ""
+    stage: str = "dynamics"  # dynamics | output | reading
+    params: tuple = ()
+    smooth: bool = True  # False: left out while other parameters are fitted (non-differentiable)
+    needs_gravity: bool = False
+
+    @classmethod
+    def describe(cls) -> str:
+        return " ".join((cls.__doc__ or "").split())
+
+    def fit_direct(self, data, model) -> Optional[dict]:
+        """Effects that are not fitted by least squares estimate their parameters here."""
+        return None
+
+
+class DeadTime(Effect):
+    """Dead time: an extra pure delay between command and reading (transport
+    delay in the servo, a longer reading delay than t_proprio, a bus that
+    buffers one more frame). Applied at the reading side, which for a
+    time-invariant servo is the same as delaying the command. d < 0 means
+    the scenario's t_proprio is too long."""
+
+    name = "dead_time"
+    stage = "reading"
+    params = (Param("d", "s", -0.04, 0.1, 0.0, 1e3, "ms"),)
+
+
+class LagTau(Effect):
+    """A different lag time constant: the servo's first-order lag is slower or
+    faster than the scenario's tau (gains retuned, load inertia, a firmware
+    filter)."""
+
+    name = "lag_tau"
+    stage = "dynamics"
+    params = (Param("tau", "s", 0.02, 0.6, 0.15, 1e3, "ms"),)
+
+
+class SecondOrder(Effect):
+    """An under-damped second-order servo, ``q'' = wn^2 (y - q) - 2 zeta wn q'``,
+    instead of the first-order lag (a stiff PD on a light load, an
+    elastic gearbox): overshoot and ringing after fast moves."""
+
+    name = "second_order"
+    stage = "dynamics"
+    params = (Param("wn", "rad/s", 2.0, 60.0, 12.0, starts=(25.0,)),
+              Param("zeta", "-", 0.05, 1.5, 0.7, starts=(0.3,)))
+
+
+class VelocitySaturation(Effect):
+    """Velocity saturation: the joint cannot move faster than ``vmax`` (the
+    drive's speed limit, back-EMF at the supply voltage)."""
+
+    name = "velocity_saturation"
+    stage = "dynamics"
+    params = (Param("vmax", "rad/s", 0.05, 6.0, 2.0, starts=(1.0, 0.5)),)
+
+
+class AccelerationSaturation(Effect):
+    """Acceleration (torque) saturation: the joint's velocity cannot change
+    faster than ``amax`` (the motor's peak torque over the reflected inertia;
+    torque saturation of a position servo shows as this)."""
+
+    name = "acceleration_saturation"
+    stage = "dynamics"
+    params = (Param("amax", "rad/s^2", 0.5, 80.0, 20.0, starts=(8.0, 3.0)),)
+
+
+class CoulombFriction(Effect):
+    """Coulomb friction: a constant friction torque ``F`` that the servo's
+    proportional action must overcome, i.e. a deadband ``e_c = F / Kp`` on the
+    tracking error (the joint stops short of its target, an offset of
+    ``e_c`` against the direction of motion)."""
+
+    name = "coulomb_friction"
+    stage = "dynamics"
+    params = (Param("e_c", "rad", 0.0, 0.05, 0.002, 1e3, "mrad"),)
+
+
+class Stiction(Effect):
+    """Stiction: static friction above Coulomb friction. A stuck joint starts
+    only when its tracking error exceeds the breakaway ``e_s``; moving, it
+    sees the Coulomb deadband ``e_c`` (<= e_s) and sticks again when it stops."""
+
+    name = "stiction"
+    stage = "dynamics"
+    params = (Param("e_s", "rad", 0.0, 0.05, 0.004, 1e3, "mrad"),
+              Param("e_c", "rad", 0.0, 0.05, 0.001, 1e3, "mrad"))
+
+
+class Backlash(Effect):
+    """Backlash: play of total width ``b`` in the gearbox between the servoed
+    motor and the measured link; the link stays put after a reversal until
+    the motor has crossed the gap."""
+
+    name = "backlash"
+    stage = "output"
+    params = (Param("b", "rad", 0.0, 0.05, 0.003, 1e3, "mrad"),)
+
+
+class GravitySag(Effect):
+    """Gravity sag: the link deflects under its gravity load ``g(q)`` by a
+    compliance ``c`` (rad/(N m)) that the servo does not correct (imperfect
+    gravity feed-forward, elastic joint). Needs the arm model (6 joints)."""
+
+    name = "gravity_sag"
+    stage = "output"
+    needs_gravity = True
+    params = (Param("c", "rad/(N m)", -0.01, 0.01, 0.0, 1e3, "mrad/(N m)"),)
+
+
+class Quantisation(Effect):
+    """Encoder quantisation: readings are multiples of a step ``delta`` (a
+    coarse encoder, a driver that truncates). Estimated from the lattice the
+    readings lie on, not by least squares."""
+
+    name = "quantisation"
+    stage = "reading"
+    smooth = False
+    params = (Param("delta", "rad", 0.0, 0.05, 0.0, 1e3, "mrad"),)
+
+    def fit_direct(self, data, model) -> Optional[dict]:
+        deltas = np.array([lattice_step(r) for r in data.reported])
+        return {"delta": deltas}
+
+
+def lattice_step(x, tol: float = 0.02) -> float:
+    """The step ``delta`` of a lattice that ``x`` lies on (>= 85 % of samples
+    within ``tol * delta`` of a multiple), or 0 if there is none."""
+    x = np.asarray(x, dtype=float)
+    d = np.abs(np.diff(x))
+    d = d[d > 1e-9]
+    if d.size < 10:
+        return 0.0
+    for cand in np.unique(np.round(np.sort(d)[: max(5, d.size // 50)], 9)):
+        if cand <= 0:
+            continue
+        frac = np.abs(x / cand - np.round(x / cand))
+        if np.mean(frac < tol) >= 0.85:
+            return float(cand)
+        break
+    return 0.0
+
+
+EFFECTS = {e.name: e for e in (DeadTime, LagTau, SecondOrder, VelocitySaturation, AccelerationSaturation,
+                               CoulombFriction, Stiction, Backlash, GravitySag, Quantisation)}
+
+
+# ------------------------------------------------------------------ the model
+
+@dataclass
+class ServoModel:
+    """The replay model: the scenario's LagPlant-equivalent plus effects.
+
+    Args:
+        tau: lag time constant (s); period: servo period h (s);
+        t_proprio: reading delay (s); effects: name -> {param: (n,) values}.
+    """
+
+    tau: float
+    period: float
+    t_proprio: float
+    effects: dict = field(default_factory=dict)
+
+    def with_effect(self, name: str, values: dict) -> "ServoModel":
+        eff = dict(self.effects)
+        eff[name] = {k: np.asarray(v, dtype=float) for k, v in values.items()}
+        return ServoModel(self.tau, self.period, self.t_proprio, eff)
+
+    @property
+    def names(self) -> list:
+        return list(self.effects)
+
+
+def command_grid(t_cmd, y_cmd, t0: float, period: float, num_steps: int) -> np.ndarray:
+    """``y[k]``: the latest command sent at or before ``t_k = t0 + k h``
+    (before the first command: the first command)."""
+    tk = t0 + period * np.arange(num_steps)
+    i = np.searchsorted(np.asarray(t_cmd), tk + 1e-9, side="right") - 1
+    return np.asarray(y_cmd)[np.clip(i, 0, None)]
+
+
+def _second_order_matrices(wn, zeta, h):
+    from scipy.linalg import expm
+
+    n = wn.size
+    Ad = np.empty((n, 2, 2))
+    Bd = np.empty((n, 2))
+    for j in range(n):
+        A = np.array([[0.0, 1.0], [-wn[j] ** 2, -2 * zeta[j] * wn[j]]])
+        B = np.array([0.0, wn[j] ** 2])
+        M = np.zeros((3, 3))
+        M[:2, :2] = A * h
+        M[:2, 2] = B * h
+        E = expm(M)
+        Ad[j], Bd[j] = E[:2, :2], E[:2, 2]
+    return Ad, Bd
+
+
+def simulate_grid(model: ServoModel, y: np.ndarray, q0: np.ndarray, skip=()) -> np.ndarray:
+    """Grid values ``q[0..K]`` (``(K+1, n)``) of the servoed joint (dynamics
+    and output stages) for held targets ``y`` (``(K, n)``). ``q[k]`` holds on
+    ``(t_{k-1}, t_k]``. Effects named in ``skip`` are left out."""
+    eff = {k: v for k, v in model.effects.items() if k not in skip}
+    h = model.period
+    y = np.asarray(y, dtype=float)
+    K, n = y.shape
+    q = np.array(q0, dtype=float)
+    out = np.empty((K + 1, n))
+    out[0] = q
+    tau = eff["lag_tau"]["tau"] if "lag_tau" in eff else np.full(n, model.tau)
+    a = np.exp(-h / tau)
+    b = 1.0 - a
+    vs = eff.get("velocity_saturation")
+    acs = eff.get("acceleration_saturation")
+    cf = eff.get("coulomb_friction")
+    st = eff.get("stiction")
+    so = eff.get("second_order")
+    if so is not None:
+        Ad, Bd = _second_order_matrices(so["wn"], so["zeta"], h)
+        a00, a01, a10, a11 = Ad[:, 0, 0], Ad[:, 0, 1], Ad[:, 1, 0], Ad[:, 1, 1]
+        b0, b1 = Bd[:, 0], Bd[:, 1]
+    if so is not None and vs is None and acs is None:
+        # Linear second order: a filter per joint on the deviation from the rest pose.
+        from scipy.signal import lfilter, ss2tf
+
+        for j in range(n):
+            num, den = ss2tf(Ad[j], Bd[j][:, None], np.array([[1.0, 0.0]]), np.zeros((1, 1)))
+            u = np.append(y[:, j], y[-1, j]) - q[j] if K else np.zeros(1)
+            out[:, j] = q[j] + lfilter(num[0], den, u)  # output k = q[k]: no feedthrough
+    elif vs is None and acs is None and cf is None and st is None and so is None:
+        # The nominal lag, in LagPlant's own arithmetic (bit-equal).
+        if "lag_tau" not in eff and n and np.all(tau == model.tau):
+            a = math.exp(-h / model.tau)
+            b = 1.0 - a
+        for k in range(K):
+            q = a * q + b * y[k]
+            out[k + 1] = q
+    else:
+        v = np.zeros(n)
+        dq_prev = np.zeros(n)
+        dq_max = vs["vmax"] * h if vs is not None else None
+        ddq_max = acs["amax"] * h * h if acs is not None else None
+        stuck = np.zeros(n, dtype=bool)
+        for k in range(K):
+            if so is not None:
+                qn = a00 * q + a01 * v + b0 * y[k]
+                v = a10 * q + a11 * v + b1 * y[k]
+                dq = qn - q
+            else:
+                e = y[k] - q
+                if st is not None:
+                    ae = np.abs(e)
+                    es = st["e_s"]
+                    ec = np.minimum(st["e_c"], es)
+                    start = stuck & (ae > es)
+                    stuck = stuck & ~start
+                    eff_e = np.sign(e) * np.maximum(ae - ec, 0.0)
+                    eff_e = np.where(stuck, 0.0, eff_e)
+                    stuck = stuck | (eff_e == 0.0)
+                    e = eff_e
+                elif cf is not None:
+                    e = np.sign(e) * np.maximum(np.abs(e) - cf["e_c"], 0.0)
+                dq = b * e
+            raw = dq
+            if ddq_max is not None:
+                dq = np.clip(dq, dq_prev - ddq_max, dq_prev + ddq_max)
+            if dq_max is not None:
+                dq = np.clip(dq, -dq_max, dq_max)
+            if so is not None and (ddq_max is not None or dq_max is not None):
+                v = np.where(dq != raw, dq / h, v)  # a clipped step leaves at its mean velocity
+            dq_prev = dq
+            q = q + dq
+            out[k + 1] = q
+    bl = eff.get("backlash")
+    if bl is not None:
+        half = 0.5 * bl["b"]
+        x = out[0].copy()
+        for k in range(K + 1):
+            x = np.clip(x, out[k] - half, out[k] + half)
+            out[k] = x
+    return out
+
+
+def read_grid(grid: np.ndarray, t0: float, period: float, stamps, delay, extra: float = 0.0) -> np.ndarray:
+    """The piecewise-constant grid value seen at ``stamps - delay`` (one joint:
+    ``grid`` (K+1,)): ``q(t) = q[ceil((t - t0) / h)]``, the rest pose before
+    t0 (ProprioSensor's convention). An ``extra`` delay (a dead time) that is
+    not a multiple of h blends the two neighbouring whole-step extra delays
+    linearly (a fractional delay, smooth in ``extra``); ``extra = 0`` is exact."""
+    stamps = np.asarray(stamps, dtype=float)
+    K = grid.shape[0] - 1
+    m = math.floor(extra / period + 1e-9)
+    f = extra / period - m
+
+    def at(shift_steps):
+        s = (stamps - delay - t0) / period - shift_steps
+        i = np.ceil(s - 1e-9).astype(int)
+        return grid[np.clip(i, 0, K)]
+
+    if f < 1e-9:
+        return at(m)
+    return (1 - f) * at(m) + f * at(m + 1)
+
+
+def predict_readings(model: ServoModel, data, grid=None, skip=()) -> list:
+    """Predicted readings per joint at the measured stamps (a list of arrays)."""
+    eff = {k: v for k, v in model.effects.items() if k not in skip}
+    if grid is None:
+        grid = simulate_grid(model, data.y_grid, data.q0, skip=skip)
+    if "gravity_sag" in eff and data.gravity is not None:
+        grid = grid + eff["gravity_sag"]["c"][None, :] * data.gravity
+    out = []
+    for j in range(data.num_joints):
+        d = eff["dead_time"]["d"][j] if "dead_time" in eff else 0.0
+        r = read_grid(grid[:, j], data.t0, model.period, data.t_reported[j], model.t_proprio, d)
+        if "quantisation" in eff:
+            delta = eff["quantisation"]["delta"][j]
+            if delta > 0:
+                r = delta * np.round(r / delta)
+        out.append(r)
+    return out

@@ -1,0 +1,124 @@
+"""Synthetic "measured" logs with hidden effects, for testing the workflow.
+
+A truth model -- the replay model (``model.ServoModel``) with zero, one or
+two effects the nominal model lacks -- is driven by a random command path
+(minimum-jerk moves of all joints between random poses around the arm's home
+pose, fast and slow, with dwells: reversals, high speeds and accelerations,
+creeping, changing gravity load). Its readings are then made to look like a
+real arm's: host sampling about every 5 ms with jitter, sensor noise,
+encoder quantisation (fine, below the noise), dropped readings (empty
+cells) and dropped rows. The workflow is not told which effect is hidden.
+
+Note: the truth is generated with the same discretisation as the replay
+model, so these logs test identification, not the replay's fidelity to
+``ArmPlant`` (that is item 5's business).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from rtvla.analysis.gap.data import ArmLog
+from rtvla.analysis.gap.fit import GapData, arm_gravity
+from rtvla.analysis.gap.model import ServoModel, command_grid, predict_readings, simulate_grid
+
+# Hidden-effect magnitudes (three each): name -> list of {param: value}.
+MAGNITUDES = {
+    "dead_time": [{"d": 0.008}, {"d": 0.015}, {"d": 0.03}],
+    "lag_tau": [{"tau": 0.11}, {"tau": 0.20}, {"tau": 0.26}],
+    "second_order": [{"wn": 20.0, "zeta": 0.35}, {"wn": 14.0, "zeta": 0.5}, {"wn": 10.0, "zeta": 0.25}],
+    "velocity_saturation": [{"vmax": 1.4}, {"vmax": 1.0}, {"vmax": 0.6}],
+    "acceleration_saturation": [{"amax": 12.0}, {"amax": 7.0}, {"amax": 4.0}],
+    "coulomb_friction": [{"e_c": 0.003}, {"e_c": 0.006}, {"e_c": 0.012}],
+    "stiction": [{"e_s": 0.006, "e_c": 0.002}, {"e_s": 0.010, "e_c": 0.003}, {"e_s": 0.016, "e_c": 0.005}],
+    "backlash": [{"b": 0.005}, {"b": 0.010}, {"b": 0.020}],
+    "gravity_sag": [{"c": 0.001}, {"c": 0.002}, {"c": 0.004}],
+    "quantisation": [{"delta": 0.003}, {"delta": 0.006}, {"delta": 0.012}],
+}
+
+
+@dataclass
+class SyntheticLog:
+    log: ArmLog
+    truth: ServoModel
+    hidden: list
+
+
+def command_path(rng, t, home, amplitude=0.4):
+    """Min-jerk moves of all joints between random poses near ``home``."""
+    n = home.size
+    q = np.empty((t.size, n))
+    t_cur, p_cur = t[0], home.copy()
+    segs = [(t[0], t[0] + 0.3, home, home)]
+    t_cur = t[0] + 0.3
+    while t_cur < t[-1]:
+        T = rng.choice([0.35, 0.6, 1.0, 2.0])
+        target = home + rng.uniform(-amplitude, amplitude, n)
+        segs.append((t_cur, t_cur + T, p_cur, target))
+        t_cur += T
+        dwell = rng.uniform(0.1, 0.5)
+        segs.append((t_cur, t_cur + dwell, target, target))
+        t_cur += dwell
+        p_cur = target
+    for (a, b, p0, p1) in segs:
+        m = (t >= a) & (t < b)
+        s = (t[m] - a) / (b - a)
+        s = 10 * s ** 3 - 15 * s ** 4 + 6 * s ** 5
+        q[m] = p0 + (p1 - p0) * s[:, None]
+    q[t >= t_cur] = p_cur
+    return q
+
+
+def make_log(hidden=(), seed: int = 0, duration: float = 12.0, tau: float = 0.15, period: float = 0.004,
+             t_proprio: float = 0.05, noise: float = 0.0003, quantum: float = 0.0001, sample: float = 0.005,
+             jitter: float = 0.0008, drop_reading: float = 0.01, drop_row: float = 0.005,
+             num_joints: int = 6) -> SyntheticLog:
+    """A measured-looking log from a truth model with the ``hidden`` effects.
+
+    Args:
+        hidden: a sequence of (effect name, {param: value}) (same value on every joint).
+        seed: seeds the path, sampling, noise and drops.
+        noise: sensor noise standard deviation (rad); quantum: encoder step (rad).
+        sample, jitter: host sampling period (s) and its jitter (s, uniform +-).
+        drop_reading, drop_row: fractions of readings / whole rows dropped.
+    """
+    from rtvla.models import arm as arm_model
+
+    rng = np.random.default_rng(seed)
+    steps = np.full(int(duration / sample) + 1, sample) + rng.uniform(-jitter, jitter, int(duration / sample) + 1)
+    t = 1.0 + np.cumsum(steps)
+    t = t[t < 1.0 + duration]
+    home = np.asarray(arm_model.HOME_Q, dtype=float)[:num_joints]
+    cmd = command_path(rng, t, home)
+    truth = ServoModel(tau, period, t_proprio)
+    for name, values in hidden:
+        truth = truth.with_effect(name, {k: np.full(num_joints, v) for k, v in values.items()})
+    K = int(math.ceil((t[-1] - t[0]) / period)) + 1
+    y = np.column_stack([command_grid(t, cmd[:, j], t[0], period, K) for j in range(num_joints)])
+    q0 = cmd[0].copy()
+    gravity = None
+    if any(n == "gravity_sag" for n, _ in hidden):
+        gravity = arm_gravity(simulate_grid(ServoModel(tau, period, t_proprio), y, q0))
+    data = GapData(t[0], y, q0, [t] * num_joints, [None] * num_joints, t[-1], gravity)
+    pred = predict_readings(truth, data, skip=("quantisation",))
+    tc, c, tr, r = [], [], [], []
+    keep_row = rng.random(t.size) >= drop_row
+    keep_row[:5] = True
+    for j in range(num_joints):
+        x = pred[j] + rng.normal(0.0, noise, t.size)
+        if "quantisation" in truth.effects:
+            dq = truth.effects["quantisation"]["delta"][j]
+            x = dq * np.round(x / dq)
+        elif quantum > 0:
+            x = quantum * np.round(x / quantum)
+        keep = keep_row & (rng.random(t.size) >= drop_reading)
+        keep[:5] = True
+        tc.append(t[keep_row])
+        c.append(cmd[keep_row, j])
+        tr.append(t[keep])
+        r.append(x[keep])
+    return SyntheticLog(ArmLog(tc, c, tr, r, f"synthetic seed={seed} hidden={[n for n, _ in hidden]}"), truth,
+                        [n for n, _ in hidden])

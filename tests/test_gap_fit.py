@@ -1,0 +1,44 @@
+"""The gap workflow on synthetic logs with a hidden effect (small, seeded; the
+full sweep is analysis/gap/bench_gap.py)."""
+
+import numpy as np
+import pytest
+
+from rtvla.analysis.gap.fit import analyse_gap, arm_gravity, prepare
+from rtvla.analysis.gap.model import ServoModel
+from rtvla.analysis.gap.synthetic import MAGNITUDES, make_log
+
+NOMINAL = ServoModel(0.15, 0.004, 0.05)
+SOME = ["dead_time", "lag_tau", "backlash", "coulomb_friction", "gravity_sag", "quantisation"]
+
+
+def _run(hidden, seed, candidates=SOME, duration=6.0):
+    s = make_log(hidden, seed=seed, duration=duration)
+    data = prepare(s.log, 0.004, 0.05, gravity_fn=arm_gravity)
+    r = analyse_gap(data, NOMINAL, candidates=candidates)
+    return r, 1 - r.table(r.final)["pooled_rms"] / r.table(NOMINAL)["pooled_rms"]
+
+
+@pytest.mark.parametrize("name,level", [("dead_time", 0), ("backlash", 1), ("gravity_sag", 1), ("quantisation", 1)])
+def test_names_the_hidden_effect_and_the_gap_shrinks(name, level):
+    r, shrink = _run([(name, MAGNITUDES[name][level])], seed=level + 7)
+    assert r.found[:1] == [name]
+    # quantisation: sensor noise before the encoder flips roundings the replay cannot predict
+    assert shrink >= (0.25 if name == "quantisation" else 0.8)
+    fitted = r.final.effects[name]
+    for k, v in MAGNITUDES[name][level].items():
+        if name != "gravity_sag":  # joints without gravity load cannot tell c
+            assert np.median(fitted[k]) == pytest.approx(v, rel=0.25)
+
+
+def test_no_hidden_effect_says_none_needed():
+    r, _ = _run([], seed=3)
+    assert r.found == []
+    assert r.steps and r.steps[0].accepted is None
+
+
+def test_two_hidden_effects_found_in_turn():
+    r, shrink = _run([("dead_time", MAGNITUDES["dead_time"][1]), ("backlash", MAGNITUDES["backlash"][1])], seed=5,
+                     candidates=["dead_time", "backlash", "lag_tau", "coulomb_friction"])
+    assert set(r.found) == {"dead_time", "backlash"}
+    assert shrink >= 0.8

@@ -1,0 +1,60 @@
+"""The gap workflow's multi-joint log reader (on read_joint_log): formats and clear errors."""
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from rtvla.analysis.gap.data import read_arm_log
+
+FIXTURE = Path(__file__).parent / "fixtures" / "gap_example.csv"
+
+
+def test_example_fixture_reads_in_documented_order():
+    log = read_arm_log(FIXTURE, num_joints=6)
+    assert log.num_joints == 6
+    for j in range(6):
+        assert np.all(np.diff(log.t_reported[j]) > 0)
+        assert log.t_reported[j].size < log.t_commanded[j].size + 1  # dropped readings are skipped
+    dt = np.diff(log.t_commanded[0])
+    assert 0.003 < dt.min() and dt.max() < 0.012 and np.std(dt) > 1e-4  # ~5 ms with jitter and drops
+
+
+def test_headerless_with_column_map_and_units(tmp_path):
+    rows = "\n".join(f"{1000 + 5 * k + (k % 3) * 0.4:.3f},{k * 0.1:.2f},{k * 0.2:.2f},{k * 0.1:.2f},{k * 0.2:.2f}"
+                     for k in range(20))
+    p = tmp_path / "log.csv"
+    p.write_text(rows + "\n")
+    a = read_arm_log(p)  # documented order: time, cmd0, cmd1, rep0, rep1
+    assert a.num_joints == 2 and a.t_commanded[0][0] == pytest.approx(1000.0)
+    b = read_arm_log(p, "time=0,commanded=1..2,reported=3;4", "time=ms,position=deg")
+    assert b.t_commanded[0][1] == pytest.approx(1.0054)
+    assert b.reported[1][1] == pytest.approx(np.deg2rad(0.2))
+
+
+def _write(tmp_path, text, name="log.csv"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+@pytest.mark.parametrize("text,columns,match", [
+    ("time,c0,r0\n0,1,1\n1,1,1\n2,1,1\n", "time=time,commanded=c0,reported=r9", "r9.*not found"),
+    ("time,c0,c1,r0\n0,1,1,1\n1,1,1,1\n2,1,1,1\n", "time=time,commanded=c0;c1,reported=r0", "mismatched joint count"),
+    ("time,c0,r0\n0,1,1\n1,nan,1\n2,1,1\n", None, "NaN/inf cell .'nan'. at row 2"),
+    ("time,c0,r0\n0,1,1\n2,1,1\n1,1,1\n", None, "does not increase"),
+    ("time,c0,c1,r0\n0,1,1,1\n1,1,1,1\n", None, "2n \\+ 1 columns"),
+    ("time,c0,r0\n0,1,1\n1,1,1\n2,1,1\n", "time=time,commanded=c0", "reported"),
+])
+def test_clear_errors(tmp_path, text, columns, match):
+    with pytest.raises(ValueError, match=match):
+        read_arm_log(_write(tmp_path, text), columns)
+
+
+def test_wrong_file_and_joint_count(tmp_path):
+    with pytest.raises(ValueError, match="does not exist"):
+        read_arm_log(tmp_path / "nope.csv")
+    with pytest.raises(ValueError, match="unknown format"):
+        read_arm_log(_write(tmp_path, "x", "log.png"), "time=0,commanded=1,reported=2")
+    with pytest.raises(ValueError, match="mismatched joint count.*scenario"):
+        read_arm_log(_write(tmp_path, "0,1,1\n1,1,1\n2,1,1\n"), num_joints=6)
