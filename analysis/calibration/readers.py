@@ -79,6 +79,10 @@ from typing import Mapping, Optional, Union
 import numpy as np
 import pandas as pd
 
+from rtvla.systems.led_strip import LedStripLayout as _LEDSTRIP
+
+_LED = _LEDSTRIP()
+
 TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 POSITION_UNITS = {"rad": 1.0, "deg": math.pi / 180.0, "mrad": 1e-3}
 ROLES = ("time", "commanded", "reported", "reported_stamp")
@@ -377,16 +381,19 @@ class LedLayoutFile:
     fields) and, for a real recording, each LED's pixel box
     ``[row0, row1, col0, col1]`` (half-open), left to right."""
 
+    # The strip's fields with LedStripLayout's own defaults (one source of
+    # truth); this copy exists because yaml_load_typed needs a plain
+    # dataclass it can fill, plus the file-only fields kind and boxes.
     kind: str = "led"
-    n_bits: int = 12
-    bit_period: float = 0.001
-    vernier: int = 4
-    vernier_period: float = 0.008
-    led_px: int = 6
-    gap_px: int = 2
-    on_level: float = 220.0
-    off_level: float = 12.0
-    exposure_time: float = 0.0
+    n_bits: int = _LED.n_bits
+    bit_period: float = _LED.bit_period
+    vernier: int = _LED.vernier
+    vernier_period: float = _LED.vernier_period
+    led_px: int = _LED.led_px
+    gap_px: int = _LED.gap_px
+    on_level: float = _LED.on_level
+    off_level: float = _LED.off_level
+    exposure_time: float = _LED.exposure_time
     boxes: list[list[int]] = dataclasses.field(default_factory=list)
 
 
