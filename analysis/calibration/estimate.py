@@ -176,19 +176,23 @@ def fit_sine(t, x, frequency: float, *, name: str = "signal", harmonics: int = 3
         return np.column_stack(cols)
 
     k0 = 2 if drift else 1  # index of the fundamental's sin coefficient
+
+    def d_design_d_freq(coef, freq):
+        # d/df of the model (all harmonics) at the coefficients ``coef``.
+        w = 2 * math.pi * freq
+        dcol = np.zeros_like(tr)
+        for h in range(1, harmonics + 1):
+            a, b = coef[k0 + 2 * (h - 1)], coef[k0 + 2 * (h - 1) + 1]
+            dcol += 2 * math.pi * h * tr * (a * np.cos(h * w * tr) - b * np.sin(h * w * tr))
+        return dcol
+
     f_se = 0.0
     for _ in range(8 if fit_frequency else 1):
         A = design(f)
         coef, *_ = np.linalg.lstsq(A, x, rcond=None)
         if not fit_frequency:
             break
-        w = 2 * math.pi * f
-        # d/df of the model, all harmonics
-        dcol = np.zeros_like(tr)
-        for h in range(1, harmonics + 1):
-            a, b = coef[k0 + 2 * (h - 1)], coef[k0 + 2 * (h - 1) + 1]
-            dcol += 2 * math.pi * h * tr * (a * np.cos(h * w * tr) - b * np.sin(h * w * tr))
-        J = np.column_stack([A, dcol])
+        J = np.column_stack([A, d_design_d_freq(coef, f)])
         r = x - A @ coef
         step, *_ = np.linalg.lstsq(J, r, rcond=None)
         f += step[-1]
@@ -204,12 +208,7 @@ def fit_sine(t, x, frequency: float, *, name: str = "signal", harmonics: int = 3
     s2 = float(r @ r) / dof
     cov = s2 * np.linalg.inv(A.T @ A)
     if fit_frequency:
-        w = 2 * math.pi * f
-        dcol = np.zeros_like(tr)
-        for h in range(1, harmonics + 1):
-            a, b = coef[k0 + 2 * (h - 1)], coef[k0 + 2 * (h - 1) + 1]
-            dcol += 2 * math.pi * h * tr * (a * np.cos(h * w * tr) - b * np.sin(h * w * tr))
-        J = np.column_stack([A, dcol])
+        J = np.column_stack([A, d_design_d_freq(coef, f)])
         covj = s2 * np.linalg.inv(J.T @ J)
         f_se = math.sqrt(max(covj[-1, -1], 0.0))
         cov = covj[:-1, :-1]
