@@ -22,10 +22,8 @@ Three parts, in one run:
    (command = reference) and with the MPC: the RMS and max of the realised
    ``plant.q`` against the executor's reference, exactly as
    ``rtvla.analysis.summary.summarize`` computes them. Both loops come from
-   ``build_loop`` (below), a copy of ``rtvla.diagrams.closed_loop.build``'s
-   wiring with the command stage chosen by ``scenario.command.kind``; its
-   baseline is checked against ``closed_loop.run`` itself (a note is printed
-   if they differ).
+   ``rtvla.diagrams.closed_loop.build``, the command stage chosen by
+   ``scenario.command.kind``.
 3. **The pre-amplification figure** (paper §4.2): reference, MPC command and
    realised path of one joint through a move at 3x, with the baseline's
    realised path for comparison, as a PNG.
@@ -61,40 +59,11 @@ from __future__ import annotations
 import argparse
 import json
 import time
-from dataclasses import dataclass
 
 import numpy as np
 
-from rtvla.diagrams.closed_loop import plan_capacity
-from rtvla.diagrams.scenario import Scenario, load_scenario, validate
+from rtvla.diagrams.scenario import Scenario, load_scenario
 from rtvla.models import arm
-
-
-def _indexed(prefix: str, n: int) -> list[str]:
-    return [f"{prefix}[{i}]" for i in range(n)]
-
-
-@dataclass
-class Loop:
-    """What ``build_loop`` returns: the attributes of ``closed_loop.ClosedLoop``
-    that ``closed_loop.simulate`` and ``diagrams.logs.log_frame`` use."""
-
-    scenario: Scenario
-    diagram: object
-    plant: object
-    sensor: object
-    executor: object
-    command: object
-    logger: object
-    columns: list
-    initial_q: np.ndarray
-    recorders: list | None = None
-
-    def set_initial_state(self, root_context, q=None) -> None:
-        q = self.initial_q if q is None else np.asarray(q, dtype=float)
-        for system in (self.plant, self.sensor, self.executor, self.command):
-            if hasattr(system, "set_initial_q"):
-                system.set_initial_q(system.GetMyMutableContextFromRoot(root_context), q)
 
 
 # --------------------------------------------------------------- the command stage
@@ -113,150 +82,13 @@ def make_lag_mpc(s: Scenario, q0, backend=None, **kw):
                   sample_period=sample_period, initial_q=q0, **args)
 
 
-class _Stage:
-    """A LeafSystem dressed as a PrimitiveDiagram (``.diagram`` is the system)."""
-
-    def __init__(self, system):
-        self.diagram = system
-
-    def __getattr__(self, name):
-        return getattr(self.diagram, name)
-
-
-def build_loop(s: Scenario, command_system=None, record_inputs: bool = False) -> Loop:
-    """``rtvla.diagrams.closed_loop.build`` with the command stage of
-    ``s.command.kind`` (``reference`` or ``mpc``), or ``command_system`` if given.
-
-    A copy of ``build``'s wiring (that file is being optimised by someone
-    else); only the command stage differs. See the report of issue 5 for the
-    two-line change that makes ``build`` itself do this.
-    """
-    from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.primitives import Multiplexer, VectorLogSink
-
-    from rtvla.models.demo_path import generate_demo_path
-    from rtvla.models.scripted_policy import ScriptedPathPolicy
-    from rtvla.systems.arm_plant import ArmPlant
-    from rtvla.systems.async_policy import AsyncPolicy, InferenceLatency
-    from rtvla.systems.chunk_executor import ChunkExecutor
-    from rtvla.systems.delayed_camera import DelayedCamera
-    from rtvla.systems.lag_plant import LagPlant
-    from rtvla.systems.proprio_sensor import ProprioSensor
-    from rtvla.systems.reference_command import ReferenceCommand
-    from rtvla.systems.speed_adapter import SpeedAdapter
-    from rtvla.systems.temporal_retimer import TemporalRetimer
-
-    n = arm.NUM_JOINTS
-    validate(s, num_joints=n)
-    h = s.servo_period
-    q0 = np.asarray(s.initial_q, dtype=float) if s.initial_q else arm.HOME_Q.copy()
-    limits = arm.joint_limits()
-    b = DiagramBuilder()
-    if s.plant.kind == "arm":
-        plant = ArmPlant(tau=s.plant.tau, period=h, plant_step=s.plant.plant_step, initial_q=q0,
-                         fast_pole=s.plant.fast_pole, gravity_compensation=s.plant.gravity_compensation,
-                         effort_saturation=s.plant.effort_saturation)
-        sample_period = s.plant.plant_step
-    else:
-        plant = LagPlant(n, tau=s.plant.tau, period=h, initial_q=q0)
-        sample_period = h
-    b.AddNamedSystem("plant", plant.diagram)
-    sensor = ProprioSensor(n, sample_period, h, s.delays.t_proprio, q0)
-    b.AddNamedSystem("proprio", sensor.diagram)
-    camera = b.AddNamedSystem("camera", DelayedCamera(n, s.camera.fps, s.delays.t_camera,
-                                                       s.delays.t_readout, s.camera.phase))
-    path = generate_demo_path(s.seed, q0, duration=s.duration * s.speed.factor + s.policy.horizon * s.policy.dt_demo,
-                              amplitude=s.demo.amplitude, move_time=s.demo.move_time,
-                              dwell_time=s.demo.dwell_time, kind=s.demo.kind,
-                              lower=limits.lower, upper=limits.upper)
-    model = ScriptedPathPolicy(path, s.policy.horizon, s.policy.dt_demo)
-    lat = s.policy.latency
-    policy = b.AddNamedSystem("policy", AsyncPolicy(
-        model, h, InferenceLatency(lat.kind, lat.mean, lat.spread, lat.minimum), seed=s.seed))
-    adapter = b.AddNamedSystem("speed_adapter", SpeedAdapter(s.speed.factor))
-    try:
-        retimer = TemporalRetimer(s.retimer.method, s.retimer.limits(), **s.retimer.options())
-    except (AttributeError, TypeError):  # an older TemporalRetimer / RetimerConfig
-        retimer = TemporalRetimer(s.retimer.method)
-    retimer = b.AddNamedSystem("retimer", retimer)
-    executor = b.AddNamedSystem("executor", ChunkExecutor(
-        n, h, s.executor.horizon, plan_capacity(s), s.executor.trigger_remaining,
-        s.executor.predicted_latency, q0, s.executor.on_invalid_chunk))
-    if command_system is not None:
-        command = _Stage(command_system)
-    elif s.command.kind == "mpc":
-        command = _Stage(make_lag_mpc(s, q0))
-    else:
-        command = ReferenceCommand(n, s.executor.horizon)
-    b.AddNamedSystem("command", command.diagram)
-
-    b.Connect(plant.GetOutputPort("q"), sensor.GetInputPort("q_true"))
-    b.Connect(plant.GetOutputPort("q"), camera.GetInputPort("world"))
-    b.Connect(camera.GetOutputPort("frame"), policy.GetInputPort("frame"))
-    b.Connect(sensor.GetOutputPort("reading"), policy.GetInputPort("joint_reading"))
-    b.Connect(executor.GetOutputPort("request"), policy.GetInputPort("request"))
-    b.Connect(policy.GetOutputPort("chunk"), adapter.GetInputPort("chunk"))
-    b.Connect(policy.GetOutputPort("chunk"), retimer.GetInputPort("chunk"))
-    b.Connect(adapter.GetOutputPort("speed_factors"), retimer.GetInputPort("speed_factors"))
-    b.Connect(retimer.GetOutputPort("timed_chunk"), executor.GetInputPort("timed_chunk"))
-    b.Connect(policy.GetOutputPort("chunk_id"), executor.GetInputPort("chunk_id"))
-    b.Connect(executor.GetOutputPort("reference"), command.GetInputPort("reference"))
-    b.Connect(sensor.GetOutputPort("reading"), command.GetInputPort("joint_reading"))
-    b.Connect(command.GetOutputPort("command"), plant.GetInputPort("command"))
-
-    signals = [
-        (plant.GetOutputPort("q"), _indexed("plant.q", n)),
-        (plant.GetOutputPort("v"), _indexed("plant.v", n)),
-        (command.GetOutputPort("command"), _indexed("command.y", n)),
-        (executor.GetOutputPort("status"),
-         [f"executor.{f}" for f in ChunkExecutor.STATUS_FIELDS] + _indexed("executor.reference", n)),
-        (executor.GetOutputPort("request"),
-         ["executor.request.request_id", "executor.request.t_request", "executor.request.t_start",
-          "executor.request.s_start"] + _indexed("executor.request.q_start", n)),
-        (sensor.GetOutputPort("reading"), ["proprio.stamp"] + _indexed("proprio.q", n)),
-        (policy.GetOutputPort("status"), [f"policy.{f}" for f in AsyncPolicy.STATUS_FIELDS]),
-        (camera.GetOutputPort("last_capture"),
-         ["camera.index", "camera.t_exposure", "camera.stamp", "camera.t_available"]
-         + _indexed("camera.content", n)),
-    ]
-    if command.num_output_ports() > 1:  # the MPC's status
-        from rtvla.systems.lag_mpc import LagMpc
-
-        signals.append((command.GetOutputPort("status"),
-                        [f"command.{f}" for f in LagMpc.STATUS_FIELDS] + _indexed("command.code", n)
-                        + _indexed("command.q_estimate", n)))
-    mux = b.AddNamedSystem("log_mux", Multiplexer([port.size() for port, _ in signals]))
-    columns: list[str] = []
-    for i, (port, names) in enumerate(signals):
-        assert port.size() == len(names), names[0]
-        b.Connect(port, mux.get_input_port(i))
-        columns += names
-    logger = b.AddNamedSystem("logger", VectorLogSink(mux.get_output_port().size(), h))
-    b.Connect(mux.get_output_port(), logger.get_input_port())
-    recorders = None
-    if record_inputs:  # the command stage's inputs as its update at t_k sees them
-        recorders = []
-        for name, port in (("reference", executor.GetOutputPort("reference")),
-                           ("joint_reading", sensor.GetOutputPort("reading"))):
-            rec = b.AddNamedSystem(f"record_{name}", VectorLogSink(port.size(), h))
-            b.Connect(port, rec.get_input_port())
-            recorders.append(rec)
-    diagram = b.Build()
-    diagram.set_name("rtvla_closed_loop")
-    loop = Loop(scenario=s, diagram=diagram, plant=plant, sensor=sensor, executor=executor,
-                command=command.diagram if isinstance(command, _Stage) else command,
-                logger=logger, columns=columns, initial_q=q0)
-    loop.recorders = recorders
-    return loop
-
-
-def run_loop(s: Scenario, command_system=None):
-    """Simulate ``build_loop(s)``; returns ``(log, summary, loop, simulator)``."""
+def run_loop(s: Scenario):
+    """Simulate ``closed_loop.build(s)``; returns ``(log, summary, loop, simulator)``."""
     from rtvla.analysis.summary import summarize
-    from rtvla.diagrams.closed_loop import simulate
+    from rtvla.diagrams.closed_loop import build, simulate
     from rtvla.diagrams.logs import chunk_table, log_frame
 
-    loop = build_loop(s, command_system)
+    loop = build(s)
     sim, wall = simulate(loop, progress_step=s.duration)
     context = sim.get_context()
     log = log_frame(loop, context)
@@ -275,9 +107,9 @@ def scenario_for(factor: float, kind: str, duration: float, plant: str = "arm", 
 def record_inputs(s: Scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Simulate ``s`` and return ``(times, references, readings)``: the
     command stage's two inputs at every tick, as its update there sees them."""
-    from rtvla.diagrams.closed_loop import simulate
+    from rtvla.diagrams.closed_loop import build, simulate
 
-    loop = build_loop(s, record_inputs=True)
+    loop = build(s, record_command_inputs=True)
     sim, _ = simulate(loop, progress_step=s.duration)
     ctx = sim.get_context()
     logs = [rec.FindLog(ctx) for rec in loop.recorders]
@@ -434,16 +266,12 @@ def _tick_problems(mpc, times, refs, readings):
 def tracking(factors=(1.0, 2.0, 3.0), duration: float = 10.0, horizons=(15, 20)):
     """Part 2: closed-loop tracking on ArmPlant, baseline and MPC; also returns
     the 3x logs for the figure."""
-    from rtvla.diagrams.closed_loop import run
-
     rows = {}
     logs = {}
     for f in factors:
         s = scenario_for(f, "reference", duration)
         log_b, sb, _, _ = run_loop(s)
-        check = run(s).summary["tracking_rms"]  # closed_loop.build itself
-        rows[(f, "baseline")] = dict(rms=sb["tracking_rms"], max=sb["tracking_max"], lag=sb["lag"],
-                                     build_rms=check, fallback=0)
+        rows[(f, "baseline")] = dict(rms=sb["tracking_rms"], max=sb["tracking_max"], lag=sb["lag"], fallback=0)
         logs[(f, "baseline")] = log_b
         for N in horizons:
             s = scenario_for(f, "mpc", duration)
@@ -494,9 +322,6 @@ def main(argv=None) -> dict:
             m = rows[(f, N)]
             print(f"{'':>5} {'MPC N=' + str(N):<18} {m['rms']:>10.4f} {m['max']:>10.4f} {m['rms'] / b['rms']:>6.3f} "
                   f"{m['fallback']:>9d}")
-        if abs(b["build_rms"] - b["rms"]) > 1e-12:
-            print(f"      note: closed_loop.build gives RMS {b['build_rms']:.6f} for this baseline "
-                  f"(bench_mpc.build_loop has diverged from it)")
     fig = plot(logs[(3.0, 15)], logs[(3.0, "baseline")], a.out,
                title="ArmPlant at 3x, MPC N = 15: reference, pre-amplified command, realised paths")
     print(f"\nfigure: {fig}")

@@ -42,7 +42,6 @@ from rtvla.systems.chunk_executor import ChunkExecutor
 from rtvla.systems.delayed_camera import DelayedCamera
 from rtvla.systems.lag_mpc import LagMpc
 from rtvla.systems.lag_plant import LagPlant
-from rtvla.systems.messages import RequestLayout
 from rtvla.systems.proprio_sensor import ProprioSensor
 from rtvla.systems.reference_command import ReferenceCommand
 from rtvla.systems.speed_adapter import SpeedAdapter
@@ -61,6 +60,7 @@ class ClosedLoop:
         plant, sensor, camera, policy, adapter, retimer, executor, command: the stages.
         monitor: the ``TaskMonitor`` (None without a task).
         objects: the episode's true object positions (empty without a task).
+        recorders: the command-input loggers of ``build(record_command_inputs=True)``.
             The primitive ones (plant, sensor, command) are built into the
             loop's diagram (their ``.diagram`` is a stand-in, see
             ``rtvla.systems.stage_wiring``): evaluate one of their ports with
@@ -86,6 +86,7 @@ class ClosedLoop:
     initial_q: np.ndarray
     monitor: object = None
     objects: dict = None
+    recorders: list = None
 
     def set_initial_state(self, root_context, q=None) -> None:
         """Put every stage of ``root_context`` at rest at ``q`` (default: the
@@ -112,8 +113,13 @@ def plan_capacity(s: Scenario) -> int:
     return int(math.ceil(seconds / s.servo_period)) + 8
 
 
-def build(s: Scenario) -> ClosedLoop:
-    """Wire the closed loop for scenario ``s`` (validated first)."""
+def build(s: Scenario, record_command_inputs: bool = False) -> ClosedLoop:
+    """Wire the closed loop for scenario ``s`` (validated first).
+
+    ``record_command_inputs``: also log the command stage's two inputs (the
+    executor's whole reference horizon and the joint reading) every tick, as
+    the stage sees them, into ``ClosedLoop.recorders`` (for replaying them,
+    e.g. to time MPC back-ends on the same problems)."""
     n = arm.NUM_JOINTS
     validate(s, num_joints=n)
     h = s.servo_period
@@ -244,12 +250,20 @@ def build(s: Scenario) -> ClosedLoop:
     logger = b.AddNamedSystem("logger", VectorLogSink(mux.get_output_port().size(), h))
     b.Connect(mux.get_output_port(), logger.get_input_port())
 
+    recorders = []
+    if record_command_inputs:
+        for name, port in (("reference", executor.GetOutputPort("reference")),
+                           ("joint_reading", sensor.GetOutputPort("reading"))):
+            rec = b.AddNamedSystem(f"record_{name}", VectorLogSink(port.size(), h))
+            b.Connect(port, rec.get_input_port())
+            recorders.append(rec)
+
     diagram = b.Build()
     diagram.set_name("rtvla_closed_loop")
     return ClosedLoop(scenario=s, diagram=diagram, plant=plant, sensor=sensor, camera=camera,
                       policy=policy, adapter=adapter, retimer=retimer, executor=executor,
                       command=command, logger=logger, columns=columns, initial_q=q0, monitor=monitor,
-                      objects=objects)
+                      objects=objects, recorders=recorders)
 
 
 @dataclass
@@ -288,7 +302,7 @@ def simulate(loop: ClosedLoop, progress: Callable[[float], None] | None = None,
     start = _time.perf_counter()
     sim.Initialize()
     t = 0.0
-    monitor = getattr(loop, "monitor", None)  # analysis/bench_mpc.py has its own loop type
+    monitor = loop.monitor
     monitor_ctx = monitor.GetMyContextFromRoot(sim.get_context()) if monitor is not None else None
     while t < t_end - 1e-12:
         t = min(t_end, t + progress_step)
