@@ -9,6 +9,12 @@ Commands:
   recording and write a YAML of delays that a scenario accepts.
 - ``rtvla gap MEASURED --scenario S --out DIR``: replay a measured log, name
   the effect the model lacks, write a report and the fitted effects.
+- ``rtvla rollout --task T --speed S --episodes N --mode M --out PATH``: N
+  seeded task episodes in worker processes; the episode table and a summary.
+- ``rtvla sweep --task T,... --speeds ... --delay-scale ... --modes ... --out DIR``:
+  a resumable grid of episodes; the episode and summary tables.
+- ``rtvla figures TABLE --out DIR``: the failure-distribution and cycle-time
+  figures of an episode table.
 
 Every command is a thin layer over the library (``rtvla.diagrams``), so what
 it does can be done from Python too.
@@ -17,6 +23,8 @@ it does can be done from Python too.
 from __future__ import annotations
 
 import argparse
+import json
+import os
 import sys
 
 from rtvla.diagrams.scenario import ScenarioError, dump_scenario, load_scenario, scenario_names
@@ -94,6 +102,123 @@ def _gap(args) -> int:
     for name, path in paths.items():
         print(f"  wrote {name:<8} {path}")
     return 0
+
+
+def _csv_list(text: str, what: str) -> list:
+    items = [t.strip() for t in str(text).split(",") if t.strip()]
+    if not items:
+        from rtvla.analysis.rollout import RolloutError
+
+        raise RolloutError(f"{what} has no values: {text!r}")
+    return items
+
+
+def _write_scenario(spec, path) -> None:
+    from rtvla.analysis.rollout import build_scenario
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(f"# resolved scenario of {json.dumps(spec.key())}\n" + dump_scenario(build_scenario(spec)))
+
+
+def _rollout(args) -> int:
+    from pathlib import Path
+
+    from rtvla.analysis.rollout import EpisodeSpec, describe, rollout, write_table
+
+    seeds = [int(x) for x in _csv_list(args.seeds, "--seeds")] if args.seeds else None
+    out = Path(args.out)
+    if out.suffix not in ("", ".parquet", ".csv"):
+        from rtvla.analysis.rollout import RolloutError
+
+        raise RolloutError(f"--out {args.out!r}: give a .parquet or .csv file, or a folder")
+    table = rollout(args.task, args.speed, args.mode, episodes=args.episodes if seeds is None else None,
+                    seeds=seeds, plant=args.plant, overrides=args.set or "", delay_scale=args.delay_scale,
+                    jobs=args.jobs or os.cpu_count() or 1, max_tasks_per_child=args.max_tasks_per_child,
+                    progress=not args.quiet)
+    paths = write_table(table, out)
+    spec = EpisodeSpec(args.task, args.speed, args.mode, int(table["seed"].iloc[0]), args.plant, args.delay_scale,
+                       overrides=args.set or "")
+    scenario_path = (out / "scenario.yaml") if not out.suffix else out.with_suffix(".scenario.yaml")
+    _write_scenario(spec, scenario_path)
+    print(f"{spec.task} at {spec.speed:g}x, mode {spec.mode}, plant {spec.plant}: {len(table)} episodes")
+    print("  " + describe(table).replace("\n", "\n  "))
+    for p in paths + [scenario_path]:
+        print(f"  wrote {p}")
+    return 0
+
+
+def _sweep(args) -> int:
+    from rtvla.analysis.sweep import SweepGrid, parse_shard, sweep
+    from rtvla.analysis.rollout import parse_grid
+
+    tasks = _csv_list(args.task, "--task")
+    if tasks == ["all"]:
+        from rtvla.analysis.rollout import task_scenarios
+
+        tasks = sorted(task_scenarios())
+    grid = SweepGrid(
+        tasks=tuple(tasks), speeds=tuple(_csv_list(args.speeds, "--speeds")),
+        delay_scales=tuple(_csv_list(args.delay_scale, "--delay-scale")),
+        modes=tuple(_csv_list(args.modes, "--modes")),
+        fields=tuple(parse_grid(g) for g in args.grid or ()),
+        episodes=args.episodes if not args.seeds else None,
+        seeds=tuple(int(x) for x in _csv_list(args.seeds, "--seeds")) if args.seeds else None,
+        plant=args.plant, overrides=args.set or "")
+    shard = parse_shard(args.shard) if args.shard else None
+    try:
+        result = sweep(grid, args.out, jobs=args.jobs, max_tasks_per_child=args.max_tasks_per_child, shard=shard,
+                       progress=not args.quiet, figures=args.figures)
+    except KeyboardInterrupt:
+        print(f"rtvla sweep: interrupted; the finished episodes are in {args.out}/episodes: rerun the same "
+              f"command to resume", file=sys.stderr)
+        return 130
+    from pathlib import Path
+
+    for point in grid.points():
+        name = "_".join(str(v) for k, v in point.key().items() if k != "seed").replace("/", "-")
+        _write_scenario(point, Path(args.out) / "scenarios" / f"{name}.yaml")
+    print(f"sweep: {result.n_total} episodes in the grid{' (shard %d/%d)' % shard if shard else ''}: "
+          f"{result.n_run} run now, {result.n_skipped} already in the store"
+          + (f", {result.n_broken} unreadable store file(s) redone" if result.n_broken else "")
+          + (f"; {result.missing} still missing" if result.missing else ""))
+    if len(result.summary):
+        cols = grid.axis_columns + ["episodes", "success_rate", "median_cycle_time", "top_failure_phase"]
+        varying = [c for c in grid.axis_columns if result.summary[c].nunique() > 1]
+        shown = result.summary[[c for c in cols if c in varying or c not in grid.axis_columns]]
+        print(shown.to_string(index=False, float_format=lambda v: f"{v:.3g}"))
+    for name, path in result.paths.items():
+        print(f"  wrote {name:<12} {path}")
+    return 0
+
+
+def _figures(args) -> int:
+    from rtvla.analysis.figures import parse_where, write_figures
+    from rtvla.analysis.rollout import read_table
+
+    table = read_table(args.table)
+    speeds = tuple(float(s) for s in _csv_list(args.speeds, "--speeds"))
+    paths = write_figures(table, args.out, where=parse_where(args.where), speeds=speeds,
+                          min_success=args.min_success)
+    for name, path in paths.items():
+        print(f"  wrote {name:<12} {path}")
+    return 0
+
+
+def _add_episode_args(a) -> None:
+    from rtvla.analysis.rollout import MODES, PLANTS
+
+    a.add_argument("--episodes", type=int, default=10, help="run seeds 0..N-1 (default 10)")
+    a.add_argument("--seeds", metavar="LIST", default=None, help="comma-separated seeds instead of --episodes")
+    a.add_argument("--plant", default="arm", choices=PLANTS,
+                   help="arm: the MultibodyPlant arm (the task scenarios' own); lag: the ideal first-order lag, "
+                        "~3x faster to simulate (default arm)")
+    a.add_argument("--set", metavar="YAML", default=None,
+                   help="overrides on top of the task's scenario, e.g. \"{policy: {compensate_delays: false}}\"; "
+                        "the other options win over it")
+    a.add_argument("--jobs", type=int, default=None, help="worker processes (default: os.cpu_count())")
+    a.add_argument("--max-tasks-per-child", type=int, default=4, metavar="K",
+                   help="a worker is replaced after K episodes, which bounds memory (default 4)")
+    a.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 def make_parser() -> argparse.ArgumentParser:
@@ -184,6 +309,66 @@ def make_parser() -> argparse.ArgumentParser:
                      help="accept an effect only if it cuts the held-out RMS by this fraction (default 0.10)")
     gap.add_argument("--max-effects", type=int, default=3, help="at most this many effects (default 3)")
     gap.set_defaults(func=_gap)
+
+    from rtvla.analysis.rollout import MODES
+
+    ro = sub.add_parser(
+        "rollout", help="run N seeded task episodes of one condition; write the episode table",
+        description="Run seeded episodes of one task at one speed and executor mode in worker processes and "
+                    "write the episode table (one row per episode: seed, outcome, failure time/phase/kind/"
+                    "cause, cycle time, progress, chunks, ...; README, 'Rollouts and sweeps'). --out FILE.parquet "
+                    "or FILE.csv writes that file; --out DIR writes DIR/episodes.parquet and DIR/episodes.csv. "
+                    "The resolved scenario (first seed) goes beside it. Prints the success rate, failures by "
+                    "phase kind and cause, and the median cycle time.")
+    ro.add_argument("--task", required=True, help="a task or its scenario: shirt_folding (shirt), "
+                    "place_into_fixture (fixture), pick_and_latch (latch)")
+    ro.add_argument("--speed", type=float, required=True, help="speed factor over the demonstration (> 0)")
+    ro.add_argument("--mode", default="rtc", help=f"executor mode: {', '.join(MODES)} (default rtc)")
+    ro.add_argument("--delay-scale", type=float, default=1.0,
+                    help="multiply the sensing delays and the inference latency by this (default 1)")
+    _add_episode_args(ro)
+    ro.add_argument("--out", required=True, metavar="FILE_OR_DIR", help="a .parquet or .csv file, or a folder")
+    ro.set_defaults(func=_rollout)
+
+    sw = sub.add_parser(
+        "sweep", help="a resumable grid of task episodes: speed x delay x mode x task x any field",
+        description="Run every combination of the axes times the seeds in worker processes, one progress bar "
+                    "over all episodes. Each finished episode is stored at once as DIR/episodes/<key hash>.json "
+                    "(key: the grid values and the seed), so a sweep stopped halfway resumes with the same "
+                    "command, skipping the finished episodes (an unreadable file is redone). At the end: "
+                    "DIR/episodes.parquet (every episode), DIR/summary.parquet and DIR/summary.csv (success rate "
+                    "per grid point), DIR/scenarios/*.yaml (each grid point's resolved scenario, seed 0), and "
+                    "with --figures DIR/figures/.")
+    sw.add_argument("--task", required=True, help="comma-separated tasks or their scenarios, or all")
+    sw.add_argument("--speeds", default="1", help="comma-separated speed factors (default 1)")
+    sw.add_argument("--delay-scale", default="1", metavar="LIST",
+                    help="comma-separated multipliers of every delay: delays.t_camera, t_readout, t_proprio and "
+                         "the inference latency (policy.latency mean, spread, minimum) (default 1)")
+    sw.add_argument("--modes", default="rtc", help=f"comma-separated executor modes of {', '.join(MODES)} "
+                                                    "(default rtc)")
+    sw.add_argument("--grid", action="append", metavar="FIELD=v1,v2",
+                    help="another axis on any scalar scenario field, e.g. executor.horizon=10,15 (repeatable)")
+    sw.add_argument("--shard", metavar="I/M", default=None,
+                    help="run only the I-th of M disjoint parts of the grid (by key hash), e.g. one per machine")
+    sw.add_argument("--figures", action="store_true", help="also write the figures into DIR/figures/")
+    _add_episode_args(sw)
+    sw.add_argument("--out", required=True, metavar="DIR", help="the sweep's folder; rerun with it to resume")
+    sw.set_defaults(func=_sweep)
+
+    fg = sub.add_parser(
+        "figures", help="failure-distribution and cycle-time figures from an episode table",
+        description="Write failure_distribution_<task>.png (where the failures happen at 1x, 2x, 3x, coloured "
+                    "by phase kind), cycle_times.png (demonstration vs VLA at 1x vs VLA sped up vs human) and "
+                    "cycle_times.csv into --out, from an episode table (rollout/sweep output). Axes other than "
+                    "task and speed are cut to one value: mode rtc and delay scale 1 if present, or --where.")
+    fg.add_argument("table", metavar="TABLE", help="episodes.parquet/.csv, or a rollout/sweep folder")
+    fg.add_argument("--out", required=True, metavar="DIR", help="output folder")
+    fg.add_argument("--where", action="append", metavar="COLUMN=VALUE",
+                    help="keep only these episodes, e.g. mode=naive (repeatable)")
+    fg.add_argument("--speeds", default="1,2,3", help="speeds of the failure figure's rows (default 1,2,3)")
+    fg.add_argument("--min-success", type=float, default=0.8,
+                    help="success rate a speed needs to be the 'sped up' bar (default 0.8)")
+    fg.set_defaults(func=_figures)
     return p
 
 
