@@ -18,6 +18,11 @@
 - ``n_chunks`` (chunks spliced into the plan), ``n_rejected_chunks``,
   ``n_inferences`` (inferences the policy started), ``mean_latency`` (s, mean
   request-to-answer time of the spliced chunks), ``max_splice_late`` (s).
+- ``splice_step_max`` / ``chunk_step_max`` (rad): the largest step-to-step
+  change of the reference (``executor.reference``, any joint) from the tick
+  before a splice to the splice's first tick, and the largest at every other
+  tick (inside chunks); ``splice_jump_ratio`` = their ratio (<= 1: no jump at
+  the chunk boundaries). See ``splice_steps``.
 """
 
 from __future__ import annotations
@@ -44,6 +49,31 @@ def estimate_lag(t: np.ndarray, reference: np.ndarray, realised: np.ndarray, max
         if v < best:
             best, best_k = v, k
     return best_k * dt
+
+
+def splice_steps(log: pd.DataFrame, chunks: pd.DataFrame, period: float) -> tuple[float, float]:
+    """(largest reference step at a splice, largest elsewhere), rad.
+
+    The logged ``executor.reference`` at time t is the reference the servo
+    samples at t (the executor writes it one tick ahead), and a chunk's
+    ``t_splice`` is the tick of its first sample; so the step at a splice is
+    the change from the row before ``t_splice`` to the row at it. Splices
+    outside the log (the episode ended first) are ignored; nan where there
+    is nothing to measure."""
+    r = _cols(log, "executor.reference")
+    t = log["time"].to_numpy()
+    if len(t) < 2:
+        return float("nan"), float("nan")
+    step = np.max(np.abs(np.diff(r, axis=0)), axis=1)  # step[i]: row i -> row i + 1
+    at = np.zeros(step.size, dtype=bool)
+    if len(chunks):
+        ok = chunks[(chunks["rejected"] == "") & (chunks["step"] == 0)]
+        rows = np.rint((ok["t_splice"].to_numpy(dtype=float) - t[0]) / period).astype(int)
+        rows = rows[(rows >= 1) & (rows < len(t))]
+        at[rows - 1] = True
+    splice = float(step[at].max()) if at.any() else float("nan")
+    inside = float(step[~at].max()) if (~at).any() else float("nan")
+    return splice, inside
 
 
 def task_outcome(log: pd.DataFrame, scenario) -> dict:
@@ -82,6 +112,7 @@ def summarize(log: pd.DataFrame, chunks: pd.DataFrame, scenario, wall_time: floa
     rejected = chunks[chunks["rejected"] != ""].drop_duplicates("chunk_id") if len(chunks) else chunks
     duration = float(t[-1] - t[0]) if len(t) else 0.0
     out = task_outcome(log, scenario) if scenario.task.name else {}
+    splice_step, chunk_step = splice_steps(log, chunks, h)
     return out | {
         "scenario": scenario.name,
         "seed": scenario.seed,
@@ -102,4 +133,7 @@ def summarize(log: pd.DataFrame, chunks: pd.DataFrame, scenario, wall_time: floa
         "n_inferences": int(log["policy.n_inferences"].iloc[-1]),
         "mean_latency": float((spliced["t_answer"] - spliced["t_request"]).mean()) if len(spliced) else float("nan"),
         "max_splice_late": float(spliced["late"].max()) if len(spliced) else float("nan"),
+        "splice_step_max": splice_step,
+        "chunk_step_max": chunk_step,
+        "splice_jump_ratio": splice_step / chunk_step if chunk_step > 0 else float("nan"),
     }

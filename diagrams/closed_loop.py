@@ -171,7 +171,9 @@ def build(s: Scenario, record_command_inputs: bool = False) -> ClosedLoop:
                                                           **s.retimer.options()))
     executor = b.AddNamedSystem("executor", ChunkExecutor(
         n, h, s.executor.horizon, plan_capacity(s), s.executor.trigger_remaining,
-        s.executor.predicted_latency, q0, s.executor.on_invalid_chunk, s.executor.execute_demo))
+        s.executor.predicted_latency, q0, s.executor.on_invalid_chunk, s.executor.execute_demo,
+        mode=s.executor.mode, deadline=s.executor.deadline or math.inf,
+        position_limits=(limits.lower, limits.upper)))
     if s.command.kind == "mpc":
         command = b.AddNamedSystem("command", LagMpc(n, s.executor.horizon, h, t_proprio=s.delays.t_proprio,
                                                      sample_period=sample_period, initial_q=q0,
@@ -191,13 +193,15 @@ def build(s: Scenario, record_command_inputs: bool = False) -> ClosedLoop:
         monitor = b.AddNamedSystem("monitor", TaskMonitor(task, objects, h, time_limit, kinematics=kin))
         b.Connect(plant.GetOutputPort("q"), monitor.GetInputPort("q"))
         b.Connect(plant.GetOutputPort("v"), monitor.GetInputPort("v"))
-        pick_s = b.AddNamedSystem("plan_progress", split(
-            [2, 1, executor.GetOutputPort("status").size() - 3], ["before", "s", "after"]))
-        b.Connect(executor.GetOutputPort("status"), pick_s.get_input_port())
-        b.Connect(pick_s.GetOutputPort("s"), monitor.GetInputPort("progress"))
-        # The executor does not report a policy deadline yet (issue 3): never.
-        no_timeout = b.AddNamedSystem("no_policy_timeout", ConstantVectorSource([0.0]))
-        b.Connect(no_timeout.get_output_port(), monitor.GetInputPort("policy_timeout"))
+        fields = ChunkExecutor.STATUS_FIELDS
+        i_s, i_to = fields.index("s"), fields.index("policy_timeout")
+        assert i_s < i_to
+        pick = b.AddNamedSystem("executor_status_split", split(
+            [i_s, 1, i_to - i_s - 1, 1, executor.GetOutputPort("status").size() - i_to - 1],
+            ["before", "s", "between", "policy_timeout", "after"]))
+        b.Connect(executor.GetOutputPort("status"), pick.get_input_port())
+        b.Connect(pick.GetOutputPort("s"), monitor.GetInputPort("progress"))
+        b.Connect(pick.GetOutputPort("policy_timeout"), monitor.GetInputPort("policy_timeout"))
     else:
         monitor = None
         b.Connect(plant.GetOutputPort("q"), camera.GetInputPort("world"))

@@ -40,7 +40,7 @@ import pandas as pd
 from rtvla.diagrams.scenario import dump_scenario
 
 _CHUNK_META = ("chunk_id", "request_id", "t_request", "t_answer", "t_start", "t_received",
-               "t_splice", "late", "jump", "rejected")
+               "t_splice", "late", "jump", "n_clipped", "rejected")
 
 
 def log_frame(loop, context, episode: int = 0) -> pd.DataFrame:

@@ -206,6 +206,14 @@ class ExecutorConfig:
         predicted_latency: the client's estimate of request-to-chunk time (s).
         capacity: plan buffer in ticks; 0 sizes it from the slowest chunk.
         on_invalid_chunk: ``reject`` (keep the plan, record it) or ``raise``.
+        mode: how chunks are executed (``rtvla.systems.chunk_executor``):
+            ``rtc`` -- real-time chunking, the prefix that runs during
+            inference is frozen and the chunk continues it (the method);
+            ``naive`` -- asynchronous, a chunk replaces the plan when it
+            arrives; ``sync`` -- wait for each chunk, holding still.
+        deadline: a request unanswered for this long is a policy timeout
+            (s; 0 = no deadline): the executor finishes its plan, holds, and
+            the task fails with cause "policy timeout".
     """
 
     horizon: int = 15
@@ -214,6 +222,8 @@ class ExecutorConfig:
     predicted_latency: float = 0.07
     capacity: int = 0
     on_invalid_chunk: str = "reject"
+    mode: str = "rtc"
+    deadline: float = 0.5
 
 
 @dataclass
@@ -444,7 +454,7 @@ def validate(s: Scenario, num_joints: typing.Optional[int] = None) -> None:
         _positive(s, p)
     for p in ("delays.t_camera", "delays.t_readout", "delays.t_proprio", "policy.latency.mean",
               "policy.latency.spread", "policy.latency.minimum", "executor.trigger_remaining",
-              "executor.predicted_latency", "demo.dwell_time", "executor.execute_demo"):
+              "executor.predicted_latency", "demo.dwell_time", "executor.execute_demo", "executor.deadline"):
         _nonnegative(s, p)
     _require(0 <= s.camera.phase < 1.0 / s.camera.fps, "camera.phase", "must be in [0, 1/fps)", s.camera.phase)
     _require(s.seed >= 0, "seed", "must be >= 0", s.seed)
@@ -481,6 +491,9 @@ def validate(s: Scenario, num_joints: typing.Optional[int] = None) -> None:
         if num_joints is not None:
             _require(len(v) in (0, 1, num_joints), p, f"must have 0 (default), 1 or {num_joints} entries", v)
     _one_of(s, "executor.on_invalid_chunk", ("reject", "raise"))
+    from rtvla.systems.chunk_executor import MODES as EXECUTOR_MODES
+
+    _one_of(s, "executor.mode", EXECUTOR_MODES)
     _one_of(s, "command.kind", ("reference", "mpc"))
     _one_of(s, "command.backend", ("dense", "osqp", "acados"))
     _one_of(s, "command.on_invalid_input", ("raise", "hold"))

@@ -4,17 +4,38 @@ Client side. It holds the current time-stamped plan, already resampled onto
 the servo grid, and every servo tick:
 
 1. if the server has published a new chunk, fetches the ``TimedChunk``,
-   validates it and splices it into the plan at the tick it was predicted to
-   start (``chunk.t_start``; if the chunk arrives after that, at the next
-   tick, skipping the part that is already in the past);
+   validates it and splices it into the plan (where: see the modes below);
 2. outputs the reference over the controller's horizon for the next tick,
    padded with the plan's last sample where the plan is shorter;
 3. asks for the next chunk when the plan left is at most
-   ``trigger_remaining`` seconds and no request is outstanding. The request
-   says when the new chunk is predicted to start (``t_request +
-   predicted_latency``, on the servo grid) and where the plan will be then,
-   so the policy continues the plan from the end of the prefix that runs
-   while it thinks.
+   ``trigger_remaining`` seconds (or the execution horizon ``execute_demo``
+   is reached) and no request is outstanding;
+4. declares a policy timeout when a request has been outstanding for more
+   than ``deadline`` seconds: it finishes the plan it has, then holds its
+   last sample (which is inside ``position_limits``, every chunk being
+   clipped into them), sends no further request and rejects chunks that
+   come after that; ``status.policy_timeout`` says so (the task monitor
+   fails the episode with cause "policy timeout"). A real client would wait
+   for an operator here, not resume on its own.
+
+Modes (paper, sections 1 and 3.1; Black et al., real-time chunking):
+
+- ``rtc`` (real-time-chunking-consistent, the method): the request says when
+  the new chunk is predicted to start, ``t_request + predicted_latency``
+  rounded up onto the servo grid, and where the plan will be then; the
+  prefix that runs while the policy thinks is frozen, the policy continues
+  it from its end, and the chunk is spliced in at exactly that tick (if it
+  arrives later, at the next tick, skipping the part already in the past).
+- ``naive`` (naive asynchronous, a baseline): the request carries the plan
+  at the tick after the request (the state the policy is asked to act
+  from); when the chunk arrives it replaces the plan at the next tick,
+  starting from its first waypoint. The plan moved on while the policy
+  thought, so each splice jumps back by what ran meanwhile.
+- ``sync`` (synchronous, a baseline): the executor asks only once the plan
+  has run out, holds position while the policy thinks, and starts the chunk
+  from its first waypoint when it arrives; with ``execute_demo`` > 0 only
+  that much demonstration time of each chunk is executed before the next
+  request (the execution horizon), the rest is dropped.
 
 A chunk with a non-finite waypoint or duration, the wrong shape, or one too
 long for the plan buffer is rejected with a clear message: with
@@ -40,7 +61,7 @@ Ports:
 - output ``reference`` ((N+1) n, rad): ``r_0 .. r_N`` for ticks
   ``t_{k+1} .. t_{k+1+N}``, row-major (sample-major).
 - output ``request`` (4 + n): see ``RequestLayout``.
-- output ``status`` (9 + n): ``STATUS_FIELDS``, then ``r_0`` (n).
+- output ``status`` (10 + n): ``STATUS_FIELDS``, then ``r_0`` (n).
 
 All outputs are state output ports (no direct feedthrough).
 
@@ -58,6 +79,12 @@ Args:
     predicted_latency: the executor's estimate of request-to-chunk time (s).
     initial_q: where the arm rests at t = 0 (rad).
     on_invalid_chunk: ``"reject"`` or ``"raise"``.
+    mode: ``"rtc"`` (default), ``"naive"`` or ``"sync"`` (see above).
+    deadline: seconds a request may stay unanswered before the policy is
+        declared timed out (``math.inf`` = never).
+    position_limits: ``(lower, upper)`` joint limits (rad, n each) into
+        which every chunk's waypoints are clipped (the count is recorded in
+        the splice log as ``n_clipped``), or None (no clipping).
 """
 
 from __future__ import annotations
@@ -74,6 +101,9 @@ from rtvla.systems.messages import RequestLayout, TimedChunk
 _EPS = 1e-9
 
 
+MODES = ("rtc", "naive", "sync")
+
+
 class InvalidChunkError(ValueError):
     """A chunk the executor cannot run."""
 
@@ -82,20 +112,24 @@ class ChunkExecutor(LeafSystem):
     # status = STATUS_FIELDS, then r_0 (n): the reference for the next tick,
     # repeated from ``reference`` so a log needs no extra system to pick it.
     STATUS_FIELDS = ("active_chunk_id", "plan_remaining", "s", "holding", "n_splices",
-                     "n_rejected", "request_id", "last_splice_late", "last_splice_jump")
+                     "n_rejected", "request_id", "last_splice_late", "last_splice_jump", "policy_timeout")
     # Plan metadata (the head of the plan group): t0 = time of plan row 0;
     # last = index of the plan's last sample; seen = id of the newest chunk
     # received; trigger = plan index from which the next request goes out
     # (+inf while one is outstanding); answered = newest request id answered;
     # next = plan index of the tick after the last update's (the update at
     # the tick t_k = t0 + (j - 1) h has next = j; a splice rebases it to 0),
-    # counted rather than recomputed from the clock on every tick.
-    _T0, _LAST, _SEEN, _TRIGGER, _ANSWERED, _NEXT = range(6)
-    _M = 6
+    # counted rather than recomputed from the clock on every tick;
+    # deadline = plan index at which the outstanding request times out (+inf
+    # when none is outstanding).
+    _T0, _LAST, _SEEN, _TRIGGER, _ANSWERED, _NEXT, _DEADLINE = range(7)
+    _M = 7
+    _NS = len(STATUS_FIELDS)
 
     def __init__(self, num_joints: int, period: float, horizon: int, capacity: int,
                  trigger_remaining: float, predicted_latency: float, initial_q,
-                 on_invalid_chunk: str = "reject", execute_demo: float = 0.0):
+                 on_invalid_chunk: str = "reject", execute_demo: float = 0.0, mode: str = "rtc",
+                 deadline: float = math.inf, position_limits=None):
         super().__init__()
         n = self.num_joints = int(num_joints)
         if int(horizon) != horizon or horizon < 1:
@@ -121,6 +155,21 @@ class ChunkExecutor(LeafSystem):
         self.execute_demo = float(execute_demo)
         self.predicted_latency = float(predicted_latency)
         self.on_invalid_chunk = on_invalid_chunk
+        if mode not in MODES:
+            raise ValueError(f"ChunkExecutor: mode must be one of {MODES}, got {mode!r}")
+        self.mode = mode
+        if math.isnan(deadline) or deadline <= 0:
+            raise ValueError(f"ChunkExecutor: deadline must be a number > 0 s (inf = none), got {deadline!r}")
+        self.deadline = float(deadline)
+        self.position_limits = None
+        if position_limits is not None:
+            lo, hi = (np.asarray(v, dtype=float) for v in position_limits)
+            if lo.shape != (n,) or hi.shape != (n,) or not np.all(lo <= hi):
+                raise ValueError(f"ChunkExecutor: position_limits must be (lower, upper) of {n} values each "
+                                 f"with lower <= upper, got {position_limits!r}")
+            if np.any(q0 < lo) or np.any(q0 > hi):
+                raise ValueError(f"ChunkExecutor: initial_q {q0.tolist()} is outside position_limits")
+            self.position_limits = (lo, hi)
         self.initial_q = q0.copy()
         # Plan rows: capacity, plus N + 1 rows of padding that repeat the last
         # sample, so the horizon is always one contiguous slice.
@@ -157,8 +206,8 @@ class ChunkExecutor(LeafSystem):
         n, rows = self.num_joints, self._rows
         # t0, last, seen chunk id, trigger (plan row 0: nothing is outstanding,
         # the one-sample plan has run out), answered request id, next (the
-        # first update, at t = t0, is for plan row 1).
-        meta = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0])
+        # first update, at t = t0, is for plan row 1), deadline (none).
+        meta = np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, math.inf])
         plan_s = np.zeros(rows)  # one sample (padded): rest at q0, demonstration time 0
         plan_q = np.tile(q0, rows)
         ref = np.tile(q0, self.horizon + 1)
@@ -230,7 +279,7 @@ class ChunkExecutor(LeafSystem):
         if self._chunk_id.Eval(context).item(0) > x.item(2) + 0.5:
             self._receive(context, discrete_state, x, discrete_state.get_mutable_value(self._status),
                           context.get_time())
-        _, last, _, trigger, _, j = x[:self._M].tolist()
+        _, last, _, trigger, _, j, deadline = x[:self._M].tolist()
         q0, s0, n, window, h, _ = self._hot
         last = int(last)
         j = int(j) + 1  # plan index of the next tick
@@ -243,9 +292,13 @@ class ChunkExecutor(LeafSystem):
         status[1] = (last - k) * h  # plan_remaining
         status[2] = x[s0 + k]  # s
         status[3] = 1.0 if j >= last else 0.0  # holding
-        status[9:] = ref[:n]  # r_0
+        status[self._NS:] = ref[:n]  # r_0
         if j >= trigger:  # nothing outstanding and the plan is running out
             self._request(discrete_state, x, context.get_time(), status)
+        elif j >= deadline:  # the outstanding request is too old
+            x[self._DEADLINE] = math.inf
+            x[self._TRIGGER] = math.inf  # no further request: hold (see module doc)
+            status[9] = 1.0  # policy_timeout
 
     def _update_trigger(self, x, status, s_from: float | None = None) -> None:
         """Set the plan index from which the next request goes out: the first
@@ -256,10 +309,13 @@ class ChunkExecutor(LeafSystem):
         ``s_from``, the first plan index whose demonstration time reaches
         ``s_from + execute_demo`` if that comes earlier."""
         meta = x[:self._M]
-        if meta[self._ANSWERED] < status[6] - 0.5:
+        if meta[self._ANSWERED] < status[6] - 0.5 or status[9] > 0.5:  # outstanding, or timed out
             meta[self._TRIGGER] = math.inf
             return
         last = int(meta[self._LAST])
+        if self.mode == "sync":  # ask once the plan has run out (execute_demo cut it at the splice)
+            meta[self._TRIGGER] = last
+            return
         limit, h = self.trigger_remaining + _EPS, self.period
 
         def low_enough(k):  # the product the status reports, compared as _tick did
@@ -279,7 +335,10 @@ class ChunkExecutor(LeafSystem):
         meta, plan_s, plan_q = self._views(x)
         h = self.period
         t0, last = float(meta[self._T0]), int(meta[self._LAST])
-        js = int(math.ceil((t + self.predicted_latency - t0) / h - _EPS))
+        if self.mode == "rtc":  # where the plan will be when the chunk is predicted to start
+            js = int(math.ceil((t + self.predicted_latency - t0) / h - _EPS))
+        else:  # where it is now: the tick after this update (naive; sync: the plan's end)
+            js = int(round((t - t0) / h)) + 1
         t_start = t0 + js * h
         row = min(js, last)
         status[6] += 1.0
@@ -290,6 +349,10 @@ class ChunkExecutor(LeafSystem):
         req[RequestLayout.S_START] = plan_s[row]
         req[RequestLayout.Q_START:] = plan_q[row]
         meta[self._TRIGGER] = math.inf  # outstanding until a chunk answers it
+        if self.deadline < math.inf:  # plan index of the tick at which it times out
+            # The first update at or after t + deadline; _tick compares the
+            # plan index of the tick after its update.
+            meta[self._DEADLINE] = int(round((t - t0) / h)) + 1 + int(math.ceil(self.deadline / h - _EPS))
 
     def _receive(self, context, discrete_state, x, status, t):
         new_id = int(self._chunk_id.Eval(context)[0] + 0.5)
@@ -300,6 +363,8 @@ class ChunkExecutor(LeafSystem):
         record = {"chunk_id": new_id, "t_received": t}
         if tc is not None:
             meta[self._ANSWERED] = max(meta[self._ANSWERED], tc.chunk.request_id)
+            if meta[self._ANSWERED] >= status[6] - 0.5:
+                meta[self._DEADLINE] = math.inf  # the outstanding request is answered
             record.update(request_id=tc.chunk.request_id, t_request=tc.chunk.t_request,
                           t_answer=tc.chunk.t_answer, t_start=tc.chunk.t_start, timed_chunk=tc)
         try:
@@ -307,6 +372,9 @@ class ChunkExecutor(LeafSystem):
                 raise InvalidChunkError(f"the server announced chunk {new_id} but sent none")
             if tc.chunk_id != new_id:
                 raise InvalidChunkError(f"the server announced chunk {new_id} but sent chunk {tc.chunk_id}")
+            if status[9] > 0.5:
+                raise InvalidChunkError(f"chunk {new_id} came after the policy deadline "
+                                        f"({self.deadline} s) had passed: holding")
             self.validate(tc)
             record.update(self._splice(x, tc, t_next))
             status[0] = new_id
@@ -330,21 +398,42 @@ class ChunkExecutor(LeafSystem):
         meta, plan_s, plan_q = self._views(x)
         t0, last = float(meta[self._T0]), int(meta[self._LAST])
         j = int(round((t_next - t0) / h))  # the first tick still to run
-        k = int(math.ceil((tc.chunk.t_start - t0) / h - _EPS))  # the tick the chunk starts at
-        late = max(0.0, (j - k) * h)
-        k = max(k, j)
+        times = tc.times
+        if self.mode == "rtc":
+            k = int(math.ceil((tc.chunk.t_start - t0) / h - _EPS))  # the tick the chunk starts at
+            late = max(0.0, (j - k) * h)
+            k = max(k, j)
+        else:  # naive / sync: the chunk starts at the next tick, from its first waypoint
+            k, late = j, 0.0
+            times = times - times[0] + (t0 + j * h)
         # Old plan from the next tick up to the splice, held at its end if it ran out.
         keep = np.minimum(np.arange(j, k), last)
         keep_s, keep_q = plan_s[keep], plan_q[keep]
         old_at_splice = plan_q[min(k, last)].copy()  # the plan is overwritten below
-        times, grid0 = tc.times, t0 + k * h
+        grid0 = t0 + k * h
+        values = np.column_stack([tc.demo_times, tc.chunk.waypoints])
+        if self.mode == "sync" and self.execute_demo > 0:
+            # Execute only the execution horizon of the chunk, then ask again.
+            s_end = tc.demo_times[0] + self.execute_demo
+            if s_end < tc.demo_times[-1]:
+                t_end = float(np.interp(s_end, tc.demo_times, times))
+                upto = int(np.searchsorted(times, t_end, side="left"))  # times[upto - 1] < t_end
+                end = resample(times, values, np.array([t_end]))
+                times, values = np.append(times[:upto], t_end), np.vstack([values[:upto], end])
         m = max(1, int(math.ceil((times[-1] - grid0) / h - _EPS)) + 1)
         total = keep.size + m
         if total > cap:
             raise InvalidChunkError(
                 f"chunk {tc.chunk_id}: needs {total} ticks of plan buffer, capacity is {cap} "
                 f"(raise executor capacity)")
-        new = resample(times, np.column_stack([tc.demo_times, tc.chunk.waypoints]), grid0 + h * np.arange(m))
+        new = resample(times, values, grid0 + h * np.arange(m))
+        n_clipped = 0
+        if self.position_limits is not None:
+            lo, hi = self.position_limits
+            outside = (new[:, 1:] < lo) | (new[:, 1:] > hi)
+            n_clipped = int(np.count_nonzero(outside))
+            if n_clipped:
+                new[:, 1:] = np.clip(new[:, 1:], lo, hi)
         plan_s[:keep.size] = keep_s
         plan_q[:keep.size] = keep_q
         plan_s[keep.size:total] = new[:, 0]
@@ -355,4 +444,4 @@ class ChunkExecutor(LeafSystem):
         meta[self._LAST] = total - 1
         meta[self._NEXT] = -1.0  # this tick's update is for t_next, plan row 0
         jump = float(np.max(np.abs(new[0, 1:] - old_at_splice)))
-        return {"t_splice": grid0, "late": late, "jump": jump, "n_samples": m}
+        return {"t_splice": grid0, "late": late, "jump": jump, "n_samples": m, "n_clipped": n_clipped}

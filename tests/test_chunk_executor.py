@@ -256,3 +256,143 @@ def test_execute_demo_requests_once_that_much_of_the_new_chunk_has_run():
     assert r.t_request == pytest.approx(0.032 + 0.1 - 0.004, abs=1e-9)  # the update before the tick at s = 0.6
     with pytest.raises(ValueError, match="execute_demo"):
         make_executor(execute_demo=-1.0)
+
+
+# ------------------------------------------------------------------ modes
+@pytest.mark.parametrize("period", [0.002, 0.004, 0.005, 1.0 / 300.0, 0.01])
+@pytest.mark.parametrize("latency", [0.0, 0.012, 0.03, 0.05, 0.0501])
+def test_rtc_splice_index_from_the_predicted_latency_at_several_rates(period, latency):
+    """The predicted start is the first servo tick at or after t_request +
+    predicted_latency (seconds converted on the actual grid, never a tick
+    early or late), and the chunk's waypoint 0 is the reference exactly at
+    that tick, the old plan still running at the tick before it."""
+    ex = make_executor(period=period, predicted_latency=latency)
+    h = Harness(ex)
+    h.at(period / 2)  # the update at t = 0 asked
+    r = h.request()
+    k = r.t_start / period
+    assert abs(k - round(k)) < 1e-9  # on the grid
+    assert r.t_start >= latency - 1e-12 and r.t_start - period < latency - 1e-12
+    if r.t_start < period:
+        return  # zero latency: the start is the request's own tick, already past
+    w = np.array([Q0 + 0.05, Q0 + 0.06, Q0 + 0.07])
+    h.set_chunk(make_chunk(1, r.t_start, w), 1)
+    # Between ticks t_{k-1} and t_k the output holds the reference for t_k
+    # (written by the update at t_{k-1}); sample mid-interval, clear of rounding.
+    if round(k) >= 2:
+        h.at(r.t_start - 1.5 * period)
+        np.testing.assert_allclose(h.reference()[0], Q0, atol=1e-12)  # the rest plan until then
+    h.at(r.t_start - 0.5 * period)
+    assert h.status()["n_splices"] == 1
+    np.testing.assert_allclose(h.reference()[0], w[0], atol=1e-12)
+
+
+def test_naive_mode_asks_from_where_the_plan_is_and_starts_the_chunk_on_arrival():
+    h = Harness(make_executor(mode="naive", trigger_remaining=0.1))
+    h.at(0.01)
+    r = h.request()
+    assert r.t_start == pytest.approx(H_SERVO) and r.t_request == 0.0  # no prefix: the tick after the request
+    w = Q0 + np.outer(np.arange(11) * 0.01, np.ones(3))  # 0.2 s of plan
+    h.set_chunk(make_chunk(1, r.t_start, w), 1)  # seen by the update at 0.012, for the tick at 0.016
+    h.at(0.016)
+    np.testing.assert_allclose(h.reference()[0], w[0], atol=1e-12)  # from waypoint 0, not skipped
+    assert h.status()["last_splice_late"] == 0.0
+    # The second request carries the plan at the tick after it; its chunk,
+    # arriving later, restarts from that point: a jump back by what ran meanwhile.
+    h.at(0.13)
+    r2 = h.request()
+    assert r2.request_id == 2
+    j = round((r2.t_start - 0.016) / H_SERVO)
+    np.testing.assert_allclose(r2.q_start, w[0] + (w[1] - w[0]) * j * H_SERVO / 0.02, atol=1e-12)
+    w2 = r2.q_start + np.outer(np.arange(11) * 0.01, np.ones(3))
+    h.set_chunk(make_chunk(2, r2.t_start, w2, request_id=2), 2)
+    h.at(0.134)  # the update at 0.132 saw it and spliced it for the tick at 0.136
+    np.testing.assert_allclose(h.reference()[0], w2[0], atol=1e-12)
+    # The old plan (0.5 rad/s) had moved on from q_start by what ran since t_start.
+    assert h.status()["last_splice_jump"] == pytest.approx(0.5 * (0.136 - r2.t_start), abs=1e-9)
+    assert 0.136 - r2.t_start > 0.01
+
+
+def test_sync_mode_waits_for_the_plan_to_run_out_and_holds_while_the_policy_thinks():
+    h = Harness(make_executor(mode="sync", trigger_remaining=0.1))
+    h.at(0.01)
+    assert h.request().request_id == 1  # the rest plan has run out at once
+    w = Q0 + np.outer(np.arange(11) * 0.01, np.ones(3))  # 0.2 s
+    h.set_chunk(make_chunk(1, 0.0, w), 1)
+    h.at(0.016)
+    np.testing.assert_allclose(h.reference()[0], w[0], atol=1e-12)
+    h.at(0.2)
+    assert h.request().request_id == 1  # trigger_remaining does not apply: the plan has not run out
+    h.at(0.016 + 0.2 + H_SERVO / 2)  # the update at the plan's last tick
+    st = h.status()
+    assert h.request().request_id == 2 and st["holding"] == 1.0
+    np.testing.assert_allclose(h.request().q_start, w[-1], atol=1e-12)
+    h.at(0.3)  # still thinking: the arm holds the end
+    np.testing.assert_allclose(h.reference(), np.tile(w[-1], (N + 1, 1)), atol=1e-12)
+
+
+def test_sync_mode_executes_only_the_execution_horizon_of_each_chunk():
+    h = Harness(make_executor(mode="sync", execute_demo=0.05))
+    h.at(0.01)
+    w = Q0 + np.outer(np.arange(11) * 0.01, np.ones(3))  # 0.2 s; 0.05 s of it = 2.5 steps
+    h.set_chunk(make_chunk(1, 0.0, w, s_start=1.0), 1)
+    h.at(0.016 + 0.05 + H_SERVO / 2)
+    st = h.status()
+    assert st["holding"] == 1.0 and st["s"] == pytest.approx(1.05, abs=1e-12)
+    np.testing.assert_allclose(h.reference()[0], w[0] + 2.5 * (w[1] - w[0]), atol=1e-12)
+    assert h.request().request_id == 2
+
+
+def test_a_policy_that_misses_its_deadline_leaves_the_arm_holding_the_plan_end():
+    h = Harness(make_executor(deadline=0.1, trigger_remaining=0.1))
+    h.at(0.01)
+    w = Q0 + np.outer(np.arange(11) * 0.01, np.ones(3))  # 0.2 s from 0.032
+    h.set_chunk(make_chunk(1, 0.032, w), 1)
+    h.at(0.2)
+    r = h.request()
+    assert r.request_id == 2 and h.status()["policy_timeout"] == 0.0
+    t_timeout = r.t_request + 0.1
+    h.at(t_timeout - H_SERVO / 2)
+    assert h.status()["policy_timeout"] == 0.0  # not a tick early
+    h.at(t_timeout + H_SERVO / 2)
+    assert h.status()["policy_timeout"] == 1.0
+    h.at(0.5)
+    np.testing.assert_allclose(h.reference(), np.tile(w[-1], (N + 1, 1)), atol=1e-12)  # finished, holding
+    assert h.request().request_id == 2  # no new request
+    h.set_chunk(make_chunk(2, 0.6, w + 0.1, request_id=2), 2)  # the answer comes too late
+    h.at(0.52)
+    st = h.status()
+    assert st["n_rejected"] == 1 and st["active_chunk_id"] == 1
+    log = h.ex.splice_log(h.ctx)
+    assert "deadline" in log[-1]["rejected"]
+    np.testing.assert_allclose(h.reference(), np.tile(w[-1], (N + 1, 1)), atol=1e-12)
+
+
+def test_an_answer_in_time_clears_the_deadline():
+    h = Harness(make_executor(deadline=0.05, predicted_latency=0.03))
+    h.at(0.01)
+    w = Q0 + np.outer(np.arange(21) * 0.001, np.ones(3))  # 0.4 s
+    h.set_chunk(make_chunk(1, 0.032, w), 1)
+    h.at(0.2)
+    st = h.status()
+    assert st["n_splices"] == 1 and st["request_id"] == 1 and st["policy_timeout"] == 0.0
+
+
+def test_chunks_are_clipped_into_the_position_limits():
+    lo, hi = Q0 - 0.05, Q0 + 0.05
+    h = Harness(make_executor(position_limits=(lo, hi)))
+    h.at(0.01)
+    w = np.array([Q0, Q0 + 0.04, Q0 + 0.2])
+    h.set_chunk(make_chunk(1, 0.032, w), 1)
+    h.at(0.5)
+    np.testing.assert_allclose(h.reference()[0], hi, atol=1e-12)
+    assert h.ex.splice_log(h.ctx)[0]["n_clipped"] > 0
+    with pytest.raises(ValueError, match="position_limits"):
+        make_executor(position_limits=(hi, lo))
+
+
+def test_bad_mode_and_deadline_are_named():
+    with pytest.raises(ValueError, match="mode"):
+        make_executor(mode="fast")
+    with pytest.raises(ValueError, match="deadline"):
+        make_executor(deadline=0.0)

@@ -174,3 +174,33 @@ def test_delay_compensation_pairs_each_frame_with_the_reading_of_its_exposure():
     # Baseline: the newest reading, stamped well after the frame's stamp.
     b = b[b["frame_index"] >= 0]
     assert ((b["reading_stamp"] - b["frame_stamp"]) > 0.0).all()
+
+
+def test_rtc_splices_without_a_jump_where_naive_asynchronous_execution_jumps():
+    """Measured on the logged reference: the largest step at a splice against
+    the largest step inside chunks (summary ``splice_jump_ratio``)."""
+    over = "{duration: 4.0, seed: 3, executor: {mode: %s}}"
+    rtc = run(load_scenario("lag", over % "rtc")).summary
+    naive = run(load_scenario("lag", over % "naive")).summary
+    sync = run(load_scenario("lag", over % "sync")).summary
+    assert rtc["n_chunks"] >= 10 and naive["n_chunks"] >= 10 and sync["n_chunks"] >= 5
+    assert rtc["splice_step_max"] <= rtc["chunk_step_max"] + 1e-12
+    assert naive["splice_step_max"] > 3 * naive["chunk_step_max"]
+    assert sync["splice_step_max"] <= sync["chunk_step_max"] + 1e-12  # it starts where it stopped
+
+
+def test_a_policy_past_its_deadline_fails_the_task_with_policy_timeout():
+    s = load_scenario("latch", "{plant: {kind: lag}, duration: 20, executor: {deadline: 0.3}, "
+                               "policy: {latency: {kind: constant, mean: 0.5, spread: 0.0}}}")
+    r = run(s)
+    assert r.summary["outcome"] == "failure" and r.summary["failure_cause"] == "policy timeout"
+    log = r.log
+    t_timeout = float(log.loc[log["executor.policy_timeout"] > 0.5, "time"].iloc[0])
+    assert r.summary["failure_time"] == pytest.approx(t_timeout, abs=0.0081)
+    # The arm finished the plan it had and holds within the joint limits.
+    from rtvla.models import arm
+    lim = arm.joint_limits()
+    ref = log[[f"executor.reference[{i}]" for i in range(6)]].to_numpy()
+    assert np.all(ref >= lim.lower - 1e-12) and np.all(ref <= lim.upper + 1e-12)
+    after = log["time"] >= t_timeout
+    assert log.loc[after, "executor.request.request_id"].nunique() == 1  # no new request after it

@@ -43,6 +43,8 @@ def test_overrides_apply_and_round_trip_through_yaml(tmp_path):
     ("{duration: 0}", "duration"),
     ("{plant: {kind: rubber}}", "plant.kind"),
     ("{servo_period: 0.0045}", "servo_period"),
+    ("{executor: {mode: eager}}", "executor.mode"),
+    ("{executor: {deadline: -1}}", "executor.deadline"),
     ("{policy: {latency: {kind: uniform, mean: 0.01, spread: 0.02}}}", "policy.latency.spread"),
 ])
 def test_bad_values_name_the_field(override, field):
