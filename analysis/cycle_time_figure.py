@@ -79,7 +79,7 @@ def plot_cycle_times(table: pd.DataFrame, path, min_success: float = 0.8, title:
     data = cycle_time_data(table, min_success)
     bars = [("demo", "demonstration", "#9e9e9e"), ("vla_1x", "VLA at 1x", "#7f9fbf"),
             ("vla_best", "VLA sped up", "#1f4e9c"), ("human", "human (estimate)", "#2ca02c")]
-    fig, ax = plt.subplots(figsize=(2.2 + 2.4 * len(data), 4.2))
+    fig, ax = plt.subplots(figsize=(max(6.0, 2.2 + 2.4 * len(data)), 4.4))
     x = np.arange(len(data))
     w = 0.2
     for i, (col, label, colour) in enumerate(bars):
@@ -99,8 +99,8 @@ def plot_cycle_times(table: pd.DataFrame, path, min_success: float = 0.8, title:
     ax.set_xticks(x, data["task"])
     ax.set_ylabel("time to complete the task (s)")
     ax.legend(fontsize=8, frameon=False)
-    ax.set_title(title or f"task time (VLA: median of successful episodes; sped up = fastest speed with "
-                          f">= {min_success:.0%} success)", fontsize=9)
+    ax.set_title(title or f"time to complete each task\nVLA: median of the successful episodes; sped up: the "
+                          f"fastest speed with >= {min_success:.0%} success", fontsize=9)
     ax.margins(y=0.15)
     fig.tight_layout()
     path = Path(path)

@@ -11,8 +11,9 @@ worker processes and returns a pandas DataFrame, one row per episode.
 
 Why worker processes: Python systems in a built Drake diagram are never
 freed (DESIGN §6), so a loop over episodes in one process grows without
-bound. Episodes run in a ``ProcessPoolExecutor`` whose workers are replaced
-after ``max_tasks_per_child`` episodes, which keeps memory bounded.
+bound. Episodes run in a pool of worker processes, each replaced after
+``max_tasks_per_child`` episodes, which keeps memory bounded (``run_specs``
+says why that pool is a ``multiprocessing.Pool``).
 
 The row (``EpisodeSpec`` fields first, then the outcome):
 
@@ -38,15 +39,20 @@ The row (``EpisodeSpec`` fields first, then the outcome):
 
 from __future__ import annotations
 
+import collections
 import dataclasses
 import functools
 import hashlib
 import json
 import math
 import multiprocessing
+import os
+import queue
+import signal
 import sys
+import threading
+import time
 import typing
-from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from dataclasses import dataclass
 from typing import Callable, Iterable, Iterator
 
@@ -54,8 +60,8 @@ import numpy as np
 import pandas as pd
 
 from rtvla.diagrams.scenario import Scenario, ScenarioError, apply_overrides, load_scenario, scenario_names, validate
+from rtvla.systems.chunk_executor import MODES  # the executor's own list: rtc, naive, sync
 
-MODES = ("sync", "naive", "rtc")
 PLANTS = ("arm", "lag")
 # What "delay" means on the sweep's delay axis: every latency the real stack
 # suffers, scaled together -- the three sensing delays and the whole inference
@@ -281,10 +287,6 @@ def _get(obj, path: str):
     return obj
 
 
-def _executor_has_modes() -> bool:
-    return "mode" in {f.name for f in dataclasses.fields(Scenario().executor)}
-
-
 def build_scenario(spec: EpisodeSpec) -> Scenario:
     """The validated ``Scenario`` of ``spec``: the task's named scenario, then
     ``spec.overrides``, then the grid fields, plant, speed, seed and mode, then
@@ -292,13 +294,8 @@ def build_scenario(spec: EpisodeSpec) -> Scenario:
     names any field that cannot be used."""
     _, scenario_name = resolve_task(spec.task)
     s = load_scenario(scenario_name, spec.overrides or None)
-    axes = {"plant": {"kind": spec.plant}, "speed": {"factor": spec.speed}, "seed": spec.seed}
-    if _executor_has_modes():
-        axes["executor"] = {"mode": spec.mode}
-    elif spec.mode != "rtc":
-        # This build's executor has one behaviour, the RTC-consistent splice.
-        raise RolloutError(f"mode {spec.mode!r} needs executor.mode, which this build's scenario does not "
-                           f"have yet; only 'rtc' runs")
+    axes = {"plant": {"kind": spec.plant}, "speed": {"factor": spec.speed}, "seed": spec.seed,
+            "executor": {"mode": spec.mode}}
     for path, value in spec.grid:
         axes = _merge(axes, _nested(path, value))
     # JSON is YAML: the override is exactly these values, quoted as needed.
@@ -377,10 +374,21 @@ def run_episode(spec: EpisodeSpec) -> dict:
 
 # ------------------------------------------------------------ many episodes
 
-def _worker_init():
+def _worker_init(parent_pid: int) -> None:
+    # Ctrl-C is the main process's to handle: it lets the running episodes
+    # finish (and be stored) instead of losing them mid-episode.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
     # Matplotlib, if anything imports it in a worker, must not look for a display.
-    import os
     os.environ.setdefault("MPLBACKEND", "Agg")
+    # A killed main process cannot stop its workers: they stop themselves.
+    threading.Thread(target=_exit_with_parent, args=(parent_pid,), daemon=True).start()
+
+
+def _exit_with_parent(parent_pid: int) -> None:
+    while True:
+        time.sleep(1.0)
+        if os.getppid() != parent_pid:
+            os._exit(1)
 
 
 def run_specs(specs: Iterable[EpisodeSpec], jobs: int = 2, max_tasks_per_child: int = 4,
@@ -402,74 +410,79 @@ def run_specs(specs: Iterable[EpisodeSpec], jobs: int = 2, max_tasks_per_child: 
         done_before: episodes of the same job finished earlier (a resumed
             sweep): the bar counts them as done.
 
-    An episode that raises stops the run: the others still running are
-    waited for (and reported through ``on_row``), the ones not started are
-    cancelled, then the exception is raised. A KeyboardInterrupt does the
-    same (a second one abandons the running episodes).
+    An episode that raises stops the run: the episodes still running are
+    waited for (and reported through ``on_row``), no new one starts, then the
+    exception is raised. A KeyboardInterrupt does the same (a second one
+    abandons the running episodes). Workers ignore SIGINT and exit by
+    themselves if this process dies.
+
+    The workers are a ``multiprocessing.Pool(maxtasksperchild=K)`` (spawn),
+    not a ``ProcessPoolExecutor(max_tasks_per_child=K)``: on Python 3.11-3.13
+    the latter deadlocks once a worker retires with episodes still queued
+    (CPython gh-115634; seen here: a 150-episode sweep stopped after 8).
+    At most ``jobs`` episodes are handed out at a time, so an interrupt only
+    waits for the running ones.
     """
     from tqdm import tqdm
 
-    specs = list(specs)
+    todo = collections.deque(specs)
     if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
         raise RolloutError(f"jobs must be an integer >= 1, got {jobs!r}")
-    if not isinstance(max_tasks_per_child, int) or max_tasks_per_child < 1:
+    if isinstance(max_tasks_per_child, bool) or not isinstance(max_tasks_per_child, int) or max_tasks_per_child < 1:
         raise RolloutError(f"max_tasks_per_child must be an integer >= 1, got {max_tasks_per_child!r}")
-    if not specs:
+    if not todo:
         return
-    bar = tqdm(total=len(specs) + done_before, initial=done_before, desc=desc, unit="ep", file=sys.stderr,
+    workers = min(jobs, len(todo))
+    bar = tqdm(total=len(todo) + done_before, initial=done_before, desc=desc, unit="ep", file=sys.stderr,
                disable=not progress, dynamic_ncols=True)
-    n_ok = n_done = 0
-    # ``spawn``: what max_tasks_per_child needs, and a clean interpreter per
-    # worker (no Drake state inherited from this process).
-    ex = ProcessPoolExecutor(max_workers=min(jobs, len(specs)), max_tasks_per_child=max_tasks_per_child,
-                             mp_context=multiprocessing.get_context("spawn"), initializer=_worker_init)
-    pending = {ex.submit(run_episode, s): s for s in specs}
-    error: BaseException | None = None
+    # ``spawn``: a clean interpreter per worker (no Drake state inherited).
+    pool = multiprocessing.get_context("spawn").Pool(workers, initializer=_worker_init, initargs=(os.getpid(),),
+                                                    maxtasksperchild=max_tasks_per_child)
+    finished: queue.Queue = queue.Queue()
+    in_flight = n_ok = n_done = 0
+    stop: BaseException | None = None
     try:
-        while pending:
+        while True:
             try:
-                done, _ = wait(pending, return_when=FIRST_COMPLETED)
-            except KeyboardInterrupt as e:
-                if error is not None:  # the second one: abandon the running episodes
-                    raise
-                error = e
-                _cancel(pending)
-                bar.write(f"interrupted: finishing the {sum(1 for f in pending if f.running())} running "
-                          "episode(s) (Ctrl-C again to abandon them)", file=sys.stderr)
+                while todo and stop is None and in_flight < workers:
+                    spec = todo.popleft()
+                    pool.apply_async(run_episode, (spec,),
+                                     callback=lambda row, s=spec: finished.put((s, row, None)),
+                                     error_callback=lambda e, s=spec: finished.put((s, None, e)))
+                    in_flight += 1
+                if not in_flight:
+                    break
+                # A timeout, so that Ctrl-C is seen while waiting.
+                spec, row, exc = finished.get(timeout=0.5)
+            except queue.Empty:
                 continue
-            for f in done:
-                spec = pending.pop(f)
-                if f.cancelled():
-                    continue
-                exc = f.exception()
-                if exc is not None:
-                    if error is None:
-                        error = exc
-                        _cancel(pending)
-                    continue
-                row = f.result()
-                n_ok += row["success"]
-                n_done += 1
-                bar.update(1)
-                bar.set_postfix_str(f"success {n_ok}/{n_done}", refresh=False)
-                if on_row is not None:
-                    on_row(spec, row)
-                yield spec, row
-        if error is not None:
-            raise error
+            except KeyboardInterrupt as e:
+                if isinstance(stop, KeyboardInterrupt):
+                    raise  # the second one: abandon the running episodes
+                stop = e
+                bar.write(f"interrupted: finishing the {in_flight} running episode(s) "
+                          "(Ctrl-C again to abandon them)", file=sys.stderr)
+                continue
+            in_flight -= 1
+            if exc is not None:
+                stop = stop or exc
+                continue
+            n_ok += bool(row["success"])
+            n_done += 1
+            bar.update(1)
+            bar.set_postfix_str(f"success {n_ok}/{n_done}", refresh=False)
+            if on_row is not None:
+                on_row(spec, row)
+            yield spec, row
+        if stop is not None:
+            raise stop
     finally:
         bar.close()
-        abandon = error is not None and any(not f.done() for f in pending)
-        ex.shutdown(wait=not abandon, cancel_futures=True)
-        if abandon:
-            # Our own workers only (this pool's children), by process.
-            for p in multiprocessing.active_children():
-                p.terminate()
-
-
-def _cancel(pending: dict) -> None:
-    for f in pending:
-        f.cancel()
+        if in_flight:
+            pool.terminate()
+        else:
+            pool.close()
+        pool.join()
 
 
 def rollout(task: str, speed: float, mode: str = "rtc", episodes: int | None = None,
