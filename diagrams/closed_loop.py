@@ -166,7 +166,10 @@ def build(s: Scenario, record_command_inputs: bool = False) -> ClosedLoop:
     policy = b.AddNamedSystem("policy", AsyncPolicy(
         model, h, InferenceLatency(lat.kind, lat.mean, lat.spread, lat.minimum), seed=s.seed,
         align_readings=align))
-    adapter = b.AddNamedSystem("speed_adapter", SpeedAdapter(s.speed.factor))
+    schedule = None
+    if task and s.speed.transit_factor > 0:
+        schedule = task.speed_schedule(transit=s.speed.transit_factor, other=s.speed.factor)
+    adapter = b.AddNamedSystem("speed_adapter", SpeedAdapter(s.speed.factor, schedule=schedule))
     retimer = b.AddNamedSystem("retimer", TemporalRetimer(s.retimer.method, limits=s.retimer.limits(),
                                                           **s.retimer.options()))
     executor = b.AddNamedSystem("executor", ChunkExecutor(

@@ -137,9 +137,13 @@ class DemoConfig:
 class SpeedConfig:
     """Args:
     factor: constant speed-up over the demonstration (1 = demonstration speed).
+    transit_factor: with a task, > 0 runs its transit phases at this factor
+        instead (a phase-scheduled baseline: ``SpeedAdapter(schedule=...)``
+        from the demonstration's phase annotations); 0 = ``factor`` everywhere.
     """
 
     factor: float = 1.0
+    transit_factor: float = 0.0
 
 
 @dataclass
@@ -468,6 +472,9 @@ def validate(s: Scenario, num_joints: typing.Optional[int] = None) -> None:
 
     _one_of(s, "task.name", [""] + sorted(_tasks()))
     _positive(s, "task.time_limit_factor")
+    _nonnegative(s, "speed.transit_factor")
+    _require(s.speed.transit_factor == 0 or bool(s.task.name), "speed.transit_factor",
+             "needs a task (its phases say where transit is)", s.speed.transit_factor)
     _require((s.policy.kind == "surrogate") == bool(s.task.name), "policy.kind",
              "must be 'surrogate' with a task and 'scripted' without one", s.policy.kind)
     _nonnegative(s, "policy.perception_noise")

@@ -120,6 +120,12 @@ class Task:
         """(P,) demonstration times at which each phase ends (s)."""
         return np.cumsum([p.duration for p in self.phases])
 
+    def speed_schedule(self, transit: float, other: float) -> tuple:
+        """``(ends, factors)`` for ``SpeedAdapter(schedule=...)``: transit
+        phases at ``transit``, every other phase at ``other``."""
+        factors = np.array([transit if p.kind == "transit" else other for p in self.phases], dtype=float)
+        return self.phase_ends(), factors
+
     def phase_at(self, s: float) -> int:
         """Index of the phase running at demonstration time ``s`` (the last one past the end)."""
         return int(min(np.searchsorted(self.phase_ends(), s, side="right"), len(self.phases) - 1))

@@ -4,6 +4,13 @@ Server side. The baseline is a constant factor for every step (the "uniform
 speed-up" every study compares against); a learned adapter (from human
 throttle data) replaces ``speed_model`` and may use observation features.
 
+A second baseline, ``schedule``: a piecewise-constant factor over the
+demonstration time ``s`` (e.g. one factor for a task's transit phases and
+another for its precise ones, from the demonstration's phase annotations):
+the hand-made "speed up where it is safe" that a learned adapter must beat.
+Step ``i`` of a chunk takes the factor at its midpoint ``s_start + (i + 1/2)
+dt_demo``.
+
 Ports:
 
 - input  ``chunk`` (abstract ``ActionChunk`` or ``None``).
@@ -12,6 +19,9 @@ Ports:
 
 Args:
     factor: the constant speed-up factor (> 0; 1 = demonstration speed).
+    schedule: optional ``(ends, factors)``: ``factors[i]`` (> 0) applies for
+        ``s`` in ``[ends[i-1], ends[i])`` (``ends`` increasing, s), and
+        ``factor`` past the last end.
 """
 
 from __future__ import annotations
@@ -26,19 +36,35 @@ from rtvla.systems.messages import SpeedProfile
 
 
 class SpeedAdapter(LeafSystem):
-    def __init__(self, factor: float = 1.0):
+    def __init__(self, factor: float = 1.0, schedule=None):
         super().__init__()
         if not (isinstance(factor, (int, float)) and math.isfinite(factor) and factor > 0):
             raise ValueError(f"SpeedAdapter: factor must be a finite number > 0, got {factor!r}")
         self.factor = float(factor)
+        self.schedule = None
+        if schedule is not None:
+            ends, factors = (np.asarray(v, dtype=float) for v in schedule)
+            if ends.ndim != 1 or factors.shape != ends.shape or ends.size == 0:
+                raise ValueError(f"SpeedAdapter: schedule must be (ends, factors) of equal length >= 1, "
+                                 f"got shapes {ends.shape}, {factors.shape}")
+            if not (np.all(np.isfinite(ends)) and np.all(np.diff(ends) > 0)):
+                raise ValueError(f"SpeedAdapter: schedule ends must be finite and increasing, got {ends.tolist()}")
+            if not np.all(np.isfinite(factors) & (factors > 0)):
+                raise ValueError(f"SpeedAdapter: schedule factors must be finite numbers > 0, "
+                                 f"got {factors.tolist()}")
+            self.schedule = (ends, np.append(factors, self.factor))
         self._chunk = self.DeclareAbstractInputPort("chunk", AbstractValue.Make(None))
         self.DeclareAbstractOutputPort(
             "speed_factors", lambda: AbstractValue.Make(None), self._calc,
             prerequisites_of_calc={self._chunk.ticket()})
 
     def speed_model(self, chunk) -> np.ndarray:
-        """(H-1,) factors for ``chunk``; the baseline is constant."""
-        return np.full(chunk.horizon - 1, self.factor)
+        """(H-1,) factors for ``chunk``: constant, or from the schedule."""
+        if self.schedule is None:
+            return np.full(chunk.horizon - 1, self.factor)
+        ends, factors = self.schedule
+        mid = chunk.s_start + chunk.dt_demo * (np.arange(chunk.horizon - 1) + 0.5)
+        return factors[np.searchsorted(ends, mid, side="right")]
 
     def _calc(self, context, output):
         chunk = self._chunk.Eval(context)

@@ -44,6 +44,8 @@ def test_overrides_apply_and_round_trip_through_yaml(tmp_path):
     ("{plant: {kind: rubber}}", "plant.kind"),
     ("{servo_period: 0.0045}", "servo_period"),
     ("{executor: {mode: eager}}", "executor.mode"),
+    ("{speed: {transit_factor: 3.0}}", "speed.transit_factor"),
+    ("{speed: {transit_factor: -1.0}}", "speed.transit_factor"),
     ("{executor: {deadline: -1}}", "executor.deadline"),
     ("{policy: {latency: {kind: uniform, mean: 0.01, spread: 0.02}}}", "policy.latency.spread"),
 ])

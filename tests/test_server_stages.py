@@ -32,6 +32,30 @@ def test_speed_adapter_constant_factor():
             SpeedAdapter(bad)
 
 
+def test_speed_adapter_schedule_takes_the_factor_at_each_step_midpoint():
+    # chunk(): s_start 1.0, dt_demo 0.025, 5 steps with midpoints 1.0125 .. 1.1125.
+    a = SpeedAdapter(1.5, schedule=([1.05, 1.1], [3.0, 2.0]))
+    c = a.CreateDefaultContext()
+    a.GetInputPort("chunk").FixValue(c, AbstractValue.Make(chunk()))
+    np.testing.assert_array_equal(a.GetOutputPort("speed_factors").Eval(c).factors,
+                                  [3.0, 3.0, 2.0, 2.0, 1.5])  # past the last end: the constant factor
+    for bad, word in ((([1.0, 1.0], [2.0, 2.0]), "increasing"), (([1.0], [0.0]), "factors"),
+                      (([1.0, 2.0], [2.0]), "equal length")):
+        with pytest.raises(ValueError, match=word):
+            SpeedAdapter(1.0, schedule=bad)
+
+
+def test_task_speed_schedule_speeds_up_transit_phases_only():
+    from rtvla.models.tasks import get_task
+
+    task = get_task("pick_and_latch")
+    ends, factors = task.speed_schedule(transit=3.0, other=1.0)
+    np.testing.assert_array_equal(ends, task.phase_ends())
+    assert [f for f, p in zip(factors, task.phases) if p.kind == "transit"] == [3.0] * sum(
+        p.kind == "transit" for p in task.phases)
+    assert all(f == 1.0 for f, p in zip(factors, task.phases) if p.kind != "transit")
+
+
 def test_retimer_uniform_squeeze_keeps_waypoints_and_divides_durations():
     r = TemporalRetimer("uniform")
     c = r.CreateDefaultContext()
