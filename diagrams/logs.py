@@ -53,33 +53,55 @@ def log_frame(loop, context, episode: int = 0) -> pd.DataFrame:
 
 
 def chunk_table(splice_log: list, episode: int = 0) -> pd.DataFrame:
-    """One row per waypoint of every received chunk (rejected ones included)."""
-    frames = []
+    """One row per waypoint of every received chunk (rejected ones included).
+
+    Built column-wise in one go: a DataFrame per chunk and ``concat`` cost
+    ~12 ms per chunk, a quarter of a task episode's wall time."""
+    n_joints, any_chunk = 0, False
     for rec in splice_log:
         tc = rec.get("timed_chunk")
-        meta = {k: rec.get(k, np.nan if k != "rejected" else "") for k in _CHUNK_META}
+        if tc is not None:
+            any_chunk, n_joints = True, tc.chunk.num_joints
+    if not splice_log:
+        return pd.DataFrame(columns=list(_CHUNK_META) + ["step"])
+    meta = {k: [] for k in _CHUNK_META}
+    cols = {"step": []}
+    if any_chunk:
+        cols.update({k: [] for k in ("t", "s", "dt", "speed_factor")})
+        cols.update({f"q[{i}]": [] for i in range(n_joints)})
+        cols.update({k: [] for k in ("method", "frame_index", "frame_stamp", "reading_stamp")})
+    nan = np.nan
+    for rec in splice_log:
+        tc = rec.get("timed_chunk")
+        m = 1 if tc is None else tc.chunk.horizon
+        for k in _CHUNK_META:
+            meta[k].append([rec.get(k, nan if k != "rejected" else "")] * m)
         if tc is None:
-            frames.append(pd.DataFrame([{**meta, "step": -1}]))
+            cols["step"].append([-1])
+            for k in cols:
+                if k != "step":
+                    cols[k].append([nan])
             continue
-        w = tc.chunk.waypoints
-        part = pd.DataFrame(w, columns=[f"q[{i}]" for i in range(w.shape[1])])
-        part.insert(0, "step", np.arange(w.shape[0]))
-        part.insert(1, "t", tc.times)
-        part.insert(2, "s", tc.demo_times)
-        part.insert(3, "dt", np.append(tc.step_durations, np.nan))
-        part.insert(4, "speed_factor", np.append(tc.speed_factors, np.nan))
-        for k, v in reversed(list(meta.items())):
-            part.insert(0, k, v)
-        part["method"] = tc.method
+        c = tc.chunk
+        cols["step"].append(np.arange(m))
+        cols["t"].append(tc.times)
+        cols["s"].append(tc.demo_times)
+        cols["dt"].append(np.append(tc.step_durations, nan))
+        cols["speed_factor"].append(np.append(tc.speed_factors, nan))
+        for i in range(n_joints):
+            cols[f"q[{i}]"].append(c.waypoints[:, i])
+        cols["method"].append([tc.method] * m)
         # What the policy saw: the frame, and the stamp of the joint reading
         # paired with it (the frame's exposure + t_proprio when compensated).
-        part["frame_index"] = tc.chunk.frame_index
-        part["frame_stamp"] = tc.chunk.frame_stamp
-        part["reading_stamp"] = tc.chunk.reading_stamp
-        frames.append(part)
-    if not frames:
-        return pd.DataFrame(columns=list(_CHUNK_META) + ["step"])
-    df = pd.concat(frames, ignore_index=True)
+        cols["frame_index"].append([c.frame_index] * m)
+        cols["frame_stamp"].append([c.frame_stamp] * m)
+        cols["reading_stamp"].append([c.reading_stamp] * m)
+    flat = {k: np.concatenate([np.asarray(v, dtype=object if k in ("rejected", "method") else None) for v in vs])
+            for k, vs in (meta | cols).items()}
+    df = pd.DataFrame(flat)
+    for k in df.columns:
+        if k not in ("rejected", "method"):
+            df[k] = pd.to_numeric(df[k])
     df["rejected"] = df["rejected"].fillna("").astype(str)
     df["episode"] = episode
     return df

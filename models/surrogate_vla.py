@@ -114,6 +114,7 @@ class SurrogateVla:
         self.last_frame = None      # content of the last frame acted on
         self.n_fresh = 0
         self._ik_cache = {}
+        self._ik_seed = {}
 
     # ------------------------------------------------------------ perception
     def observe(self, frame_content, reading=None) -> np.ndarray:
@@ -140,6 +141,8 @@ class SurrogateVla:
         m = self.params.memory
         self.belief = seen if self.belief is None else m * self.belief + (1.0 - m) * seen
         self.n_fresh += 1
+        # Solutions for the old belief seed the new one's (see goal_q).
+        self._ik_seed.update(self._ik_cache)
         self._ik_cache = {}
         return self.belief
 
@@ -150,7 +153,11 @@ class SurrogateVla:
             return self.start_q
         if p not in self._ik_cache:
             goal = self.belief[self._targets[p]] + self._offsets[p]
-            seed = self.goal_q(p - 1)
+            # Seed: this phase's solution for an earlier belief (the belief
+            # moves by about the perception noise, so the arm keeps the same
+            # configuration and one IK solve suffices); the first time, the
+            # previous phase's goal, so the configuration follows the task.
+            seed = self._ik_seed[p] if p in self._ik_seed else self.goal_q(p - 1)
             q = self.kin.inverse(goal, q_seed=seed)
             if q is None:
                 raise ValueError(f"SurrogateVla: phase {self.task.phases[p].name!r}: the perceived goal "
