@@ -37,8 +37,8 @@ Ports:
 Delay compensation (``align_readings``): by default the policy pairs the
 newest frame with the newest joint reading, as an uncompensated deployment
 does. With ``align_readings={t_camera, t_readout, t_proprio, fps}`` (the
-calibrated delays) it keeps a short history of readings (one more periodic
-event per tick) and pairs the frame with the reading of the frame's true
+calibrated delays) it keeps a short history of readings (recorded every
+tick by the poll) and pairs the frame with the reading of the frame's true
 exposure, interpolated (paper, section 3.2).
 
 Args:
@@ -142,7 +142,6 @@ class AsyncPolicy(LeafSystem):
             # Readings back to the oldest exposure a frame can still be the newest of.
             self._hist_len = int(math.ceil((a["t_camera"] + a["t_readout"] + 2.0 / a["fps"]) / period)) + 4
             self._history = self.DeclareDiscreteState(np.zeros(1 + self._hist_len * (1 + n)))
-            self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._record)
         self.DeclareAbstractOutputPort(
             "chunk", lambda: AbstractValue.Make(None), self._calc_chunk,
             prerequisites_of_calc={self.discrete_state_ticket(self._published)})
@@ -153,7 +152,12 @@ class AsyncPolicy(LeafSystem):
     def _poll(self, context, discrete_state):
         # Hot path (every servo tick): idle, it costs two pybind calls (~2-3 us
         # each here) and two scalar compares; while busy, one call and the
-        # clock until the answer is due.
+        # clock until the answer is due. With compensation it also records the
+        # reading (in this event, not one of its own: ~3 us of dispatch saved;
+        # aligned_reading reads the history from the context, as before the
+        # tick's record, whichever event had run first).
+        if self.align is not None:
+            self._record(context, discrete_state)
         status = discrete_state.get_mutable_value(self._status)
         if status.item(1) > 0.5:  # busy
             t = context.get_time()

@@ -64,6 +64,7 @@ class TaskMonitor(LeafSystem):
         self.task = task
         self.goals = task.goals(objects)
         self.ends = task.phase_ends()
+        self._ends_list = self.ends.tolist()
         self.period = float(period)
         self.time_limit = float(time_limit)
         self.kin = kinematics or ToolKinematics()
@@ -92,9 +93,10 @@ class TaskMonitor(LeafSystem):
         if st[0] != RUNNING:
             return
         t = context.get_time()
-        s = self._s.Eval(context)[0]
+        s = self._s.Eval(context).item(0)
         cur = int(st[1])
-        new = int(min(np.searchsorted(self.ends, s, side="right"), len(self.ends)))
+        # Hot path: most ticks the plan is still inside the current phase.
+        new = cur if s < self._ends_list[cur] else int(np.searchsorted(self.ends, s, side="right"))
         if new > cur:
             pos = self.kin.position(self._q.Eval(context))
             # Every phase the plan has left must have reached its goal.
@@ -115,7 +117,7 @@ class TaskMonitor(LeafSystem):
             self._check_contact(context, discrete_state, st, t, cur)
             if st[0] != RUNNING:
                 return
-        if self._timeout.Eval(context)[0] > 0.5:
+        if self._timeout.Eval(context).item(0) > 0.5:
             self._fail(st, t, cur, "policy timeout")
         elif t >= self.time_limit:
             self._fail(st, t, cur, "timeout")
