@@ -310,7 +310,8 @@ class SweepResult:
         n_run: run (and stored) by this call.
         n_broken: unreadable store files found (their episodes were run again).
         missing: grid episodes still not in the store (e.g. after an interrupt).
-        paths: ``{name: path}`` of the tables written.
+        paths: ``{name: path}`` of the tables (and figures) written.
+        figure_error: why the figures were not drawn, or "".
     """
 
     table: pd.DataFrame
@@ -321,6 +322,7 @@ class SweepResult:
     n_broken: int
     missing: int
     paths: dict = field(default_factory=dict)
+    figure_error: str = ""
 
 
 def sweep(grid: SweepGrid, out, jobs: int | None = None, max_tasks_per_child: int = 4, shard=None,
@@ -335,8 +337,11 @@ def sweep(grid: SweepGrid, out, jobs: int | None = None, max_tasks_per_child: in
         max_tasks_per_child: episodes per worker before it is replaced.
         shard: ``(i, m)``: only the i-th of m parts of the grid (``in_shard``).
         progress: one tqdm bar (stderr) over all episodes of the grid.
-        figures: also draw the figures of ``rtvla.analysis.failure_figure``
-            and ``rtvla.analysis.cycle_time_figure`` into ``out/figures/``.
+        figures: once every episode has run, also draw the figures of
+            ``rtvla.analysis.figures`` into ``out/figures/``; if the grid
+            leaves them ambiguous (e.g. no ``rtc`` among several modes), the
+            reason is in ``SweepResult.figure_error`` (draw them with
+            ``rtvla figures OUT --where ...``).
 
     Returns:
         A ``SweepResult``. If the run is interrupted or an episode raises, the
@@ -361,11 +366,19 @@ def sweep(grid: SweepGrid, out, jobs: int | None = None, max_tasks_per_child: in
             done[spec.key_id()] = row
             n_run += 1
     finally:
-        result = _finish(grid, specs, done, Path(out), len(specs) - len(todo), n_run, n_broken, figures)
+        # Also when interrupted: the tables of what is in the store.
+        result = _finish(grid, specs, done, Path(out), len(specs) - len(todo), n_run, n_broken)
+    if figures and len(result.table):
+        from rtvla.analysis.figures import write_figures
+
+        try:
+            result.paths.update(write_figures(result.table, Path(out) / "figures"))
+        except RolloutError as e:
+            result.figure_error = str(e)
     return result
 
 
-def _finish(grid, specs, done, out: Path, n_skipped, n_run, n_broken, figures) -> SweepResult:
+def _finish(grid, specs, done, out: Path, n_skipped, n_run, n_broken) -> SweepResult:
     rows = [done[s.key_id()] for s in specs if s.key_id() in done]
     paths = {}
     table = rows_table(rows) if rows else pd.DataFrame()
@@ -378,10 +391,6 @@ def _finish(grid, specs, done, out: Path, n_skipped, n_run, n_broken, figures) -
         summary.to_parquet(paths["summary"], index=False)
         paths["summary_csv"] = out / "summary.csv"
         summary.to_csv(paths["summary_csv"], index=False)
-        if figures:
-            from rtvla.analysis.figures import write_figures
-
-            paths.update(write_figures(table, out / "figures"))
     else:
         summary = pd.DataFrame(columns=grid.axis_columns + list(SUMMARY_COLUMNS))
     return SweepResult(table=table, summary=summary, n_total=len(specs), n_skipped=n_skipped, n_run=n_run,

@@ -187,8 +187,11 @@ def test_a_stopped_sweep_resumes_without_redoing_or_losing_episodes(tmp_path):
     pd.testing.assert_frame_equal(a, b)  # same seeds, same numbers: nothing lost, nothing changed
     pd.testing.assert_frame_equal(pd.read_parquet(out / "episodes.parquet").drop(columns=CLOCK), b)
 
-    third = sweep(grid, out, jobs=2, progress=False)
+    third = sweep(grid, out, jobs=2, progress=False, figures=True)
     assert (third.n_run, third.n_skipped) == (0, 6)
+    # the figures take the rtc episodes (the preferred of the two modes)
+    assert third.figure_error == "" and third.paths["cycle_times"].stat().st_size > 10_000
+    assert (out / "figures" / "failure_distribution_pick_and_latch.png").is_file()
     with pytest.raises(RolloutError, match="made with overrides"):
         EpisodeStore(out, "{duration: 3.0}")
 

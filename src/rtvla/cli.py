@@ -188,6 +188,8 @@ def _sweep(args) -> int:
         print(shown.to_string(index=False, float_format=lambda v: f"{v:.3g}"))
     for name, path in result.paths.items():
         print(f"  wrote {name:<12} {path}")
+    if result.figure_error:
+        print(f"  no figures: {result.figure_error} (rtvla figures {args.out} --out DIR --where ...)")
     return 0
 
 
