@@ -143,6 +143,12 @@ def check_delay_scale(scale) -> float:
     return v
 
 
+def check_workers(jobs, max_tasks_per_child) -> None:
+    for name, v in (("jobs", jobs), ("max_tasks_per_child", max_tasks_per_child)):
+        if isinstance(v, bool) or not isinstance(v, (int, np.integer)) or v < 1:
+            raise RolloutError(f"{name} must be an integer >= 1, got {v!r}")
+
+
 def field_type(path: str):
     """The Python type (float, int, bool, str) of the scalar scenario field at
     dotted ``path``; a ``RolloutError`` naming it if there is no such scalar
@@ -426,10 +432,7 @@ def run_specs(specs: Iterable[EpisodeSpec], jobs: int = 2, max_tasks_per_child: 
     from tqdm import tqdm
 
     todo = collections.deque(specs)
-    if isinstance(jobs, bool) or not isinstance(jobs, int) or jobs < 1:
-        raise RolloutError(f"jobs must be an integer >= 1, got {jobs!r}")
-    if isinstance(max_tasks_per_child, bool) or not isinstance(max_tasks_per_child, int) or max_tasks_per_child < 1:
-        raise RolloutError(f"max_tasks_per_child must be an integer >= 1, got {max_tasks_per_child!r}")
+    check_workers(jobs, max_tasks_per_child)
     if not todo:
         return
     workers = min(jobs, len(todo))
@@ -521,6 +524,7 @@ def rollout(task: str, speed: float, mode: str = "rtc", episodes: int | None = N
         raise RolloutError("seeds must not be empty")
     specs = [EpisodeSpec(task, speed, mode, seed, plant, delay_scale, tuple((grid or {}).items()), overrides)
              for seed in seeds]
+    check_workers(jobs, max_tasks_per_child)
     build_scenario(specs[0])  # a bad field fails here, in this process, before any worker starts
     rows = [row for _, row in run_specs(specs, jobs, max_tasks_per_child, progress=progress,
                                         desc=f"{specs[0].task} {specs[0].speed:g}x {mode}")]

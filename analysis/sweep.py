@@ -48,7 +48,8 @@ import numpy as np
 import pandas as pd
 
 from rtvla.analysis.rollout import (EpisodeSpec, RolloutError, build_scenario, check_delay_scale, check_mode,
-                                    check_plant, check_speed, order_columns, parse_value, resolve_task, run_specs)
+                                    check_plant, check_speed, check_workers, order_columns, parse_value,
+                                    resolve_task, run_specs)
 
 SUMMARY_COLUMNS = ("episodes", "successes", "success_rate", "running", "median_cycle_time", "failures_precise",
                    "median_failure_progress", "top_failure_phase", "top_failure_cause")
@@ -349,6 +350,7 @@ def sweep(grid: SweepGrid, out, jobs: int | None = None, max_tasks_per_child: in
         propagates.
     """
     jobs = (os.cpu_count() or 1) if jobs is None else jobs
+    check_workers(jobs, max_tasks_per_child)
     # Every grid point is built once here, so that a bad value fails before
     # any worker starts, naming the field.
     for point in grid.points():

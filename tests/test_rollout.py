@@ -150,6 +150,9 @@ def test_bad_input_names_the_value():
     (["sweep", "--task", "latch", "--grid", "executor.nope=1,2"], "unknown grid field 'executor.nope'"),
     (["sweep", "--task", "latch", "--speeds", "1,-2"], "speed must be a finite number > 0, got '-2'"),
     (["sweep", "--task", "latch", "--episodes", "0"], "episodes must be an integer >= 1, got 0"),
+    (["sweep", "--task", "latch", "--jobs", "0"], "jobs must be an integer >= 1, got 0"),
+    (["sweep", "--task", "latch", "--seeds", "0,x"], "--seeds: 'x' is not an integer"),
+    (["rollout", "--task", "latch", "--speed", "1", "--jobs", "0"], "jobs must be an integer >= 1, got 0"),
 ])
 def test_the_cli_refuses_bad_input_with_exit_code_2(tmp_path, capsys, argv, message):
     out = tmp_path / "out"

@@ -113,6 +113,18 @@ def _csv_list(text: str, what: str) -> list:
     return items
 
 
+def _seed_list(text: str) -> list:
+    out = []
+    for item in _csv_list(text, "--seeds"):
+        try:
+            out.append(int(item))
+        except ValueError:
+            from rtvla.analysis.rollout import RolloutError
+
+            raise RolloutError(f"--seeds: {item!r} is not an integer") from None
+    return out
+
+
 def _write_scenario(spec, path) -> None:
     from rtvla.analysis.rollout import build_scenario
 
@@ -125,7 +137,7 @@ def _rollout(args) -> int:
 
     from rtvla.analysis.rollout import EpisodeSpec, describe, rollout, write_table
 
-    seeds = [int(x) for x in _csv_list(args.seeds, "--seeds")] if args.seeds else None
+    seeds = _seed_list(args.seeds) if args.seeds else None
     out = Path(args.out)
     if out.suffix not in ("", ".parquet", ".csv"):
         from rtvla.analysis.rollout import RolloutError
@@ -133,7 +145,8 @@ def _rollout(args) -> int:
         raise RolloutError(f"--out {args.out!r}: give a .parquet or .csv file, or a folder")
     table = rollout(args.task, args.speed, args.mode, episodes=args.episodes if seeds is None else None,
                     seeds=seeds, plant=args.plant, overrides=args.set or "", delay_scale=args.delay_scale,
-                    jobs=args.jobs or os.cpu_count() or 1, max_tasks_per_child=args.max_tasks_per_child,
+                    jobs=args.jobs if args.jobs is not None else (os.cpu_count() or 1),
+                    max_tasks_per_child=args.max_tasks_per_child,
                     progress=not args.quiet)
     paths = write_table(table, out)
     spec = EpisodeSpec(args.task, args.speed, args.mode, int(table["seed"].iloc[0]), args.plant, args.delay_scale,
@@ -162,7 +175,7 @@ def _sweep(args) -> int:
         modes=tuple(_csv_list(args.modes, "--modes")),
         fields=tuple(parse_grid(g) for g in args.grid or ()),
         episodes=args.episodes if not args.seeds else None,
-        seeds=tuple(int(x) for x in _csv_list(args.seeds, "--seeds")) if args.seeds else None,
+        seeds=tuple(_seed_list(args.seeds)) if args.seeds else None,
         plant=args.plant, overrides=args.set or "")
     shard = parse_shard(args.shard) if args.shard else None
     try:
