@@ -199,6 +199,28 @@ def test_a_stopped_sweep_resumes_without_redoing_or_losing_episodes(tmp_path):
         EpisodeStore(out, "{duration: 3.0}")
 
 
+def test_the_sweep_command_resumes_the_same_grid(tmp_path, capsys):
+    """The CLI spelling of a grid keys its episodes like the library's: a
+    rerun of a finished sweep runs nothing (so no worker starts)."""
+    out = tmp_path / "sweep"
+    grid = SweepGrid(tasks=("latch",), speeds=(3.0,), seeds=(0, 1), plant="lag", overrides=SHORT)
+    store = EpisodeStore(out, SHORT)
+    for spec in grid.specs():  # a finished sweep's store, without simulating
+        store.put(spec, {**spec.key(), "success": False, "outcome": "failure", "failure_phase": "grasp_piece0",
+                         "failure_kind": "grasp", "failure_precise": True, "failure_cause": "tolerance missed",
+                         "failure_progress": 0.08, "cycle_time": float("nan")})
+    argv = ["sweep", "--task", "pick_and_latch", "--speeds", "3.0", "--modes", "rtc", "--seeds", "0,1",
+            "--plant", "lag", "--set", SHORT, "--out", str(out), "--quiet"]
+    assert main(argv) == 0
+    printed = capsys.readouterr().out
+    assert "2 episodes in the grid: 0 run now, 2 already in the store" in printed
+    summary = pd.read_csv(out / "summary.csv")
+    assert summary[["episodes", "successes", "top_failure_phase"]].values.tolist() == [[2, 0, "grasp_piece0"]]
+    assert (out / "scenarios" / "pick_and_latch_3.0_rtc_lag_1.0.yaml").is_file()
+    assert main(argv[:-3] + ["--set", "{duration: 3.0}", "--out", str(out), "--quiet"]) == 2
+    assert "made with overrides" in capsys.readouterr().err
+
+
 def _table() -> pd.DataFrame:
     """A hand-made episode table of pick_and_latch at 1x, 2x, 3x (and a naive-mode row to be cut away)."""
     task = get_task("pick_and_latch")
