@@ -168,6 +168,9 @@ def field_type(path: str):
             if not dataclasses.is_dataclass(t):
                 raise RolloutError(f"unknown grid field {path!r}: {'.'.join(parts[:i + 1])} is not a group")
             schema = t
+    if dataclasses.is_dataclass(t):
+        raise RolloutError(f"grid field {path!r} is a group: name one of its fields "
+                           f"({', '.join(path + '.' + f.name for f in dataclasses.fields(t))})")
     if t not in (float, int, bool, str):
         raise RolloutError(f"grid field {path!r} is not a single number, flag or name, so it cannot be a grid axis")
     return t

@@ -133,6 +133,8 @@ def test_bad_input_names_the_value():
         SweepGrid(tasks=("latch",), speeds=(1,), fields=(("nothing.here", (1,)),))
     with pytest.raises(RolloutError, match="'executor.horizon': value 'ten' is not an integer"):
         parse_grid("executor.horizon=10,ten")
+    with pytest.raises(RolloutError, match="'policy.latency' is a group: name one of its fields .*policy.latency.mean"):
+        parse_grid("policy.latency=0.1")
     with pytest.raises(RolloutError, match="speed.factor' has its own axis"):
         parse_grid("speed.factor=1,2")
     with pytest.raises(RolloutError, match="unknown mode 'slow'"):
