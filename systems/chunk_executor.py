@@ -185,9 +185,17 @@ class ChunkExecutor(LeafSystem):
         self._timed = self.DeclareAbstractInputPort("timed_chunk", AbstractValue.Make(None))
         self._chunk_id = self.DeclareVectorInputPort("chunk_id", 1)
         plan0, ref0, req0, status0 = self._initial_state(q0)
-        # [meta (4) | s (rows) | q (rows x n)] in one group: the hot path pays
-        # per pybind call (~1.5 us each here), not per byte.
-        self._plan = self.DeclareDiscreteState(plan0)
+        # The plan, [meta (M) | s (rows) | q (rows x n)], is one numpy array
+        # held as abstract state and updated *in place* by the tick. Why not a
+        # discrete state group: Drake copies a leaf's whole discrete state into
+        # and out of every discrete update, and the plan (~5k values) made
+        # those copies ~25% of the LagPlant loop's cost (callgrind). In place
+        # is safe here: nothing else reads the plan (no output or cache entry
+        # depends on it, the outputs are the small groups below), updates are
+        # never rolled back in a discrete-only loop, and every context has its
+        # own array (a Context clone deep-copies it). One array, so the hot
+        # path pays per pybind call (~1.5 us each here), not per byte.
+        self._plan = self.DeclareAbstractState(AbstractValue.Make(plan0))
         self._ref = self.DeclareDiscreteState(ref0)
         self._req = self.DeclareDiscreteState(req0)
         self._status = self.DeclareDiscreteState(status0)
@@ -226,7 +234,9 @@ class ChunkExecutor(LeafSystem):
         q = np.asarray(q, dtype=float)
         if q.shape != (self.num_joints,) or not np.all(np.isfinite(q)):
             raise ValueError(f"ChunkExecutor.set_initial_q: q must be {self.num_joints} finite values, got {q!r}")
-        for group, value in zip((self._plan, self._ref, self._req, self._status), self._initial_state(q)):
+        plan, *groups = self._initial_state(q)
+        context.SetAbstractState(self._plan, plan)
+        for group, value in zip((self._ref, self._req, self._status), groups):
             context.SetDiscreteState(group, value)
 
     def splice_log(self, context) -> list:
@@ -275,7 +285,7 @@ class ChunkExecutor(LeafSystem):
         # chunk arrives or a request goes out), the constants come from one
         # tuple, and the tick at which the next request goes out is found once
         # per chunk (``_update_trigger``) rather than tested every tick.
-        x = discrete_state.get_mutable_value(self._plan)
+        x = context.get_abstract_state(self._plan).get_value()  # updated in place, see __init__
         if self._chunk_id.Eval(context).item(0) > x.item(2) + 0.5:
             self._receive(context, discrete_state, x, discrete_state.get_mutable_value(self._status),
                           context.get_time())
