@@ -53,6 +53,10 @@ from pydrake.systems.primitives import AffineSystem, DiscreteTimeDelay, ZeroOrde
 _EPS = 1e-9  # tolerance on floating-point times, far below any physical step
 
 
+def _power_of_two(k: int) -> bool:
+    return k >= 1 and k & (k - 1) == 0
+
+
 def integer_ratio(num: float, den: float, what: str) -> int:
     """``num / den`` as an int, or a ValueError saying ``what`` is not a multiple."""
     r = num / den
@@ -106,18 +110,33 @@ class ProprioSensor(PrimitiveDiagram):
         self.delay_steps = D = int(math.floor(t_proprio / sample_period + _EPS))
         ratio = integer_ratio(period, sample_period, "ProprioSensor: period")
         m, r = divmod(D, ratio)
+        # The remainder runs on the coarsest grid that holds t_k - r dt for
+        # every tick t_k: p plant steps with p = gcd(r, ratio), r / p samples
+        # (DESIGN figures: r = 2 of 4 -> one hold at 2 ms, two events per tick
+        # instead of four; each event costs ~1.5 us). Its event times must be
+        # bit-equal to the plant's and the ticks', or a sample would land a
+        # step off (see below): with p and ratio / p powers of two (and h
+        # exactly ratio / p times the grid), Drake's event times k p dt and
+        # k h are the plant's own step times exactly, since scaling by a
+        # power of two is exact in floating point; otherwise the remainder
+        # stays on the plant step.
+        every = math.gcd(r, ratio) if r else 1
+        if not (_power_of_two(every) and _power_of_two(ratio // every)
+                and (ratio // every) * (every * sample_period) == period):
+            every = 1
+        self.remainder_period = every * sample_period
 
         # A sampler at t sees the value from before t's updates, so a
         # ZeroOrderHold(p) delays by one period p and DiscreteTimeDelay(p, d)
         # by d + 1 (checked exactly in tests/test_proprio_sensor.py). The
-        # whole servo periods run at h; only the remainder (< h) needs the
-        # plant step. (A hold at an offset inside the period would avoid that,
+        # whole servo periods run at h; only the remainder (< h) needs a finer
+        # grid. (A hold at an offset inside the period would avoid that,
         # but offset event times are not bit-equal to the plant's step times,
         # so its samples would jitter by a step; a sample strictly between
         # two plant steps would be exact but costs a simulator step per tick.)
         b = stage_builder(builder, name)
         chain = []
-        for name, steps, p in (("remainder", r, sample_period), ("delay", m, period)):
+        for name, steps, p in (("remainder", r // every, self.remainder_period), ("delay", m, period)):
             if steps == 1:
                 chain.append(b.AddNamedSystem(name, ZeroOrderHold(p, n)))
             elif steps >= 2:

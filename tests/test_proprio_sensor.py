@@ -35,6 +35,9 @@ def test_initial_reading_is_the_rest_pose():
     (0.001, 0.004, 0.0),     # no delay
     (0.001, 0.004, 0.0015),  # one step
     (0.002, 0.004, 0.0),
+    (0.001, 0.008, 0.054),   # remainder of 6 steps of 8: three samples on a 2 ms grid
+    (0.0005, 0.004, 0.0511), # remainder of 6 steps of 8 at 0.5 ms: a 1 ms grid
+    (0.001, 0.004, 0.0495),  # remainder of 1 step: the plant step
 ])
 @pytest.mark.parametrize("inline", [False, True], ids=["standalone", "inline"])
 def test_reading_holds_q_delayed_by_t_proprio(dt, h, t_proprio, inline):
@@ -78,7 +81,7 @@ def test_reading_holds_q_delayed_by_t_proprio(dt, h, t_proprio, inline):
             assert abs(tq[int(round(tj / dt))] - tj) < 1e-12
         assert value == pytest.approx(expected, abs=1e-9), (stamp, s, tj)
         checked += 1
-    assert checked > 30
+    assert checked > 0.6 * 0.2 / h  # most of the 0.2 s of ticks
     # The stamps are the servo ticks.
     stamps = reading[0][1:]
     np.testing.assert_allclose(np.diff(stamps), h, atol=1e-12)
@@ -101,6 +104,23 @@ def test_only_the_elements_the_delay_needs(dt, t_proprio, elements):
     inline = ProprioSensor(6, dt, 0.004, t_proprio, builder=b, name="proprio")
     assert inline.GetInputPort("q_true").size() == 6 and inline.GetOutputPort("reading").size() == 7
     assert [x.get_name() for x in b.GetSystems()] == [f"proprio/{e}" for e in elements]
+
+
+@pytest.mark.parametrize("dt,h,t_proprio,period", [
+    (0.001, 0.004, 0.050, 0.002),   # 2 steps of 4: one hold at 2 ms, two events per tick
+    (0.001, 0.004, 0.0473, 0.001),  # 3 steps of 4: only the plant step holds t_k - 3 dt
+    (0.001, 0.004, 0.0015, 0.001),
+    (0.001, 0.008, 0.054, 0.002),   # 6 of 8: gcd 2
+    (0.0001, 0.004, 0.050, 0.0001), # 20 of 40: 40 / 20 is not a power of two
+])
+def test_remainder_runs_on_the_coarsest_exact_grid(dt, h, t_proprio, period):
+    """The remainder's events are the costly ones (they fire between ticks):
+    it runs on the coarsest grid whose times are the plant's own step times."""
+    s = ProprioSensor(6, dt, h, t_proprio)
+    assert s.remainder_period == period
+    remainder = [x for x in s.diagram.GetSystems() if x.get_name() == "remainder"][0]
+    timing = remainder.GetUniquePeriodicDiscreteUpdateAttribute()
+    assert (timing.period_sec(), timing.offset_sec()) == (period, 0.0)
 
 
 def test_bad_arguments_name_the_field():
