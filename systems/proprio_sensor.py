@@ -21,9 +21,13 @@ stamps and holds the reading), mostly at the servo period, so a reading costs
 no Python callback -- at a 1 ms plant step a Python history buffer cost more
 than the arm itself. Every element is a leaf the simulator visits on every
 step (~0.6 us each at a 1 ms plant step, plus its events), so there are as
-few as the delay allows: at most a plant-step delay line for the remainder
-of ``t_proprio`` below one servo period, a servo-period delay line, and the
-stamp-and-hold.
+few as the delay allows: at most a delay line for the remainder of
+``t_proprio`` below one servo period (on the coarsest grid of plant steps
+whose event times are exactly the plant's, e.g. 2 ms for 2 steps of 1 ms: its
+events are the only ones between ticks), a servo-period delay line, and the
+stamp-and-hold. (Folding the servo-period delay line into the stamp-and-hold
+as a shift register saves that leaf, but its dense 80 x 80 update cost more
+than the leaf: +10k instructions per tick with LagPlant, measured.)
 
 Ports:
 
@@ -51,6 +55,10 @@ from rtvla.systems.primitive_diagram import PrimitiveDiagram
 from pydrake.systems.primitives import AffineSystem, DiscreteTimeDelay, ZeroOrderHold
 
 _EPS = 1e-9  # tolerance on floating-point times, far below any physical step
+
+
+def _power_of_two(k: int) -> bool:
+    return k >= 1 and k & (k - 1) == 0
 
 
 def integer_ratio(num: float, den: float, what: str) -> int:
@@ -106,18 +114,33 @@ class ProprioSensor(PrimitiveDiagram):
         self.delay_steps = D = int(math.floor(t_proprio / sample_period + _EPS))
         ratio = integer_ratio(period, sample_period, "ProprioSensor: period")
         m, r = divmod(D, ratio)
+        # The remainder runs on the coarsest grid that holds t_k - r dt for
+        # every tick t_k: p plant steps with p = gcd(r, ratio), r / p samples
+        # (DESIGN figures: r = 2 of 4 -> one hold at 2 ms, two events per tick
+        # instead of four; each event costs ~1.5 us). Its event times must be
+        # bit-equal to the plant's and the ticks', or a sample would land a
+        # step off (see below): with p and ratio / p powers of two (and h
+        # exactly ratio / p times the grid), Drake's event times k p dt and
+        # k h are the plant's own step times exactly, since scaling by a
+        # power of two is exact in floating point; otherwise the remainder
+        # stays on the plant step.
+        every = math.gcd(r, ratio) if r else 1
+        if not (_power_of_two(every) and _power_of_two(ratio // every)
+                and (ratio // every) * (every * sample_period) == period):
+            every = 1
+        self.remainder_period = every * sample_period
 
         # A sampler at t sees the value from before t's updates, so a
         # ZeroOrderHold(p) delays by one period p and DiscreteTimeDelay(p, d)
         # by d + 1 (checked exactly in tests/test_proprio_sensor.py). The
-        # whole servo periods run at h; only the remainder (< h) needs the
-        # plant step. (A hold at an offset inside the period would avoid that,
+        # whole servo periods run at h; only the remainder (< h) needs a finer
+        # grid. (A hold at an offset inside the period would avoid that,
         # but offset event times are not bit-equal to the plant's step times,
         # so its samples would jitter by a step; a sample strictly between
         # two plant steps would be exact but costs a simulator step per tick.)
         b = stage_builder(builder, name)
         chain = []
-        for name, steps, p in (("remainder", r, sample_period), ("delay", m, period)):
+        for name, steps, p in (("remainder", r // every, self.remainder_period), ("delay", m, period)):
             if steps == 1:
                 chain.append(b.AddNamedSystem(name, ZeroOrderHold(p, n)))
             elif steps >= 2:
