@@ -126,9 +126,8 @@ class AsyncPolicy(LeafSystem):
         self._reading = self.DeclareVectorInputPort("joint_reading", 1 + n)
         self._request = self.DeclareVectorInputPort("request", RequestLayout.size(n))
         self._status = self.DeclareDiscreteState(np.zeros(len(self.STATUS_FIELDS)))
-        self._pending = self.DeclareDiscreteState(_M + H * n)
-        self._published = self.DeclareDiscreteState(_M + H * n)
         self._chunk_id = self.DeclareDiscreteState(1)
+        self._size = P = _M + H * n  # one stored chunk: metadata, then the waypoints
         # Delay compensation (paper, section 3.2): pair each frame with the
         # joint reading of its true exposure, from a short history of readings.
         self.align = None
@@ -141,10 +140,19 @@ class AsyncPolicy(LeafSystem):
             a = self.align
             # Readings back to the oldest exposure a frame can still be the newest of.
             self._hist_len = int(math.ceil((a["t_camera"] + a["t_readout"] + 2.0 / a["fps"]) / period)) + 4
-            self._history = self.DeclareDiscreteState(np.zeros(1 + self._hist_len * (1 + n)))
+        # [pending chunk (P) | published chunk (P) | reading history (1 + L (1 + n)), with
+        # compensation] in one numpy array held as abstract state and updated in
+        # place by the poll. Why not discrete state: Drake copies a leaf's whole
+        # discrete state into and out of every update, every tick, while these
+        # change a few times a second. Nothing reads them but this system; the
+        # chunk output depends on ``chunk_id``, which changes exactly when the
+        # published chunk does; every context has its own array (a clone
+        # deep-copies it).
+        hist = 1 + self._hist_len * (1 + n) if self.align is not None else 0
+        self._buffers = self.DeclareAbstractState(AbstractValue.Make(np.zeros(2 * P + hist)))
         self.DeclareAbstractOutputPort(
             "chunk", lambda: AbstractValue.Make(None), self._calc_chunk,
-            prerequisites_of_calc={self.discrete_state_ticket(self._published)})
+            prerequisites_of_calc={self.discrete_state_ticket(self._chunk_id)})
         self.DeclareStateOutputPort("status", self._status)
         self.DeclareStateOutputPort("chunk_id", self._chunk_id)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._poll)
@@ -153,19 +161,20 @@ class AsyncPolicy(LeafSystem):
         # Hot path (every servo tick): idle, it costs two pybind calls (~2-3 us
         # each here) and two scalar compares; while busy, one call and the
         # clock until the answer is due. With compensation it also records the
-        # reading (in this event, not one of its own: ~3 us of dispatch saved;
-        # aligned_reading reads the history from the context, as before the
-        # tick's record, whichever event had run first).
-        if self.align is not None:
-            self._record(context, discrete_state)
+        # reading, last (in this event, not one of its own: ~3 us of dispatch
+        # saved), so an inference started this tick sees the history as it was
+        # before this tick, plus the newest reading.
         status = discrete_state.get_mutable_value(self._status)
+        buf = None
         if status.item(1) > 0.5:  # busy
             t = context.get_time()
             if t + _EPS < status.item(4):
                 return
             # Publish the finished inference.
-            published = discrete_state.get_mutable_value(self._published)
-            published[:] = discrete_state.get_value(self._pending)
+            buf = context.get_abstract_state(self._buffers).get_value()  # updated in place, see __init__
+            P = self._size
+            published = buf[P:2 * P]
+            published[:] = buf[:P]
             published[0] = status[0] + 1.0  # chunk_id
             published[5] = t  # t_answer: when it actually became available
             status[0] += 1.0
@@ -173,12 +182,19 @@ class AsyncPolicy(LeafSystem):
             discrete_state.get_mutable_value(self._chunk_id)[0] = status[0]
         request = self._request.Eval(context)
         if request.item(RequestLayout.REQUEST_ID) > status.item(2) + 0.5:
+            if buf is None:
+                buf = context.get_abstract_state(self._buffers).get_value()
             self._start_inference(context, context.get_time(), request, int(request[RequestLayout.REQUEST_ID] + 0.5),
-                                  status, discrete_state.get_mutable_value(self._pending))
+                                  status, buf[:self._size])
+        if self.align is not None:
+            self._record(context, buf if buf is not None else context.get_abstract_state(self._buffers).get_value())
 
-    def _record(self, context, discrete_state):
+    def _history(self, buf) -> np.ndarray:
+        return buf[2 * self._size:]
+
+    def _record(self, context, buf):
         # Every tick, with compensation on: the newest reading into the ring.
-        x = discrete_state.get_mutable_value(self._history)
+        x = self._history(buf)
         c = int(x[0])
         w = 1 + self.num_joints
         slot = 1 + (c % self._hist_len) * w
@@ -191,7 +207,7 @@ class AsyncPolicy(LeafSystem):
         ``reading``; held at the nearest reading outside the history."""
         from rtvla.models.joint_history import aligned_reading
 
-        x = context.get_discrete_state(self._history).value()
+        x = self._history(context.get_abstract_state(self._buffers).get_value())
         c, L, w = int(x[0]), self._hist_len, 1 + self.num_joints
         rows = x[1:].reshape(L, w)
         order = [(c - L + i) % L for i in range(L)] if c >= L else list(range(c))
@@ -232,7 +248,8 @@ class AsyncPolicy(LeafSystem):
         status[5] = latency
 
     def _calc_chunk(self, context, output):
-        x = context.get_discrete_state(self._published).value()
+        P = self._size
+        x = context.get_abstract_state(self._buffers).get_value()[P:2 * P]
         if x[0] < 0.5:
             output.set_value(None)
             return

@@ -57,7 +57,9 @@ Ports:
 - input  ``timed_chunk`` (abstract ``TimedChunk`` or ``None``): the server's
   newest chunk; only read when ``chunk_id`` says there is a new one.
 - input  ``chunk_id`` (1): the id of the server's newest chunk (0 = none); a
-  cheap notification, so the payload is fetched once per chunk.
+  cheap notification, so the payload is fetched once per chunk. It is read
+  only while a request is outstanding (a chunk answers a request; one that
+  came unasked would be taken with the next request's answer).
 - output ``reference`` ((N+1) n, rad): ``r_0 .. r_N`` for ticks
   ``t_{k+1} .. t_{k+1+N}``, row-major (sample-major).
 - output ``request`` (4 + n): see ``RequestLayout``.
@@ -286,7 +288,10 @@ class ChunkExecutor(LeafSystem):
         # tuple, and the tick at which the next request goes out is found once
         # per chunk (``_update_trigger``) rather than tested every tick.
         x = context.get_abstract_state(self._plan).get_value()  # updated in place, see __init__
-        if self._chunk_id.Eval(context).item(0) > x.item(2) + 0.5:
+        # A chunk only comes in answer to a request, so the notification is
+        # read only while one is outstanding (trigger = +inf; also after a
+        # timeout, to reject late answers): an input Eval is ~10k instructions.
+        if x.item(3) == math.inf and self._chunk_id.Eval(context).item(0) > x.item(2) + 0.5:
             self._receive(context, discrete_state, x, discrete_state.get_mutable_value(self._status),
                           context.get_time())
         _, last, _, trigger, _, j, deadline = x[:self._M].tolist()
