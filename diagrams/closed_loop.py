@@ -44,6 +44,7 @@ from rtvla.systems.lag_mpc import LagMpc
 from rtvla.systems.lag_plant import LagPlant
 from rtvla.systems.proprio_sensor import ProprioSensor
 from rtvla.systems.reference_command import ReferenceCommand
+from rtvla.systems.servo_effects import PlantWithEffects
 from rtvla.systems.speed_adapter import SpeedAdapter
 from rtvla.systems.stage_wiring import concatenate, split
 from rtvla.systems.task_monitor import TaskMonitor
@@ -142,7 +143,12 @@ def build(s: Scenario, record_command_inputs: bool = False) -> ClosedLoop:
     else:
         plant = LagPlant(n, tau=s.plant.tau, period=h, initial_q=q0, builder=b, name="plant")
         sample_period = h
-    sensor = ProprioSensor(n, sample_period, h, s.delays.t_proprio, q0, builder=b, name="proprio")
+    t_proprio = s.delays.t_proprio
+    if s.plant.effects:  # effects fitted by `rtvla gap` (issue 7): around the plant, same ports
+        plant = PlantWithEffects(b, plant, {e.name: e.params for e in s.plant.effects}, s.plant.tau, h,
+                                 sample_period, q0)
+        t_proprio -= plant.reading_shift
+    sensor = ProprioSensor(n, sample_period, h, t_proprio, q0, builder=b, name="proprio")
     task = get_task(s.task.name) if s.task.name else None
     objects = task.sample_objects(s.seed) if task else {}
     # The world the camera films: the arm's joints, then the task's objects.
@@ -180,7 +186,7 @@ def build(s: Scenario, record_command_inputs: bool = False) -> ClosedLoop:
         command = ReferenceCommand(n, s.executor.horizon, builder=b, name="command")
 
     # Plant and sensing.
-    b.Connect(plant.GetOutputPort("q"), sensor.GetInputPort("q_true"))
+    b.Connect(plant.GetOutputPort("q_read" if s.plant.effects else "q"), sensor.GetInputPort("q_true"))
     if task:
         objs = b.AddNamedSystem("objects", ConstantVectorSource(object_vector))
         world = b.AddNamedSystem("world", concatenate([n, object_vector.size]))

@@ -28,6 +28,23 @@ class ScenarioError(ValueError):
 
 
 @dataclass
+class EffectConfig:
+    """One effect fitted by ``rtvla gap`` (issue 7), added to the plant path
+    (``rtvla.systems.servo_effects.ServoEffects``).
+
+    Args:
+        name: an effect of ``rtvla.systems.servo_effects.PARAMS`` (``dead_time``,
+            ``lag_tau``, ``second_order``, ``velocity_saturation``,
+            ``acceleration_saturation``, ``coulomb_friction``, ``stiction``,
+            ``backlash``, ``gravity_sag``, ``quantisation``).
+        params: parameter name -> values, one per joint (or one for all), SI units.
+    """
+
+    name: str = ""
+    params: dict[str, list[float]] = field(default_factory=dict)
+
+
+@dataclass
 class PlantConfig:
     """The arm behind its position servo.
 
@@ -41,6 +58,8 @@ class PlantConfig:
         gravity_compensation: the ArmPlant servo adds gravity torques.
         effort_saturation: the ArmPlant servo's torques are clipped to the
             joints' effort limits.
+        effects: effects the nominal servo lacks, fitted by ``rtvla gap``
+            (empty: none; see ``EffectConfig``).
     """
 
     kind: str = "arm"
@@ -49,6 +68,7 @@ class PlantConfig:
     fast_pole: float = 150.0
     gravity_compensation: bool = True
     effort_saturation: bool = True
+    effects: list[EffectConfig] = field(default_factory=list)
 
 
 @dataclass
@@ -396,6 +416,18 @@ def _check_keys(schema, data: dict, prefix: str, source: str) -> None:
         elif t is str:
             if not isinstance(value, str):
                 raise ScenarioError(f"{source}: {where} must be a string, got {value!r}")
+        elif typing.get_origin(t) is list and dataclasses.is_dataclass(typing.get_args(t)[0]):
+            if not isinstance(value, list):
+                raise ScenarioError(f"{source}: {where} must be a list of mappings, got {value!r}")
+            for i, item in enumerate(value):
+                if not isinstance(item, dict):
+                    raise ScenarioError(f"{source}: {where}[{i}] must be a mapping, got {item!r}")
+                _check_keys(typing.get_args(t)[0], item, f"{where}[{i}].", source)
+        elif typing.get_origin(t) is dict:
+            if not isinstance(value, dict) or not all(
+                    isinstance(v, list) and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)
+                    for v in value.values()):
+                raise ScenarioError(f"{source}: {where} must map names to lists of numbers, got {value!r}")
         elif typing.get_origin(t) is list:
             if not isinstance(value, list) or not all(
                     isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
@@ -507,3 +539,29 @@ def validate(s: Scenario, num_joints: typing.Optional[int] = None) -> None:
         _require(len(s.initial_q) == num_joints, "initial_q", f"must have {num_joints} entries (or be empty)",
                  s.initial_q)
     _require(all(math.isfinite(x) for x in s.initial_q), "initial_q", "must be finite", s.initial_q)
+    _validate_effects(s, num_joints)
+
+
+def _validate_effects(s: Scenario, num_joints: typing.Optional[int]) -> None:
+    """plant.effects: known names, their parameters, 1 or n finite values each (issue 7)."""
+    from rtvla.systems.servo_effects import check_effects, reading_shift
+
+    if not s.plant.effects:
+        return
+    names = [e.name for e in s.plant.effects]
+    for i, name in enumerate(names):
+        _require(names.index(name) == i, f"plant.effects[{i}].name", "appears twice", name)
+    n = num_joints or max([len(v) for e in s.plant.effects for v in e.params.values()] + [1])
+    for i, e in enumerate(s.plant.effects):
+        try:
+            check_effects({e.name: e.params}, n, where=f"scenario.plant.effects[{i}]")
+        except ValueError as err:
+            raise ScenarioError(str(err)) from None
+    try:
+        check_effects({e.name: e.params for e in s.plant.effects}, n, where="scenario.plant.effects")
+    except ValueError as err:
+        raise ScenarioError(str(err)) from None
+    shift = reading_shift({e.name: e.params for e in s.plant.effects}, s.servo_period)
+    _require(shift <= s.delays.t_proprio + 1e-12, "plant.effects", f"has a dead_time shorter than "
+             f"-delays.t_proprio ({s.delays.t_proprio} s): a reading cannot come before its stamp",
+             [e.params for e in s.plant.effects if e.name == "dead_time"])

@@ -1,0 +1,403 @@
+"""ServoEffects: the effects ``rtvla gap`` fitted (issue 7), in the Drake plant path.
+
+Opt-in (a scenario's ``plant.effects``), so a Python system: it costs one
+discrete update and a few output evaluations per plant step. Placed around
+the plant::
+
+    command stage --command--> ServoEffects --command_out--> plant (LagPlant / ArmPlant)
+                                   ^ q_plant                   |
+                                   +---------------------------+ q
+    ServoEffects --q_link--> camera (world), task monitor      (the link side)
+    ServoEffects --q_read--> ProprioSensor                     (what the encoder reads)
+
+Each effect acts where its cause is (the stages of
+``rtvla.analysis.gap.model``, whose replay this system reproduces; checked
+per effect in ``tests/test_servo_effects.py``):
+
+- *dynamics* (``lag_tau``, ``second_order``, ``velocity_saturation``,
+  ``acceleration_saturation``, ``coulomb_friction``, ``stiction``): the
+  servo's response. Every servo period h the system takes one step ``dq`` of
+  the effect servo from the plant's ``q`` and sends the target that makes the
+  nominal first-order lag (``a = exp(-h / tau)``) take that step,
+  ``y' = q + dq / (1 - a)``. LagPlant then follows the effect servo to
+  rounding; ArmPlant, whose servo approximates that lag, approximately.
+- *output* (``backlash``, ``gravity_sag``): the link side, ``q_link``:
+  backlash of width b (the link stays put until the motor crosses the play),
+  then ``+ c g(q)`` with the gravity torques ``g`` at the plant's ``q``.
+- *reading* (``dead_time``, ``quantisation``): only what the sensor reads,
+  ``q_read``: ``q_link`` delayed by ``d`` per joint (a fractional delay
+  blends the two neighbouring whole sample delays linearly, as the replay
+  does) and rounded to multiples of ``delta``. A negative ``d`` (the
+  scenario's t_proprio was too long) cannot be a causal delay here: the
+  caller shortens the sensor's t_proprio by ``reading_shift`` (whole servo
+  periods) and this system delays by ``d + reading_shift`` >= 0.
+
+Ports:
+
+- input  ``command`` (n, rad): the command stage's target ``y``.
+- input  ``q_plant`` (n, rad): the plant's ``q`` (no feedthrough in the plant,
+  so the loop through ``command_out`` is not algebraic).
+- output ``command_out`` (n, rad): the target for the plant; ``y`` itself
+  when no dynamics effect is present. Feedthrough from both inputs.
+- output ``q_link`` (n, rad): the link position (output effects applied).
+- output ``q_read`` (n, rad): the position the encoder reads (before the
+  sensor's own t_proprio).
+
+State (one discrete group, updated every ``sample_period``): the second-order
+velocity, the previous step, the stuck flags, the backlash's link position,
+the history of ``q_link`` for the delay; the dynamics part is updated every
+``period`` only. Parameters are per joint (a list of n, or one value for all).
+
+Args:
+    num_joints: n.
+    effects: ``{name: {param: values}}`` (names and parameters of
+        ``rtvla.analysis.gap.model.EFFECTS``, SI units; see ``PARAMS``).
+    tau: the nominal lag time constant of the plant (s).
+    period: the servo period h (s).
+    sample_period: the plant's output step (h for LagPlant, plant_step for
+        ArmPlant); the history's resolution.
+    initial_q: the rest pose (rad).
+    gravity: ``q -> g(q)`` (N m), required by ``gravity_sag``.
+    reading_shift: extra delay added to every joint's dead time (s; see above).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.systems.framework import BasicVector, LeafSystem
+
+# Each effect's parameters, in order; its stage. (The replay's EFFECTS hold the
+# bounds, units and docs; this is what the system needs to run them.)
+PARAMS = {
+    "dead_time": ("reading", ("d",)),
+    "lag_tau": ("dynamics", ("tau",)),
+    "second_order": ("dynamics", ("wn", "zeta")),
+    "velocity_saturation": ("dynamics", ("vmax",)),
+    "acceleration_saturation": ("dynamics", ("amax",)),
+    "coulomb_friction": ("dynamics", ("e_c",)),
+    "stiction": ("dynamics", ("e_s", "e_c")),
+    "backlash": ("output", ("b",)),
+    "gravity_sag": ("output", ("c",)),
+    "quantisation": ("reading", ("delta",)),
+}
+EXCLUSIVE = [("lag_tau", "second_order"), ("coulomb_friction", "stiction")]
+
+
+def check_effects(effects: dict, num_joints: int, where: str = "ServoEffects") -> dict:
+    """``effects`` as ``{name: {param: (n,) array}}``; a ``ValueError`` naming
+    the effect or parameter that cannot be used."""
+    out = {}
+    for name, values in effects.items():
+        if name not in PARAMS:
+            raise ValueError(f"{where}: unknown effect {name!r}; the effects are {', '.join(PARAMS)}")
+        names = PARAMS[name][1]
+        extra = [k for k in values if k not in names]
+        missing = [k for k in names if k not in values]
+        if extra or missing:
+            raise ValueError(f"{where}: effect {name!r} takes the parameters {', '.join(names)}"
+                             f"{'; unknown ' + ', '.join(extra) if extra else ''}"
+                             f"{'; missing ' + ', '.join(missing) if missing else ''}")
+        p = {}
+        for k in names:
+            v = np.atleast_1d(np.asarray(values[k], dtype=float))
+            if v.size == 1:
+                v = np.full(num_joints, float(v[0]))
+            if v.shape != (num_joints,) or not np.all(np.isfinite(v)):
+                raise ValueError(f"{where}: {name}.{k} must be 1 or {num_joints} finite numbers, got {values[k]!r}")
+            p[k] = v
+        bad = {"lag_tau": ("tau", lambda v: v > 0), "second_order": ("wn", lambda v: v > 0),
+               "velocity_saturation": ("vmax", lambda v: v > 0), "acceleration_saturation": ("amax", lambda v: v > 0),
+               "coulomb_friction": ("e_c", lambda v: v >= 0), "backlash": ("b", lambda v: v >= 0),
+               "quantisation": ("delta", lambda v: v >= 0)}.get(name)
+        if bad and not np.all(bad[1](p[bad[0]])):
+            raise ValueError(f"{where}: {name}.{bad[0]} out of range (must be {'>= 0' if name in ('coulomb_friction', 'backlash', 'quantisation') else '> 0'}), got {p[bad[0]].tolist()}")
+        if name == "second_order" and not np.all(p["zeta"] > 0):
+            raise ValueError(f"{where}: second_order.zeta must be > 0, got {p['zeta'].tolist()}")
+        if name == "stiction" and not (np.all(p["e_s"] >= 0) and np.all(p["e_c"] >= 0)):
+            raise ValueError(f"{where}: stiction.e_s and e_c must be >= 0, got {p['e_s'].tolist()}, {p['e_c'].tolist()}")
+        out[name] = p
+    for a, b in EXCLUSIVE:
+        if a in out and b in out:
+            raise ValueError(f"{where}: {a} and {b} are alternatives; give one of them")
+    return out
+
+
+def reading_shift(effects: dict, period: float) -> float:
+    """Whole servo periods (s) to take off the sensor's t_proprio so that every
+    joint's dead time is a causal delay (0 without a negative dead time)."""
+    d = effects.get("dead_time", {}).get("d")
+    if d is None:
+        return 0.0
+    worst = -float(np.min(np.asarray(d, dtype=float)))
+    return period * math.ceil(worst / period - 1e-9) if worst > 0 else 0.0
+
+
+def _second_order_matrices(wn, zeta, h):
+    # The same zero-order-hold discretisation as the replay (one expm per joint).
+    from scipy.linalg import expm
+
+    n = wn.size
+    Ad = np.empty((n, 2, 2))
+    Bd = np.empty((n, 2))
+    for j in range(n):
+        M = np.zeros((3, 3))
+        M[:2, :2] = np.array([[0.0, 1.0], [-wn[j] ** 2, -2 * zeta[j] * wn[j]]]) * h
+        M[:2, 2] = np.array([0.0, wn[j] ** 2]) * h
+        E = expm(M)
+        Ad[j], Bd[j] = E[:2, :2], E[:2, 2]
+    return Ad, Bd
+
+
+class ServoEffects(LeafSystem):
+    def __init__(self, num_joints: int, effects: dict, tau: float, period: float, sample_period: float = None,
+                 initial_q=None, gravity=None, reading_shift: float = 0.0):
+        super().__init__()
+        n = self.num_joints = int(num_joints)
+        if not (math.isfinite(tau) and tau > 0):
+            raise ValueError(f"ServoEffects: tau must be a finite number > 0 s, got {tau!r}")
+        if not (math.isfinite(period) and period > 0):
+            raise ValueError(f"ServoEffects: period must be a finite number > 0 s, got {period!r}")
+        sp = float(period if sample_period is None else sample_period)
+        ratio = period / sp
+        if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
+            raise ValueError(f"ServoEffects: period {period!r} s is not a whole multiple of sample_period {sp!r} s")
+        self.effects = eff = check_effects(effects, n)
+        if "gravity_sag" in eff and gravity is None:
+            raise ValueError("ServoEffects: gravity_sag needs the gravity torques g(q) (gravity=)")
+        self.period, self.sample_period, self.ratio = float(period), sp, int(round(ratio))
+        self.tau = float(tau)
+        self.a_nominal = math.exp(-period / tau)
+        self.gravity = gravity
+        self.initial_q = np.zeros(n) if initial_q is None else np.asarray(initial_q, dtype=float).copy()
+        if self.initial_q.shape != (n,):
+            raise ValueError(f"ServoEffects: initial_q must have {n} entries, got {initial_q!r}")
+        self.has_dynamics = any(PARAMS[k][0] == "dynamics" for k in eff)
+        tau_eff = eff["lag_tau"]["tau"] if "lag_tau" in eff else np.full(n, tau)
+        self._b = 1.0 - np.exp(-period / tau_eff)
+        if "second_order" in eff:
+            Ad, Bd = _second_order_matrices(eff["second_order"]["wn"], eff["second_order"]["zeta"], period)
+            self._so = (Ad[:, 0, 0], Ad[:, 0, 1], Ad[:, 1, 0], Ad[:, 1, 1], Bd[:, 0], Bd[:, 1])
+        # The reading delay in sample steps: whole part m, fraction f.
+        d = eff["dead_time"]["d"] + reading_shift if "dead_time" in eff else np.zeros(n)
+        if np.any(d < -1e-12):
+            raise ValueError(f"ServoEffects: dead_time.d + reading_shift must be >= 0 (a causal delay), got "
+                             f"{d.tolist()}; use reading_shift()")
+        steps = np.maximum(d, 0.0) / sp
+        self._m = np.floor(steps + 1e-9).astype(int)
+        self._f = np.where(steps - self._m < 1e-9, 0.0, steps - self._m)
+        self._hist = int(self._m.max() + 1) if "dead_time" in eff else 0
+        # State layout: [tick, v, dq_prev, stuck, x_backlash, hist (hist * n)].
+        self._size = 1 + 4 * n + self._hist * n
+        self._command = self.DeclareVectorInputPort("command", n)
+        self._q = self.DeclareVectorInputPort("q_plant", n)
+        self.DeclareDiscreteState(self._initial_state(self.initial_q))
+        self.DeclarePeriodicDiscreteUpdateEvent(sp, 0.0, self._update)
+        self.DeclareVectorOutputPort("command_out", n, self._calc_command)
+        self.DeclareVectorOutputPort("q_link", n, self._calc_link)
+        self.DeclareVectorOutputPort("q_read", n, self._calc_read)
+
+    # ------------------------------------------------------------ state
+
+    def _initial_state(self, q) -> np.ndarray:
+        n = self.num_joints
+        x = np.zeros(self._size)
+        x[1 + 3 * n:1 + 4 * n] = q  # the link rests where the motor is
+        if self._hist:
+            x[1 + 4 * n:] = np.tile(self._link_from(q, q), self._hist)
+        return x
+
+    def set_initial_q(self, context, q) -> None:
+        """Rest at ``q`` (this system's own context)."""
+        q = np.asarray(q, dtype=float)
+        if q.shape != (self.num_joints,):
+            raise ValueError(f"ServoEffects.set_initial_q: q must have {self.num_joints} entries, got {q!r}")
+        context.SetDiscreteState(self._initial_state(q))
+
+    def rest_reading(self, q) -> np.ndarray:
+        """``q_read`` of an arm resting at ``q`` (the sensor's history before t = 0)."""
+        r = self._link_from(np.asarray(q, dtype=float), np.asarray(q, dtype=float))
+        if "quantisation" in self.effects:
+            delta = self.effects["quantisation"]["delta"]
+            r = np.where(delta > 0, delta * np.round(r / np.where(delta > 0, delta, 1.0)), r)
+        return r
+
+    def _parts(self, x):
+        n = self.num_joints
+        return (x[1:1 + n], x[1 + n:1 + 2 * n], x[1 + 2 * n:1 + 3 * n] > 0.5, x[1 + 3 * n:1 + 4 * n],
+                x[1 + 4 * n:].reshape(self._hist, n) if self._hist else None)
+
+    # ------------------------------------------------------------ dynamics
+
+    def _step(self, q, y, v, dq_prev, stuck):
+        """One servo step of the effect servo from ``q`` (the replay's
+        ``simulate_grid`` loop, one tick): returns dq, v, stuck."""
+        eff = self.effects
+        so = eff.get("second_order")
+        if so is not None:
+            a00, a01, a10, a11, b0, b1 = self._so
+            if not ("velocity_saturation" in eff or "acceleration_saturation" in eff):
+                qn = a00 * q + a01 * v + b0 * y
+                return qn - q, a10 * q + a11 * v + b1 * y, stuck
+            qn = a00 * q + a01 * v + b0 * y
+            v = a10 * q + a11 * v + b1 * y
+            dq = qn - q
+        else:
+            e = y - q
+            if "stiction" in eff:
+                st = eff["stiction"]
+                ae = np.abs(e)
+                es = st["e_s"]
+                ec = np.minimum(st["e_c"], es)
+                stuck = stuck & ~(stuck & (ae > es))
+                eff_e = np.sign(e) * np.maximum(ae - ec, 0.0)
+                eff_e = np.where(stuck, 0.0, eff_e)
+                stuck = stuck | (eff_e == 0.0)
+                e = eff_e
+            elif "coulomb_friction" in eff:
+                e = np.sign(e) * np.maximum(np.abs(e) - eff["coulomb_friction"]["e_c"], 0.0)
+            dq = self._b * e
+        raw = dq
+        h = self.period
+        if "acceleration_saturation" in eff:
+            m = eff["acceleration_saturation"]["amax"] * h * h
+            dq = np.clip(dq, dq_prev - m, dq_prev + m)
+        if "velocity_saturation" in eff:
+            m = eff["velocity_saturation"]["vmax"] * h
+            dq = np.clip(dq, -m, m)
+        if so is not None:
+            v = np.where(dq != raw, dq / h, v)  # a clipped step leaves at its mean velocity
+        return dq, v, stuck
+
+    def _is_servo_tick(self, x) -> bool:
+        return int(round(x[0])) % self.ratio == 0
+
+    def _calc_command(self, context, output: BasicVector) -> None:
+        y = self._command.Eval(context)
+        if not self.has_dynamics:
+            output.SetFromVector(y)
+            return
+        q = self._q.Eval(context)
+        x = context.get_discrete_state_vector().value()
+        v, dq_prev, stuck, _, _ = self._parts(x)
+        dq, _, _ = self._step(q, y, v, dq_prev, stuck)
+        output.SetFromVector(q + dq / (1.0 - self.a_nominal))
+
+    # ------------------------------------------------------------ link and reading
+
+    def _link_from(self, q, x_bl):
+        eff = self.effects
+        if "backlash" in eff:
+            half = 0.5 * eff["backlash"]["b"]
+            x_bl = np.clip(x_bl, q - half, q + half)
+        else:
+            x_bl = q
+        if "gravity_sag" in eff:
+            return x_bl + eff["gravity_sag"]["c"] * np.asarray(self.gravity(q), dtype=float)
+        return x_bl
+
+    def _backlash(self, q, x_bl):
+        if "backlash" not in self.effects:
+            return q
+        half = 0.5 * self.effects["backlash"]["b"]
+        return np.clip(x_bl, q - half, q + half)
+
+    def _link(self, context):
+        q = self._q.Eval(context)
+        x = context.get_discrete_state_vector().value()
+        return self._link_from(q, self._parts(x)[3])
+
+    def _calc_link(self, context, output: BasicVector) -> None:
+        output.SetFromVector(self._link(context))
+
+    def _calc_read(self, context, output: BasicVector) -> None:
+        r = self._link(context)
+        if self._hist:
+            hist = self._parts(context.get_discrete_state_vector().value())[4]
+            stack = np.vstack([r[None, :], hist])  # stack[i]: q_link i sample steps ago
+            j = np.arange(self.num_joints)
+            r = (1.0 - self._f) * stack[self._m, j] + self._f * stack[np.minimum(self._m + 1, self._hist), j]
+            r = np.where(self._f == 0.0, stack[self._m, j], r)
+        if "quantisation" in self.effects:
+            delta = self.effects["quantisation"]["delta"]
+            r = np.where(delta > 0, delta * np.round(r / np.where(delta > 0, delta, 1.0)), r)
+        output.SetFromVector(r)
+
+    def _update(self, context, discrete_state) -> None:
+        n = self.num_joints
+        x = context.get_discrete_state_vector().value().copy()
+        q = self._q.Eval(context)
+        v, dq_prev, stuck, x_bl, hist = self._parts(x)
+        if self.has_dynamics and self._is_servo_tick(x):
+            dq, v, stuck = self._step(q, self._command.Eval(context), v, dq_prev, stuck)
+            x[1:1 + n], x[1 + n:1 + 2 * n], x[1 + 2 * n:1 + 3 * n] = v, dq, stuck
+        link = self._link_from(q, x_bl)
+        x[1 + 3 * n:1 + 4 * n] = self._backlash(q, x_bl)
+        if self._hist:
+            x[1 + 4 * n:] = np.concatenate([link, hist[:-1].ravel()]) if self._hist > 1 else link
+        x[0] += 1.0
+        discrete_state.get_mutable_vector().SetFromVector(x)
+
+
+def arm_gravity():
+    """``q -> g(q)``: the gravity generalized forces (N m) of the arm model
+    (``rtvla.models.arm``), for ``gravity_sag``."""
+    from pydrake.multibody.plant import MultibodyPlant
+
+    from rtvla.models import arm as arm_model
+
+    plant = MultibodyPlant(0.0)
+    arm_model.add_arm(plant)
+    plant.Finalize()
+    ctx = plant.CreateDefaultContext()
+
+    def g(q):
+        plant.SetPositions(ctx, q)
+        return plant.CalcGravityGeneralizedForces(ctx)
+
+    return g
+
+
+class PlantWithEffects:
+    """A plant stage (LagPlant / ArmPlant) with a ``ServoEffects`` around it,
+    answering as the plant does: input ``command`` (the effects' command
+    input), outputs ``q`` (the link, ``q_link``), ``v`` (the plant's),
+    ``q_read`` (for the sensor), ``set_initial_q`` (both). Built into the
+    caller's ``builder`` as ``"<name>_effects"``.
+
+    Attributes:
+        plant: the plant stage; effects: the ``ServoEffects``;
+        reading_shift: take this off the sensor's t_proprio (s; see ``reading_shift``).
+    """
+
+    def __init__(self, builder, plant, effects: dict, tau: float, period: float, sample_period: float,
+                 initial_q, name: str = "plant"):
+        n = plant.num_joints
+        self.plant = plant
+        self.reading_shift = reading_shift(effects, period)
+        gravity = arm_gravity() if "gravity_sag" in effects else None
+        self.effects = builder.AddNamedSystem(f"{name}_effects", ServoEffects(
+            n, effects, tau, period, sample_period, initial_q, gravity=gravity, reading_shift=self.reading_shift))
+        builder.Connect(self.effects.GetOutputPort("command_out"), plant.GetInputPort("command"))
+        builder.Connect(plant.GetOutputPort("q"), self.effects.GetInputPort("q_plant"))
+        self.num_joints = n
+
+    def GetInputPort(self, name):
+        if name == "command":
+            return self.effects.GetInputPort("command")
+        return self.plant.GetInputPort(name)
+
+    def GetOutputPort(self, name):
+        if name == "q":
+            return self.effects.GetOutputPort("q_link")
+        if name == "q_read":
+            return self.effects.GetOutputPort("q_read")
+        return self.plant.GetOutputPort(name)
+
+    def GetMyMutableContextFromRoot(self, root_context):
+        return root_context
+
+    def set_initial_q(self, root_context, q) -> None:
+        self.plant.set_initial_q(self.plant.GetMyMutableContextFromRoot(root_context), q)
+        self.effects.set_initial_q(self.effects.GetMyMutableContextFromRoot(root_context), q)
