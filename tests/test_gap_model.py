@@ -44,7 +44,7 @@ def test_reading_holds_q_t_minus_t_proprio():
 @pytest.mark.parametrize("name", sorted(EFFECTS))
 def test_effect_declares_params_and_cause(name):
     eff = EFFECTS[name]
-    assert eff.name == name and eff.stage in ("dynamics", "output", "reading")
+    assert eff.name == name and eff.stage in ("dynamics", "output", "reading", "camera")
     assert len((eff.__doc__ or "").split()) > 12  # says what physical cause it models
     for p in eff.params:
         assert p.unit and p.lower <= p.init <= p.upper

@@ -11,7 +11,13 @@ Columns (roles):
 - ``time``: the host's clock when the row was logged;
 - ``commanded``: the position command of each joint sent at ``time`` (n columns);
 - ``reported``: each joint's reported position (n columns), stamped ``time``
-  unless ``reported_stamp`` names a column holding the readings' own stamp.
+  unless ``reported_stamp`` names a column holding the readings' own stamp;
+- optional, camera frames: ``camera_stamp`` (1 column), the frame's own stamp
+  as the camera claims it (the scenario's model: exposed at ``stamp -
+  delays.t_camera``), and ``camera`` (n columns), each joint's position as
+  measured in that frame (e.g. from markers on the links), in the rows where
+  a frame arrived and empty elsewhere. They let the workflow check the
+  camera's timing (the ``camera_offset`` effect).
 
 Column map (``--columns``): ``ROLE=COLUMN`` pairs separated by commas, a
 role with several joints lists its columns separated by ``;`` or as an
@@ -22,16 +28,24 @@ inclusive index range ``A..B``::
 
 Without a column map, the **documented column order** is used: ``time``,
 then the n commanded positions, then the n reported positions (2n + 1
-columns, header or not; n = (columns - 1) / 2). Units (``--units``):
-``time=s|ms|us|ns,position=rad|deg|mrad`` (default s, rad). Torques and camera
-stamps may be present in the file; this version does not use them.
+columns, header or not), optionally followed by ``camera_stamp`` and the n
+camera positions (3n + 2 columns); n is the scenario's joint count when
+known, else (columns - 1) / 2 if that is whole. Units (``--units``):
+``time=s|ms|us|ns,position=rad|deg|mrad`` (default s, rad; the camera's
+stamps and positions take the same units). Torques may be present in the
+file (give a column map); this version does not use them.
 
 Errors (``ValueError``, naming the problem): a file that does not exist or
 is not a table, a column that is missing, different numbers of commanded and
 reported columns or a joint count other than the scenario's, a cell that is
 not a number (``nan`` included), time that does not increase.
 
-Example: ``tests/fixtures/gap_example.csv`` (header, s and rad, 6 joints).
+Examples: ``tests/fixtures/gap_example.csv`` (header, s and rad, 6 joints),
+``tests/fixtures/gap_camera_example.csv`` (the same with camera frames at 30
+fps, documented order, no header)::
+
+    1.004337,0.000000,...,-0.000300,,,,,,,
+    1.034291,0.000000,...,-0.000200,1.0894123,0.0002,-0.5011,1.2003,...
 """
 
 from __future__ import annotations
@@ -54,6 +68,8 @@ class ArmLog:
     t_reported: list
     reported: list
     source: str = ""
+    t_camera: Optional[list] = None  # per joint: the stamps of the frames that measured it
+    camera: Optional[list] = None  # per joint: its position measured in those frames
 
     @property
     def num_joints(self) -> int:
@@ -104,11 +120,23 @@ def read_arm_log(path, columns: Union[str, Mapping, None] = None, units: Union[s
     if columns is None or (isinstance(columns, str) and not columns.strip()):
         df, has_header = _read_table(path, header)
         ncol = df.shape[1]
-        if ncol < 3 or (ncol - 1) % 2:
-            raise ValueError(f"gap log {path.name!r}: without --columns the documented order is time, n commanded, "
-                             f"n reported (2n + 1 columns), but the file has {ncol} columns")
-        n = (ncol - 1) // 2
+        if num_joints is not None and ncol in (2 * num_joints + 1, 3 * num_joints + 2):
+            n = num_joints
+        elif num_joints is None and ncol >= 3 and (ncol - 1) % 2 == 0:
+            n = (ncol - 1) // 2
+        elif num_joints is None and ncol >= 5 and (ncol - 2) % 3 == 0:
+            n = (ncol - 2) // 3
+        else:
+            want = (f"{2 * num_joints + 1} or {3 * num_joints + 2} for the scenario's {num_joints} joints"
+                    if num_joints is not None else "2n + 1 or 3n + 2")
+            raise ValueError(f"gap log {path.name!r}: mismatched joint count or missing columns: without --columns "
+                             f"the documented order is time, n commanded, n reported [, camera_stamp, n camera] "
+                             f"(2n + 1 columns, or 3n + 2 with camera frames), i.e. {want}, but the file has "
+                             f"{ncol} columns")
         cols = {"time": [0], "commanded": list(range(1, 1 + n)), "reported": list(range(1 + n, 1 + 2 * n))}
+        if ncol == 3 * n + 2:
+            cols["camera_stamp"] = [1 + 2 * n]
+            cols["camera"] = list(range(2 + 2 * n, 2 + 3 * n))
         if has_header:
             names = [str(c) for c in df.columns]
             cols = {k: [names[i] for i in v] for k, v in cols.items()}
@@ -118,12 +146,16 @@ def read_arm_log(path, columns: Union[str, Mapping, None] = None, units: Union[s
         if role not in cols or not cols[role]:
             raise ValueError(f"gap log: the column map does not say which column(s) hold {role} "
                              f"(e.g. --columns time=t,commanded=cmd0;cmd1,reported=pos0;pos1)")
-    unknown = [k for k in cols if k not in ("time", "commanded", "reported", "reported_stamp")]
+    unknown = [k for k in cols if k not in ROLES]
     if unknown:
-        raise ValueError(f"gap log: unknown column roles {unknown}; the roles are time, commanded, reported, "
-                         f"reported_stamp")
-    if len(cols["time"]) != 1 or len(cols.get("reported_stamp", [0])) != 1:
-        raise ValueError("gap log: time and reported_stamp are one column each")
+        raise ValueError(f"gap log: unknown column roles {unknown}; the roles are {', '.join(ROLES)}")
+    if len(cols["time"]) != 1 or len(cols.get("reported_stamp", [0])) != 1 or len(cols.get("camera_stamp", [0])) != 1:
+        raise ValueError("gap log: time, reported_stamp and camera_stamp are one column each")
+    if ("camera" in cols) != ("camera_stamp" in cols):
+        raise ValueError("gap log: camera frames need both camera_stamp (the frames' stamps) and camera (n columns)")
+    if "camera" in cols and len(cols["camera"]) != len(cols["commanded"]):
+        raise ValueError(f"gap log {path.name!r}: mismatched joint count: {len(cols['commanded'])} commanded columns "
+                         f"but {len(cols['camera'])} camera")
     nc, nr = len(cols["commanded"]), len(cols["reported"])
     if nc != nr:
         raise ValueError(f"gap log {path.name!r}: mismatched joint count: {nc} commanded columns but {nr} reported")
@@ -143,7 +175,70 @@ def read_arm_log(path, columns: Union[str, Mapping, None] = None, units: Union[s
         c.append(log.commanded)
         tr.append(log.t_reported)
         r.append(log.reported)
-    return ArmLog(tc, c, tr, r, str(path))
+    out = ArmLog(tc, c, tr, r, str(path))
+    if "camera" in cols:
+        out.t_camera, out.camera = _read_camera(path, cols, parse_mapping(units, "gap log --units"), header)
+    return out
+
+
+ROLES = ("time", "commanded", "reported", "reported_stamp", "camera_stamp", "camera")
+
+
+def _read_camera(path: Path, cols: dict, units: dict, header) -> tuple:
+    """The camera frames: per joint, the stamps of the rows with a frame and a
+    value for that joint, and the values (same checks as read_joint_log)."""
+    import pandas as pd
+
+    from rtvla.analysis.calibration.readers import POSITION_UNITS, TIME_UNITS, _unit
+
+    ts = _unit(units, "time", TIME_UNITS, "s")
+    ps = _unit(units, "position", POSITION_UNITS, "rad")
+    df, has_header = _read_table(path, header)
+    where = f"gap log {path.name!r}"
+
+    def column(key, role):
+        if isinstance(key, int):
+            if not 0 <= key < df.shape[1]:
+                raise ValueError(f"{where}: column {key} ({role}) does not exist; the file has {df.shape[1]} columns")
+            col = df.iloc[:, key]
+        else:
+            if not has_header:
+                raise ValueError(f"{where}: has no header line, so columns must be given by 0-based index, "
+                                 f"not name ({role}={key!r})")
+            if key not in df.columns:
+                raise ValueError(f"{where}: column {key!r} ({role}) not found; the columns are "
+                                 f"{', '.join(map(str, df.columns))}")
+            col = df[key]
+        text = col.map(lambda x: x.strip() if isinstance(x, str) else x)
+        empty = text.map(lambda x: x is None or (isinstance(x, float) and np.isnan(x)) or x == "")
+        v = pd.to_numeric(text.where(~empty, np.nan), errors="coerce")
+        bad = v.isna() & ~empty
+        if bad.any():
+            i = int(np.flatnonzero(bad.to_numpy())[0])
+            raise ValueError(f"{where}: column {key!r} ({role}) has a value that is not a number at row {i}: "
+                             f"{col.iloc[i]!r}")
+        return v.to_numpy(dtype=float)
+
+    stamp = column(cols["camera_stamp"][0], "camera_stamp") * ts
+    t_cam, cam = [], []
+    for j, key in enumerate(cols["camera"]):
+        x = column(key, f"camera joint {j}") * ps
+        if np.any(~np.isnan(x) & np.isnan(stamp)):
+            i = int(np.flatnonzero(~np.isnan(x) & np.isnan(stamp))[0])
+            raise ValueError(f"{where}: column {key!r} (camera joint {j}) has a value at row {i} but the row has no "
+                             f"camera_stamp")
+        ok = ~np.isnan(x)
+        t, x = stamp[ok], x[ok]
+        d = np.diff(t)
+        if np.any(d <= 0):
+            i = int(np.flatnonzero(d <= 0)[0]) + 1
+            raise ValueError(f"{where}: camera_stamp does not increase for camera joint {j}: {t[i] / ts!r} follows "
+                             f"{t[i - 1] / ts!r}")
+        if t.size < 3:
+            raise ValueError(f"{where}: column {key!r} (camera joint {j}) has only {t.size} frames")
+        t_cam.append(t)
+        cam.append(x)
+    return t_cam, cam
 
 
 _NAN_TOKENS = {"nan", "-nan", "inf", "-inf", "+inf", "na", "n/a", "null", "none"}
@@ -173,7 +268,8 @@ def _reject_nan_cells(path: Path) -> None:
 
 def write_arm_log(path, log: ArmLog, decimals: int = 7, header: bool = True) -> None:
     """Write an ``ArmLog`` as CSV in the documented order (time, commanded[i],
-    reported[i]); empty cells where a signal has no sample in a row."""
+    reported[i] [, camera_stamp, camera[i]]); empty cells where a signal has no
+    sample in a row."""
     import pandas as pd
 
     n = log.num_joints
@@ -184,4 +280,17 @@ def write_arm_log(path, log: ArmLog, decimals: int = 7, header: bool = True) -> 
     df = pd.concat(frames, axis=1).sort_index()
     df = df[[f"commanded[{j}]" for j in range(n)] + [f"reported[{j}]" for j in range(n)]]
     df.index.name = "time"
-    df.reset_index().to_csv(path, index=False, header=header, float_format=f"%.{decimals}f")
+    df = df.reset_index()
+    if log.camera is not None:
+        # A frame's row: the first logged row at or after its stamp (the host logs it when it arrives).
+        stamps = np.unique(np.concatenate(log.t_camera))
+        rows = np.searchsorted(df["time"].to_numpy(), stamps - 1e-12)
+        if np.any(rows >= len(df)) or np.any(np.diff(rows) == 0):
+            raise ValueError("write_arm_log: camera frames must fall in distinct rows of the log")
+        df["camera_stamp"] = np.nan
+        df.loc[rows, "camera_stamp"] = stamps
+        for j in range(n):
+            df[f"camera[{j}]"] = np.nan
+            k = np.searchsorted(stamps, log.t_camera[j])
+            df.loc[rows[k], f"camera[{j}]"] = log.camera[j]
+    df.to_csv(path, index=False, header=header, float_format=f"%.{decimals}f")

@@ -1,8 +1,12 @@
 """Replay, characterise, fit candidate effects, rank them, and add them in turn.
 
-Split: the first ``train_fraction`` (default 60 %) of the log's time is the
-training part, the rest is held out. The replay runs over the whole log (the
-commands are inputs), residuals are scored on each part separately.
+Split: the log is cut into blocks of 0.8 s; of every five consecutive blocks,
+two spread out (the 2nd and 4th; ``train_fraction`` 0.6) are held out, the
+rest is the training part. Interleaved rather than "the last 40 %", because a
+log's excitation is uneven: a saturation or a breakaway that happens to occur
+only early in the log would otherwise be invisible in the held-out part, and
+no model could show a held-out reduction. The replay runs over the whole log
+(the commands are inputs), residuals are scored on each part separately.
 
 Fitting: each candidate effect's parameters (per joint; from the second
 round on together with those of the effects already accepted, refitted from
@@ -14,9 +18,12 @@ Jacobian sparsity since the joints do not interact). Effects that are not
 smooth (quantisation) are estimated directly and left out while others fit.
 
 Ranking: by the held-out residual RMS ratio (after / before the candidate)
-plus a penalty of ``penalty_per_param`` per parameter per joint (default
-0.02: a second parameter must buy 2 % more reduction), i.e. an AIC/BIC-like
-trade scored on data the fit did not see.
+times ``1 + penalty_per_param * k`` for an effect of k parameters per joint
+(default 0.02: a second parameter must cut what remains by 2 % more), i.e.
+an AIC-like trade scored on data the fit did not see. Relative rather than
+added to the ratio, because once an effect explains most of the gap the
+ratios of the close alternatives (Coulomb friction and stiction) are small,
+and an added constant would then outweigh a real difference between them.
 
 Stopping: the best candidate is accepted if it reduces the held-out RMS by at
 least ``min_improvement`` (default 10 %) of what remains; otherwise the
@@ -34,7 +41,8 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.sparse import lil_matrix
 
-from rtvla.analysis.gap.model import EFFECTS, ServoModel, command_grid, predict_readings, simulate_grid
+from rtvla.analysis.gap.model import (EFFECTS, ServoModel, command_grid, link_grid, predict_camera,
+                                     predict_readings, simulate_grid)
 
 
 @dataclass
@@ -48,23 +56,57 @@ class GapData:
     reported: list
     t_split: float
     gravity: Optional[np.ndarray] = None  # (K+1, n) gravity generalized forces on the nominal grid, N m
+    t_camera: Optional[list] = None  # per joint: camera frame stamps
+    camera: Optional[list] = None  # per joint: positions measured in the frames
+    camera_delay: float = 0.0  # the scenario's t_camera (s)
+    block: float = 0.0  # > 0: interleaved split in blocks of this length (s); 0: held out = t >= t_split
+    origin: float = 0.0  # the first block's start (s)
+    test_slots: tuple = (1, 3)  # held-out blocks of every cycle of 5
+
+    def is_test(self, t) -> np.ndarray:
+        t = np.asarray(t, dtype=float)
+        if self.block <= 0:
+            return t >= self.t_split
+        slot = np.floor((t - self.origin) / self.block).astype(int) % SPLIT_CYCLE
+        return np.isin(slot, self.test_slots)
 
     @property
     def num_joints(self) -> int:
         return len(self.reported)
 
+    @property
+    def has_camera(self) -> bool:
+        return self.camera is not None
+
+    @property
+    def channel_stamps(self) -> list:
+        """The residual channels: each joint's readings, then (with frames) each joint's camera positions."""
+        return list(self.t_reported) + (list(self.t_camera) if self.has_camera else [])
+
+    @property
+    def measured(self) -> list:
+        return list(self.reported) + (list(self.camera) if self.has_camera else [])
+
     def mask(self, part: str) -> list:
         if part == "train":
-            return [t < self.t_split for t in self.t_reported]
+            return [~self.is_test(t) for t in self.channel_stamps]
         if part == "test":
-            return [t >= self.t_split for t in self.t_reported]
-        return [np.ones(t.size, dtype=bool) for t in self.t_reported]
+            return [self.is_test(t) for t in self.channel_stamps]
+        return [np.ones(t.size, dtype=bool) for t in self.channel_stamps]
+
+
+SPLIT_CYCLE = 5
 
 
 def prepare(log, period: float, t_proprio: float, train_fraction: float = 0.6, gravity_fn=None,
-            tau: float = 0.15) -> GapData:
+            tau: float = 0.15, t_camera: float = 0.055, block: float = 0.8) -> GapData:
     """A ``GapData`` from an ``ArmLog``: the servo grid starts at the first
-    command, the arm rests at its first reading before that."""
+    command, the arm rests at its first reading before that. ``t_camera``:
+    the scenario's exposure-to-stamp delay, for the log's camera frames.
+
+    The split (module docstring): blocks of ``block`` seconds, of every 5
+    consecutive blocks ``round(5 (1 - train_fraction))`` spread out are held
+    out (``block = 0``: the last ``1 - train_fraction`` of the log)."""
     t0 = min(float(t[0]) for t in log.t_commanded)
     t_end = max(float(t[-1]) for t in log.t_reported)
     K = int(math.ceil((t_end - t0) / period)) + 1
@@ -73,6 +115,14 @@ def prepare(log, period: float, t_proprio: float, train_fraction: float = 0.6, g
     t_start = min(float(t[0]) for t in log.t_reported)
     data = GapData(t0, y, q0, [np.asarray(t) for t in log.t_reported], [np.asarray(r) for r in log.reported],
                    t_start + train_fraction * (t_end - t_start))
+    if block > 0:
+        k = int(min(SPLIT_CYCLE - 1, max(1, round(SPLIT_CYCLE * (1 - train_fraction)))))
+        data.block, data.origin = float(block), t_start
+        data.test_slots = {1: (2,), 2: (1, 3), 3: (1, 2, 4), 4: (1, 2, 3, 4)}[k]
+    if getattr(log, "camera", None) is not None:
+        data.t_camera = [np.asarray(t) for t in log.t_camera]
+        data.camera = [np.asarray(c) for c in log.camera]
+        data.camera_delay = float(t_camera)
     if gravity_fn is not None:
         grid = simulate_grid(ServoModel(tau, period, t_proprio), y, q0)
         data.gravity = gravity_fn(grid)
@@ -97,8 +147,12 @@ def arm_gravity(grid: np.ndarray) -> np.ndarray:
 
 
 def residuals(model: ServoModel, data: GapData, skip=()) -> list:
-    pred = predict_readings(model, data, skip=skip)
-    return [r - p for r, p in zip(data.reported, pred)]
+    """Measured - predicted per channel (``GapData.channel_stamps``)."""
+    grid = link_grid(model, data, skip=skip)
+    pred = predict_readings(model, data, grid=grid, skip=tuple(skip) + ("gravity_sag",))
+    if data.has_camera:
+        pred = pred + predict_camera(model, data, grid)
+    return [r - p for r, p in zip(data.measured, pred)]
 
 
 def rms_per_joint(res: list, masks: list) -> np.ndarray:
@@ -145,29 +199,30 @@ def fit_candidate(name: str, base: ServoModel, data: GapData, max_nfev: int = 40
     fit_names = [k for k in model.effects if EFFECTS[k].smooth] if refit else []
     if eff.smooth:
         fit_names.append(name)
+    # (effect, param, lower, upper, size): size n (per joint) or 1 (shared by the joints)
     specs = []
     x0 = []
     for en in fit_names:
+        size = 1 if EFFECTS[en].shared else n
         for p in EFFECTS[en].params:
             lo, hi = p.lower, p.upper
-            cur = model.effects[en][p.name] if en in model.effects else np.full(n, p.init)
-            specs.append((en, p.name, lo, hi))
+            cur = np.asarray(model.effects[en][p.name], dtype=float)[:size] if en in model.effects \
+                else np.full(size, p.init)
+            specs.append((en, p.name, lo, hi, size))
             x0.append(np.clip((cur - lo) / (hi - lo), 0.0, 1.0))
+    offsets = np.concatenate([[0], np.cumsum([sp[4] for sp in specs])]).astype(int)
     skip = [k for k in model.effects if not EFFECTS[k].smooth]
     train = data.mask("train")
-    test = data.mask("test")
 
     def build(z):
-        m = ServoModel(model.tau, model.period, model.t_proprio, {k: v for k, v in model.effects.items()
-                                                                  if k not in fit_names})
+        eff_all = {k: v for k, v in model.effects.items() if k not in fit_names}
         vals = {}
-        for i, (en, pn, lo, hi) in enumerate(specs):
-            vals.setdefault(en, {})[pn] = lo + (hi - lo) * z[i * n:(i + 1) * n]
-        eff_all = dict(m.effects)
+        for i, (en, pn, lo, hi, size) in enumerate(specs):
+            v = lo + (hi - lo) * z[offsets[i]:offsets[i + 1]]
+            vals.setdefault(en, {})[pn] = np.full(n, v[0]) if size == 1 else v
         for en in fit_names:
             eff_all[en] = vals[en]
-        # keep the original order: accepted effects first, candidate last
-        return ServoModel(m.tau, m.period, m.t_proprio, eff_all)
+        return ServoModel(model.tau, model.period, model.t_proprio, eff_all)
 
     def fun(z):
         res = residuals(build(z), data, skip=skip)
@@ -176,51 +231,134 @@ def fit_candidate(name: str, base: ServoModel, data: GapData, max_nfev: int = 40
     if specs:
         z0 = np.concatenate(x0)
         rows = [int(m.sum()) for m in train]
-        offs = np.concatenate([[0], np.cumsum(rows)])
-        S = lil_matrix((offs[-1], z0.size), dtype=int)
-        for i in range(len(specs)):
-            for j in range(n):
-                S[offs[j]:offs[j + 1], i * n + j] = 1
+        roff = np.concatenate([[0], np.cumsum(rows)]).astype(int)
+        S = lil_matrix((roff[-1], z0.size), dtype=int)
+        for i, sp in enumerate(specs):
+            for c in range(len(rows)):  # channel c belongs to joint c % n (readings, then camera)
+                if sp[4] == 1:
+                    S[roff[c]:roff[c + 1], offsets[i]] = 1
+                else:
+                    S[roff[c]:roff[c + 1], offsets[i] + c % n] = 1
         best = None
-        for z in _starts(z0, specs, name, n):
+        direct = eff.start_values(data, model) + grid_start(name, model, data, skip)
+        for z in _starts(z0, specs, offsets, name, direct):
             sol = least_squares(fun, z, bounds=(0.0, 1.0), jac_sparsity=S, diff_step=1e-3, x_scale=1.0,
                                 max_nfev=max_nfev, method="trf")
             if best is None or sol.cost < best.cost:
                 best = sol
-        fitted = build(best.x)
+        fitted = _polish(name, build(best.x), data, skip)
     else:
         fitted = model
     # restore the order: effects already in the base first
     order = [k for k in base.effects] + [name]
     fitted = ServoModel(fitted.tau, fitted.period, fitted.t_proprio, {k: fitted.effects[k] for k in order})
     res = residuals(fitted, data)
+    test = data.mask("test")
     before = pooled_rms(residuals(base, data), test)
     after = pooled_rms(res, test)
     ratio = after / before if before > 0 else 1.0
     k = len(eff.params)
     return FitResult(name, fitted, fitted.effects[name], pooled_rms(res, train), after, ratio,
-                     ratio + PENALTY_PER_PARAM * k, k * n, _time.perf_counter() - t_start)
+                     ratio * (1.0 + PENALTY_PER_PARAM * k), k * (1 if eff.shared else n), _time.perf_counter() - t_start)
 
 
 PENALTY_PER_PARAM = 0.02
 
 
-def _starts(z0, specs, name, n):
-    """The first start, then the candidate's extra starts (``Param.starts``)."""
-    yield z0
+POLISH_FACTORS = (0.6, 0.75, 0.87, 0.94, 1.06, 1.15, 1.3, 1.6)
+
+
+def _polish(name: str, model: ServoModel, data: GapData, skip=()) -> ServoModel:
+    """Refine the candidate's ``Param.polish`` parameters (thresholds with no
+    useful gradient, e.g. stiction's breakaway) by a local search per joint
+    around the least-squares result, the others held."""
     eff = EFFECTS[name]
+    pols = [p for p in eff.params if p.polish]
+    if not pols:
+        return model
+    n = data.num_joints
+    train = data.mask("train")
+
+    def sse(m):
+        out = np.zeros(n)
+        for c, (r, mk) in enumerate(zip(residuals(m, data, skip=skip), train)):
+            out[c % n] += float(np.sum(r[mk] ** 2))
+        return out
+
+    for p in pols:
+        cur = {k: np.asarray(v, dtype=float) for k, v in model.effects[name].items()}
+        best_sse, best = sse(model), cur[p.name].copy()
+        for f in POLISH_FACTORS:
+            trial = dict(cur)
+            trial[p.name] = np.clip(cur[p.name] * f, p.lower, p.upper)
+            e = sse(model.with_effect(name, trial))
+            better = e < best_sse
+            best_sse = np.where(better, e, best_sse)
+            best = np.where(better, trial[p.name], best)
+        cur[p.name] = best
+        model = model.with_effect(name, cur)
+    return model
+
+
+def grid_start(name: str, model: ServoModel, data: GapData, skip=()) -> list:
+    """The best point per joint (for a shared parameter: overall) of the
+    candidate's ``Effect.grid`` on the training part, the other effects of
+    ``model`` held; ``[]`` without a grid. Every grid point is one replay of
+    all joints at once, since the joints do not interact."""
+    import itertools
+
+    eff = EFFECTS[name]
+    if not eff.grid:
+        return []
+    n = data.num_joints
+    keys = list(eff.grid)
+    train = data.mask("train")
+    base = ServoModel(model.tau, model.period, model.t_proprio,
+                      {k: v for k, v in model.effects.items() if k != name})
+    best_sse = np.full(n, np.inf)
+    best = {k: np.zeros(n) for k in keys}
+    for combo in itertools.product(*[eff.grid[k] for k in keys]):
+        vals = dict(zip(keys, combo))
+        for k, ref in eff.grid_relative.items():
+            vals[k] = vals[k] * vals[ref]
+        res = residuals(base.with_effect(name, {k: np.full(n, v) for k, v in vals.items()}), data, skip=skip)
+        sse = np.zeros(n)
+        for c, (r, mk) in enumerate(zip(res, train)):
+            sse[c % n] += float(np.sum(r[mk] ** 2))
+        if eff.shared:
+            sse = np.full(n, sse.sum())
+        better = sse < best_sse
+        best_sse = np.where(better, sse, best_sse)
+        for k in keys:
+            best[k] = np.where(better, vals[k], best[k])
+    return [best]
+
+
+def _starts(z0, specs, offsets, name, direct=None):
+    """Direct estimates of the candidate's parameters (``Effect.start_values``,
+    the grid's best) if it has any, else the first start (initial guesses or
+    the current values) and the candidate's extra starts (``Param.starts``)."""
+    eff = EFFECTS[name]
+
+    def with_values(values):
+        z = z0.copy()
+        for k, (en, pn, lo, hi, size) in enumerate(specs):
+            if en == name and pn in values:
+                v = np.atleast_1d(np.asarray(values[pn], dtype=float))
+                v = np.full(size, v[0]) if v.size == 1 else v[:size]
+                z[offsets[k]:offsets[k + 1]] = np.clip((v - lo) / (hi - lo), 0.0, 1.0)
+        return z
+
+    if direct:
+        for values in direct:
+            yield with_values(values)
+        return
+    yield z0
     extra = [p.starts for p in eff.params]
     if not any(extra):
         return
     for i in range(max(len(e) for e in extra)):
-        z = z0.copy()
-        for k, (en, pn, lo, hi) in enumerate(specs):
-            if en != name:
-                continue
-            p = next(p for p in eff.params if p.name == pn)
-            v = p.starts[i] if i < len(p.starts) else p.init
-            z[k * n:(k + 1) * n] = (v - lo) / (hi - lo)
-        yield z
+        yield with_values({p.name: p.starts[i] if i < len(p.starts) else p.init for p in eff.params})
 
 
 @dataclass
@@ -253,9 +391,10 @@ class GapResult:
 
 
 def analyse_gap(data: GapData, nominal: ServoModel, candidates=None, min_improvement: float = 0.10,
-                max_effects: int = 3, max_nfev: int = 40) -> GapResult:
+                max_effects: int = 3, max_nfev: int = 25) -> GapResult:
     """The greedy loop (module docstring)."""
-    names = [c for c in (candidates or list(EFFECTS)) if not (EFFECTS[c].needs_gravity and data.gravity is None)]
+    names = [c for c in (candidates or list(EFFECTS)) if not (EFFECTS[c].needs_gravity and data.gravity is None)
+             and not (EFFECTS[c].needs_camera and not data.has_camera)]
     model = nominal
     steps = []
     for _ in range(max_effects):
@@ -263,10 +402,13 @@ def analyse_gap(data: GapData, nominal: ServoModel, candidates=None, min_improve
         left = [c for c in names if c not in model.effects and not _excluded(c, model)]
         if not left:
             break
-        # from the second round on, the accepted effects are refitted with each
-        # candidate (a first effect fitted alone absorbs part of a second one)
-        fits = sorted((fit_candidate(c, model, data, max_nfev=max_nfev, refit=bool(model.effects)) for c in left),
-                      key=lambda f: f.score)
+        fits = sorted((fit_candidate(c, model, data, max_nfev=max_nfev) for c in left), key=lambda f: f.score)
+        if model.effects:
+            # From the second round on, the accepted effects are refitted with
+            # the leading candidates (a first effect fitted alone absorbs part
+            # of a second one); the others keep their screening fit.
+            top = [fit_candidate(f.name, model, data, max_nfev=max_nfev, refit=True) for f in fits[:REFIT_TOP]]
+            fits = sorted(top, key=lambda f: f.score) + fits[REFIT_TOP:]
         best = fits[0]
         ok = best.ratio <= 1.0 - min_improvement
         steps.append(GapStep(fits, best if ok else None, before))
@@ -275,6 +417,8 @@ def analyse_gap(data: GapData, nominal: ServoModel, candidates=None, min_improve
         model = best.model
     return GapResult(nominal, model, steps, data, characterise(nominal, data))
 
+
+REFIT_TOP = 3  # candidates refitted jointly with the accepted effects in rounds >= 2
 
 # Alternatives to one another: a model takes at most one of each group.
 EXCLUSIVE = [{"lag_tau", "second_order"}, {"coulomb_friction", "stiction"}]

@@ -54,16 +54,26 @@ class Param:
     fmt_scale: float = 1.0
     fmt_unit: str = ""
     starts: tuple = ()  # extra starting points for the fit (a saturation at init may be inactive)
+    polish: bool = False  # refined by a local search after the fit (a threshold with no useful gradient)
 
 
 class Effect:
     """A named, parameterised addition to the replay model (see module doc)."""
 
     name: str = ""
-    stage: str = "dynamics"  # dynamics | output | reading
+    stage: str = "dynamics"  # dynamics | output | reading | camera
     params: tuple = ()
     smooth: bool = True  # False: left out while other parameters are fitted (non-differentiable)
     needs_gravity: bool = False
+    needs_camera: bool = False
+    shared: bool = False  # True: one value for all joints (a property of one device)
+    # A grid of parameter values searched before the least-squares fit (its
+    # best point per joint is the fit's start): saturations, deadbands and
+    # delays have no gradient where they are inactive, so a single start
+    # often never reaches them. ``grid_relative``: param -> the param it is a
+    # fraction of.
+    grid: dict = {}
+    grid_relative: dict = {}
 
     @classmethod
     def describe(cls) -> str:
@@ -72,6 +82,11 @@ class Effect:
     def fit_direct(self, data, model) -> Optional[dict]:
         """Effects that are not fitted by least squares estimate their parameters here."""
         return None
+
+    def start_values(self, data, model) -> list:
+        """Direct estimates of the parameters (dicts of per-joint values), tried
+        as starting points of the least-squares fit besides ``Param.init``."""
+        return []
 
 
 class DeadTime(Effect):
@@ -84,6 +99,7 @@ class DeadTime(Effect):
     name = "dead_time"
     stage = "reading"
     params = (Param("d", "s", -0.04, 0.1, 0.0, 1e3, "ms"),)
+    grid = {"d": np.linspace(-0.04, 0.1, 36)}
 
 
 class LagTau(Effect):
@@ -94,6 +110,7 @@ class LagTau(Effect):
     name = "lag_tau"
     stage = "dynamics"
     params = (Param("tau", "s", 0.02, 0.6, 0.15, 1e3, "ms"),)
+    grid = {"tau": np.geomspace(0.03, 0.5, 12)}
 
 
 class SecondOrder(Effect):
@@ -105,6 +122,7 @@ class SecondOrder(Effect):
     stage = "dynamics"
     params = (Param("wn", "rad/s", 2.0, 60.0, 12.0, starts=(25.0,)),
               Param("zeta", "-", 0.05, 1.5, 0.7, starts=(0.3,)))
+    grid = {"wn": np.geomspace(4.0, 50.0, 7), "zeta": np.array([0.15, 0.3, 0.5, 0.8, 1.2])}
 
 
 class VelocitySaturation(Effect):
@@ -114,6 +132,7 @@ class VelocitySaturation(Effect):
     name = "velocity_saturation"
     stage = "dynamics"
     params = (Param("vmax", "rad/s", 0.05, 6.0, 2.0, starts=(1.0, 0.5)),)
+    grid = {"vmax": np.geomspace(0.1, 5.0, 14)}
 
 
 class AccelerationSaturation(Effect):
@@ -124,6 +143,7 @@ class AccelerationSaturation(Effect):
     name = "acceleration_saturation"
     stage = "dynamics"
     params = (Param("amax", "rad/s^2", 0.5, 80.0, 20.0, starts=(8.0, 3.0)),)
+    grid = {"amax": np.geomspace(0.8, 60.0, 14)}
 
 
 class CoulombFriction(Effect):
@@ -135,6 +155,7 @@ class CoulombFriction(Effect):
     name = "coulomb_friction"
     stage = "dynamics"
     params = (Param("e_c", "rad", 0.0, 0.05, 0.002, 1e3, "mrad"),)
+    grid = {"e_c": np.geomspace(0.0005, 0.04, 12)}
 
 
 class Stiction(Effect):
@@ -144,8 +165,11 @@ class Stiction(Effect):
 
     name = "stiction"
     stage = "dynamics"
-    params = (Param("e_s", "rad", 0.0, 0.05, 0.004, 1e3, "mrad"),
+    params = (Param("e_s", "rad", 0.0, 0.05, 0.004, 1e3, "mrad", polish=True),
               Param("e_c", "rad", 0.0, 0.05, 0.001, 1e3, "mrad"))
+    # e_c as a fraction of e_s on the grid (e_c <= e_s)
+    grid = {"e_s": np.geomspace(0.001, 0.04, 10), "e_c": np.array([0.0, 0.2, 0.4, 0.7])}
+    grid_relative = {"e_c": "e_s"}
 
 
 class Backlash(Effect):
@@ -156,6 +180,7 @@ class Backlash(Effect):
     name = "backlash"
     stage = "output"
     params = (Param("b", "rad", 0.0, 0.05, 0.003, 1e3, "mrad"),)
+    grid = {"b": np.geomspace(0.0005, 0.04, 12)}
 
 
 class GravitySag(Effect):
@@ -172,16 +197,49 @@ class GravitySag(Effect):
 class Quantisation(Effect):
     """Encoder quantisation: readings are multiples of a step ``delta`` (a
     coarse encoder, a driver that truncates). Estimated from the lattice the
-    readings lie on, not by least squares."""
+    readings lie on, not by least squares. The position the encoder sees
+    jitters by ``dither`` (rad, standard deviation: vibration, sensor noise
+    before the rounding), so which of two steps a reading near a boundary
+    falls on is random; the replay predicts the expected reading (a smoothed
+    staircase), the best prediction there is. The simulation rounds
+    (``ServoEffects``); the dither is a property of the measurement and is
+    not written into a scenario."""
 
     name = "quantisation"
     stage = "reading"
     smooth = False
-    params = (Param("delta", "rad", 0.0, 0.05, 0.0, 1e3, "mrad"),)
+    params = (Param("delta", "rad", 0.0, 0.05, 0.0, 1e3, "mrad"),
+              Param("dither", "rad", 0.0, 0.05, 0.0, 1e3, "mrad"))
+    DITHER = (0.0, 0.03, 0.06, 0.1, 0.14, 0.2, 0.28, 0.4, 0.6, 1.0)  # fractions of delta searched
 
     def fit_direct(self, data, model) -> Optional[dict]:
         deltas = np.array([lattice_step(r) for r in data.reported])
-        return {"delta": deltas}
+        pred = predict_readings(model, data, skip=("quantisation",))
+        train = [~data.is_test(t) for t in data.t_reported]
+        dither = np.zeros(deltas.size)
+        for j, (r, p, m) in enumerate(zip(data.reported, pred, train)):
+            if deltas[j] <= 0:
+                continue
+            errs = [np.sum((r[m] - quantise(p[m], deltas[j], f * deltas[j])) ** 2) for f in self.DITHER]
+            dither[j] = self.DITHER[int(np.argmin(errs))] * deltas[j]
+        return {"delta": deltas, "dither": dither}
+
+
+def quantise(x, delta: float, dither: float = 0.0):
+    """The reading of position ``x`` by an encoder of step ``delta``: rounded
+    (``dither = 0``), else its expected value when the position jitters by
+    ``dither`` (Gaussian) before the rounding (the two steps nearest to x
+    and the one beyond; dither < delta)."""
+    if delta <= 0:
+        return x
+    m = np.round(x / delta)
+    if dither <= 0:
+        return delta * m
+    from scipy.special import ndtr
+
+    up = ndtr((x - (m + 0.5) * delta) / dither)  # P(reading >= m + 1)
+    down = ndtr(((m - 0.5) * delta - x) / dither)  # P(reading <= m - 1)
+    return delta * (m + up - down)
 
 
 def lattice_step(x, tol: float = 0.02) -> float:
@@ -202,8 +260,23 @@ def lattice_step(x, tol: float = 0.02) -> float:
     return 0.0
 
 
+class CameraOffset(Effect):
+    """Camera timestamp offset: the camera's frames were exposed ``o`` earlier
+    than their stamps say under the scenario's t_camera (a camera clock offset
+    from the host's, a driver that stamps on arrival, a wrong t_camera). One
+    value for the camera, not per joint; needs camera frames in the log. In a
+    scenario it is a correction of ``delays.t_camera`` (+ o)."""
+
+    name = "camera_offset"
+    stage = "camera"
+    shared = True
+    needs_camera = True
+    params = (Param("o", "s", -0.1, 0.1, 0.0, 1e3, "ms"),)
+    grid = {"o": np.linspace(-0.1, 0.1, 41)}
+
+
 EFFECTS = {e.name: e for e in (DeadTime, LagTau, SecondOrder, VelocitySaturation, AccelerationSaturation,
-                               CoulombFriction, Stiction, Backlash, GravitySag, Quantisation)}
+                               CoulombFriction, Stiction, Backlash, GravitySag, Quantisation, CameraOffset)}
 
 
 # ------------------------------------------------------------------ the model
@@ -363,20 +436,36 @@ def read_grid(grid: np.ndarray, t0: float, period: float, stamps, delay, extra: 
     return (1 - f) * at(m) + f * at(m + 1)
 
 
-def predict_readings(model: ServoModel, data, grid=None, skip=()) -> list:
-    """Predicted readings per joint at the measured stamps (a list of arrays)."""
+def link_grid(model: ServoModel, data, grid=None, skip=()) -> np.ndarray:
+    """The link side on the grid: dynamics and output stages (gravity sag included)."""
     eff = {k: v for k, v in model.effects.items() if k not in skip}
     if grid is None:
         grid = simulate_grid(model, data.y_grid, data.q0, skip=skip)
     if "gravity_sag" in eff and data.gravity is not None:
         grid = grid + eff["gravity_sag"]["c"][None, :] * data.gravity
+    return grid
+
+
+def predict_camera(model: ServoModel, data, grid) -> list:
+    """Predicted camera positions per joint at the frames' stamps: the link
+    side (``grid`` from ``link_grid``) at ``stamp - t_camera - o``, the rest
+    pose before t0. Reading-stage effects (dead time, quantisation) do not
+    reach the camera."""
+    o = float(np.ravel(model.effects["camera_offset"]["o"])[0]) if "camera_offset" in model.effects else 0.0
+    return [read_grid(grid[:, j], data.t0, model.period, data.t_camera[j], data.camera_delay, o)
+            for j in range(data.num_joints)]
+
+
+def predict_readings(model: ServoModel, data, grid=None, skip=()) -> list:
+    """Predicted readings per joint at the measured stamps (a list of arrays)."""
+    eff = {k: v for k, v in model.effects.items() if k not in skip}
+    grid = link_grid(model, data, grid, skip)
     out = []
     for j in range(data.num_joints):
         d = eff["dead_time"]["d"][j] if "dead_time" in eff else 0.0
         r = read_grid(grid[:, j], data.t0, model.period, data.t_reported[j], model.t_proprio, d)
         if "quantisation" in eff:
-            delta = eff["quantisation"]["delta"][j]
-            if delta > 0:
-                r = delta * np.round(r / delta)
+            q = eff["quantisation"]
+            r = quantise(r, q["delta"][j], q["dither"][j] if "dither" in q else 0.0)
         out.append(r)
     return out

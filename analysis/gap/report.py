@@ -40,6 +40,21 @@ def effects_yaml(result: GapResult, scenario_name: str = "") -> str:
     return "\n".join(lines) + "\n"
 
 
+def held_out_spans(d, t_first: float, t_last: float) -> list:
+    """The held-out intervals of ``d``'s split within [t_first, t_last]."""
+    if d.block <= 0:
+        return [(d.t_split, t_last)]
+    from rtvla.analysis.gap.fit import SPLIT_CYCLE
+
+    out = []
+    k = int(np.floor((t_first - d.origin) / d.block))
+    while d.origin + k * d.block < t_last:
+        if k % SPLIT_CYCLE in d.test_slots:
+            out.append((d.origin + k * d.block, min(t_last, d.origin + (k + 1) * d.block)))
+        k += 1
+    return out
+
+
 def plot(result: GapResult, path) -> None:
     import matplotlib
 
@@ -56,7 +71,8 @@ def plot(result: GapResult, path) -> None:
         t = d.t_reported[j]
         ax.plot(t, before[j] * 1e3, lw=0.6, color="tab:red", label="nominal")
         ax.plot(t, after[j] * 1e3, lw=0.6, color="tab:blue", label="with effects")
-        ax.axvspan(d.t_split, t[-1], color="0.92", zorder=-1)
+        for a, b in held_out_spans(d, t[0], t[-1]):
+            ax.axvspan(a, b, color="0.92", zorder=-1)
         ax.set_ylabel(f"joint {j}\nmrad")
     axes[0, 0].legend(loc="upper right", fontsize=8, ncol=2)
     axes[0, 0].set_title("residual measured - replay (grey: held-out part); found: "
@@ -67,6 +83,14 @@ def plot(result: GapResult, path) -> None:
     plt.close(fig)
 
 
+def _split_text(d) -> str:
+    if d.block <= 0:
+        return f"Training part: before t = {d.t_split:.3f} s; held out: after."
+    return (f"Split: blocks of {d.block:.2f} s from t = {d.origin:.3f} s; of every 5, blocks "
+            f"{', '.join(str(s + 1) for s in d.test_slots)} are held out (grey in the figure), the rest is "
+            f"the training part.")
+
+
 def markdown(result: GapResult, source: str = "", scenario_name: str = "") -> str:
     nom, fin = result.table(result.nominal), result.table(result.final)
     L = [f"# Simulation-vs-measurement gap: {source}", "",
@@ -74,7 +98,7 @@ def markdown(result: GapResult, source: str = "", scenario_name: str = "") -> st
          f"tau = {result.nominal.tau * 1e3:.1f} ms at h = {result.nominal.period * 1e3:.1f} ms, reading delay "
          f"t_proprio = {result.nominal.t_proprio * 1e3:.1f} ms). The effects below are in this replay model only; "
          "`rtvla simulate` does not use them yet (issue 7, item 5).", "",
-         f"Training part: before t = {result.data.t_split:.3f} s; held out: after.", "",
+         _split_text(result.data), "",
          "## Verdict", ""]
     if result.found:
         for i, name in enumerate(result.found):
@@ -90,7 +114,7 @@ def markdown(result: GapResult, source: str = "", scenario_name: str = "") -> st
     shrink = 1 - fin["pooled_rms"] / nom["pooled_rms"] if nom["pooled_rms"] > 0 else 0.0
     L += [f"| all | {nom['pooled_rms'] * 1e3:.3f} | {fin['pooled_rms'] * 1e3:.3f} | | |", "",
           f"Held-out RMS shrink: {100 * shrink:.1f} %.", "", "![residuals](gap.png)", "",
-          "## Rounds (candidates ranked by held-out RMS ratio + 0.02 per parameter per joint)", ""]
+          "## Rounds (candidates ranked by score = held-out RMS ratio x (1 + 0.02 per parameter))", ""]
     for i, s in enumerate(result.steps):
         L += [f"### Round {i + 1}: held-out RMS before {s.test_rms_before * 1e3:.3f} mrad; accepted: "
               f"{s.accepted.name if s.accepted else 'none'}", "",

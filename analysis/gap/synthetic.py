@@ -23,7 +23,7 @@ import numpy as np
 
 from rtvla.analysis.gap.data import ArmLog
 from rtvla.analysis.gap.fit import GapData, arm_gravity
-from rtvla.analysis.gap.model import ServoModel, command_grid, predict_readings, simulate_grid
+from rtvla.analysis.gap.model import ServoModel, command_grid, link_grid, predict_readings, read_grid, simulate_grid
 
 # Hidden-effect magnitudes (three each): name -> list of {param: value}.
 MAGNITUDES = {
@@ -37,6 +37,7 @@ MAGNITUDES = {
     "backlash": [{"b": 0.005}, {"b": 0.010}, {"b": 0.020}],
     "gravity_sag": [{"c": 0.001}, {"c": 0.002}, {"c": 0.004}],
     "quantisation": [{"delta": 0.003}, {"delta": 0.006}, {"delta": 0.012}],
+    "camera_offset": [{"o": 0.01}, {"o": -0.02}, {"o": 0.035}],
 }
 
 
@@ -75,7 +76,8 @@ def command_path(rng, t, home, amplitude=0.4):
 def make_log(hidden=(), seed: int = 0, duration: float = 12.0, tau: float = 0.15, period: float = 0.004,
              t_proprio: float = 0.05, noise: float = 0.0003, quantum: float = 0.0001, sample: float = 0.005,
              jitter: float = 0.0008, drop_reading: float = 0.01, drop_row: float = 0.005,
-             num_joints: int = 6) -> SyntheticLog:
+             num_joints: int = 6, camera: bool = True, fps: float = 30.0, t_camera: float = 0.055,
+             camera_noise: float = 0.0005, drop_frame: float = 0.02) -> SyntheticLog:
     """A measured-looking log from a truth model with the ``hidden`` effects.
 
     Args:
@@ -84,6 +86,10 @@ def make_log(hidden=(), seed: int = 0, duration: float = 12.0, tau: float = 0.15
         noise: sensor noise standard deviation (rad); quantum: encoder step (rad).
         sample, jitter: host sampling period (s) and its jitter (s, uniform +-).
         drop_reading, drop_row: fractions of readings / whole rows dropped.
+        camera: also camera frames at ``fps``: exposed at ``t_exp``, stamped
+            ``t_exp + t_camera`` (+ the hidden ``camera_offset``), each
+            joint's link position at ``t_exp`` measured with ``camera_noise``
+            (rad); ``drop_frame`` of them lost.
     """
     from rtvla.models import arm as arm_model
 
@@ -96,6 +102,10 @@ def make_log(hidden=(), seed: int = 0, duration: float = 12.0, tau: float = 0.15
     truth = ServoModel(tau, period, t_proprio)
     for name, values in hidden:
         truth = truth.with_effect(name, {k: np.full(num_joints, v) for k, v in values.items()})
+    if "quantisation" in truth.effects:
+        # the sensor noise is what jitters the position before the encoder rounds it
+        truth = truth.with_effect("quantisation", {**truth.effects["quantisation"],
+                                                   "dither": np.full(num_joints, noise)})
     K = int(math.ceil((t[-1] - t[0]) / period)) + 1
     y = np.column_stack([command_grid(t, cmd[:, j], t[0], period, K) for j in range(num_joints)])
     q0 = cmd[0].copy()
@@ -120,5 +130,17 @@ def make_log(hidden=(), seed: int = 0, duration: float = 12.0, tau: float = 0.15
         c.append(cmd[keep_row, j])
         tr.append(t[keep])
         r.append(x[keep])
-    return SyntheticLog(ArmLog(tc, c, tr, r, f"synthetic seed={seed} hidden={[n for n, _ in hidden]}"), truth,
-                        [n for n, _ in hidden])
+    log = ArmLog(tc, c, tr, r, f"synthetic seed={seed} hidden={[n for n, _ in hidden]}")
+    if camera:
+        # Exposures on the camera's own clock, phase random; a frame is logged
+        # only while the log runs. The hidden offset moves the stamps, not the exposures.
+        o = float(truth.effects["camera_offset"]["o"][0]) if "camera_offset" in truth.effects else 0.0
+        t_exp = t[0] + rng.uniform(0, 1 / fps) + np.arange(int(duration * fps)) / fps
+        stamps = t_exp + t_camera + o
+        keep = (stamps < t[-1]) & (rng.random(t_exp.size) >= drop_frame)
+        t_exp, stamps = t_exp[keep], stamps[keep]
+        link = link_grid(truth, data)
+        pred_c = [read_grid(link[:, j], t[0], period, t_exp, 0.0) for j in range(num_joints)]
+        log.t_camera = [stamps] * num_joints
+        log.camera = [p + rng.normal(0.0, camera_noise, p.size) for p in pred_c]
+    return SyntheticLog(log, truth, [n for n, _ in hidden])
