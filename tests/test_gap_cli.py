@@ -1,23 +1,47 @@
-"""`rtvla gap MEASURED --scenario S --out DIR`: report, figure and YAML."""
+"""`rtvla gap MEASURED --scenario S --out DIR`: report, figure and the scenario with the effects."""
 
 from pathlib import Path
+
+import numpy as np
+import pytest
 
 from rtvla.cli import main
 
 FIXTURE = Path(__file__).parent / "fixtures" / "gap_example.csv"
+# A few candidates keep these tests fast; the whole library is the bench's and test_gap_fit's business.
+FEW = "dead_time,lag_tau,backlash,camera_offset"
 
 
-def test_gap_cli_on_the_example(tmp_path, capsys):
+def test_gap_cli_on_the_example_writes_what_simulate_uses(tmp_path, capsys):
+    from rtvla.diagrams.closed_loop import build
+    from rtvla.diagrams.scenario import load_scenario
+
     out = tmp_path / "gap"
-    rc = main(["gap", str(FIXTURE), "--scenario", "lag", "--out", str(out), "--max-effects", "1"])
+    rc = main(["gap", str(FIXTURE), "--scenario", "lag", "--out", str(out), "--max-effects", "2", "--effects", FEW])
     assert rc == 0
     text = capsys.readouterr().out
-    assert "found: dead_time" in text  # the example hides a 15 ms dead time
-    for f in ("gap.md", "gap.png", "effects.yaml", "scenario.yaml"):
+    assert "found: dead_time;" in text  # the example hides a 15 ms dead time, nothing else
+    for f in ("gap.md", "gap.png", "scenario.yaml", "measured_against.yaml"):
         assert (out / f).is_file()
     md = (out / "gap.md").read_text()
-    assert "dead_time" in md and "RMS before" in md and "not use them yet" in md
-    assert "name: dead_time" in (out / "effects.yaml").read_text()
+    assert "dead_time" in md and "RMS before" in md and "Re-simulated in Drake" in md
+    s = load_scenario(str(out / "scenario.yaml"))
+    assert [e.name for e in s.plant.effects] == ["dead_time"]
+    assert np.allclose(s.plant.effects[0].params["d"], 0.015, atol=0.002)
+    assert build(s).diagram.HasSubsystemNamed("plant_effects")  # `rtvla simulate` runs the effect
+
+
+def test_gap_cli_camera_offset_goes_into_t_camera(tmp_path, capsys):
+    from rtvla.diagrams.scenario import load_scenario
+
+    out = tmp_path / "gap"
+    rc = main(["gap", str(FIXTURE.with_name("gap_camera_example.csv")), "--scenario", "lag", "--out", str(out),
+               "--max-effects", "1", "--effects", FEW])
+    assert rc == 0
+    assert "found: camera_offset" in capsys.readouterr().out
+    s = load_scenario(str(out / "scenario.yaml"))
+    assert s.delays.t_camera == pytest.approx(0.055 + 0.020, abs=0.002)  # the fixture's frames are 20 ms late
+    assert s.plant.effects == []
 
 
 def test_gap_cli_clear_error(tmp_path, capsys):
@@ -26,3 +50,6 @@ def test_gap_cli_clear_error(tmp_path, capsys):
     rc = main(["gap", str(bad), "--out", str(tmp_path / "o")])
     assert rc == 2
     assert "mismatched joint count" in capsys.readouterr().err
+    rc = main(["gap", str(FIXTURE), "--out", str(tmp_path / "o"), "--effects", "dead_time,friction"])
+    assert rc == 2
+    assert "unknown effects ['friction']" in capsys.readouterr().err

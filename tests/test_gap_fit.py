@@ -42,3 +42,25 @@ def test_two_hidden_effects_found_in_turn():
                      candidates=["dead_time", "backlash", "lag_tau", "coulomb_friction"])
     assert set(r.found) == {"dead_time", "backlash"}
     assert shrink >= 0.8
+
+
+def test_camera_offset_found_and_fitted():
+    # Every synthetic log carries camera frames; here their stamps are 20 ms late.
+    r, _ = _run([("camera_offset", {"o": -0.02})], seed=11, candidates=["camera_offset", "dead_time", "lag_tau"])
+    assert r.found == ["camera_offset"]
+    assert r.final.effects["camera_offset"]["o"][0] == pytest.approx(-0.02, abs=0.002)
+    n = r.data.num_joints
+    before, after = r.table(NOMINAL), r.table(r.final)
+    assert np.all(after["camera_rms"] < 0.3 * before["camera_rms"])  # the camera's gap closes
+    assert np.allclose(after["rms"], before["rms"])  # the joint readings never had one
+
+
+def test_quantiser_predicts_the_expected_reading():
+    from rtvla.analysis.gap.model import quantise
+
+    rng = np.random.default_rng(0)
+    x = np.linspace(0, 0.02, 41)
+    delta, sigma = 0.004, 0.0008
+    draws = delta * np.round((x[None, :] + rng.normal(0, sigma, (20000, x.size))) / delta)
+    assert np.max(np.abs(draws.mean(axis=0) - quantise(x, delta, sigma))) < 5e-5
+    assert np.array_equal(quantise(x, delta), delta * np.round(x / delta))

@@ -58,3 +58,41 @@ def test_wrong_file_and_joint_count(tmp_path):
         read_arm_log(_write(tmp_path, "x", "log.png"), "time=0,commanded=1,reported=2")
     with pytest.raises(ValueError, match="mismatched joint count.*scenario"):
         read_arm_log(_write(tmp_path, "0,1,1\n1,1,1\n2,1,1\n"), num_joints=6)
+
+
+CAMERA_FIXTURE = Path(__file__).parent / "fixtures" / "gap_camera_example.csv"
+
+
+def test_camera_frames_in_documented_order_without_header():
+    log = read_arm_log(CAMERA_FIXTURE, num_joints=6)
+    assert log.num_joints == 6 and log.camera is not None and len(log.camera) == 6
+    for j in range(6):
+        assert np.all(np.diff(log.t_camera[j]) > 0)
+        assert 0.025 < np.median(np.diff(log.t_camera[j])) < 0.04  # 30 fps, a few frames lost
+        assert log.t_camera[j].size == log.camera[j].size < log.t_reported[j].size / 5
+    # the same file, read with an explicit map, gives the same frames
+    m = read_arm_log(CAMERA_FIXTURE, "time=0,commanded=1..6,reported=7..12,camera_stamp=13,camera=14..19")
+    assert np.array_equal(m.camera[3], log.camera[3]) and np.array_equal(m.t_camera[0], log.t_camera[0])
+    plain = read_arm_log(FIXTURE, num_joints=6)
+    assert plain.camera is None
+
+
+@pytest.mark.parametrize("text,columns,match", [
+    ("t,c0,r0,s,k0\n0,1,1,,\n1,1,1,0.5,2\n2,1,1,,3\n", "time=t,commanded=c0,reported=r0,camera_stamp=s,camera=k0",
+     "has a value at row 2 but the row has no camera_stamp"),
+    ("t,c0,r0,k0\n0,1,1,1\n1,1,1,1\n2,1,1,1\n", "time=t,commanded=c0,reported=r0,camera=k0",
+     "need both camera_stamp"),
+    ("t,c0,r0,s,k0,k1\n0,1,1,0,1,1\n1,1,1,1,1,1\n2,1,1,2,1,1\n",
+     "time=t,commanded=c0,reported=r0,camera_stamp=s,camera=k0;k1", "mismatched joint count: 1 commanded.*2 camera"),
+    ("t,c0,r0,s,k0\n0,1,1,0,1\n1,1,1,2,1\n2,1,1,1,1\n", "time=t,commanded=c0,reported=r0,camera_stamp=s,camera=k0",
+     "camera_stamp does not increase"),
+    ("0,1,1,0,1\n1,1,1,1,x\n2,1,1,2,1\n", None, "not a number at row 1: 'x'"),
+])
+def test_camera_clear_errors(tmp_path, text, columns, match):
+    with pytest.raises(ValueError, match=match):
+        read_arm_log(_write(tmp_path, text), columns, num_joints=1 if columns is None else None)
+
+
+def test_documented_order_column_count_error_names_both_layouts(tmp_path):
+    with pytest.raises(ValueError, match="13 or 20 for the scenario's 6 joints, but the file has 5 columns"):
+        read_arm_log(_write(tmp_path, "0,1,1,1,1\n1,1,1,1,1\n2,1,1,1,1\n"), num_joints=6)

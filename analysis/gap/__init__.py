@@ -6,11 +6,14 @@ the scenario's LagPlant-equivalent servo model (``model.ServoModel``) ->
 characterise the residual (``fit.characterise``) -> fit and rank the
 candidate effects (``model.EFFECTS``) on a training split, scored on the
 held-out part (``fit.analyse_gap``), adding the best while it explains a
-significant part -> report (``report.write_report``).
+significant part -> the scenario with the effects in its Drake plant path
+(``resimulate.scenario_with_effects``, ``rtvla.systems.servo_effects``),
+re-simulated in Drake on the held-out data -> report (``report.write_report``).
 
 Modules: ``model`` (replay model, effects), ``data`` (log format and reader),
 ``fit`` (fitting, ranking, stopping), ``synthetic`` (truth logs with hidden
-effects), ``report`` (markdown, PNG, YAML), ``bench_gap`` (benchmark).
+effects), ``resimulate`` (Drake re-simulation, the new scenario), ``report``
+(markdown, PNG, YAML), ``bench_gap`` (benchmark).
 """
 
 from __future__ import annotations
@@ -24,12 +27,14 @@ def run_gap(path, scenario, columns=None, units=None, header="auto", candidates=
     """
     from rtvla.analysis.gap.data import read_arm_log
     from rtvla.analysis.gap.fit import analyse_gap, arm_gravity, prepare
-    from rtvla.analysis.gap.model import ServoModel
+    from rtvla.analysis.gap.resimulate import model_from_scenario
     from rtvla.models import arm as arm_model
 
     log = read_arm_log(path, columns, units, header=header, num_joints=arm_model.NUM_JOINTS)
-    nominal = ServoModel(scenario.plant.tau, scenario.servo_period, scenario.delays.t_proprio)
+    # The scenario's plant path, with the effects a previous run added: a
+    # further run looks for what those do not explain.
+    nominal = model_from_scenario(scenario)
     data = prepare(log, scenario.servo_period, scenario.delays.t_proprio, train_fraction=train_fraction,
-                   gravity_fn=arm_gravity, tau=scenario.plant.tau)
+                   gravity_fn=arm_gravity, tau=scenario.plant.tau, t_camera=scenario.delays.t_camera)
     return analyse_gap(data, nominal, candidates=candidates, min_improvement=min_improvement,
                        max_effects=max_effects)

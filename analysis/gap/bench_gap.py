@@ -95,13 +95,14 @@ def main(argv=None):
     if a.pairs:
         cases += [(pr, 1, 0, a.duration) for pr in PAIRS]
     t0 = time.perf_counter()
-    with ProcessPoolExecutor(a.jobs) as ex:
-        rows = list(ex.map(one_case, cases))
     print(f"{'hidden':<32} {'lvl':>3} {'seed':>4}  {'found':<40} {'shrink':>7} {'oracle':>7} {'pooled':>7} {'s':>5}")
-    for r in rows:
-        print(f"{'+'.join(r['hidden']) or '(none)':<32} {r['level']:>3} {r['seed']:>4}  "
-              f"{'+'.join(r['found']) or '(none)':<40} {100 * r['shrink']:6.1f}% {100 * r['oracle_shrink']:6.1f}% "
-              f"{100 * r['pooled_shrink']:6.1f}% {r['seconds']:5.1f}")
+    rows = []
+    with ProcessPoolExecutor(a.jobs) as ex:
+        for r in ex.map(one_case, cases):  # printed as they come, in order
+            rows.append(r)
+            print(f"{'+'.join(r['hidden']) or '(none)':<32} {r['level']:>3} {r['seed']:>4}  "
+                  f"{'+'.join(r['found']) or '(none)':<40} {100 * r['shrink']:6.1f}% "
+                  f"{100 * r['oracle_shrink']:6.1f}% {100 * r['pooled_shrink']:6.1f}% {r['seconds']:5.1f}", flush=True)
     single = [r for r in rows if len(r["hidden"]) == 1]
     none = [r for r in rows if not r["hidden"]]
     pairs = [r for r in rows if len(r["hidden"]) == 2]

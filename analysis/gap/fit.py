@@ -242,8 +242,11 @@ def fit_candidate(name: str, base: ServoModel, data: GapData, max_nfev: int = 40
         best = None
         direct = eff.start_values(data, model) + grid_start(name, model, data, skip)
         for z in _starts(z0, specs, offsets, name, direct):
-            sol = least_squares(fun, z, bounds=(0.0, 1.0), jac_sparsity=S, diff_step=1e-3, x_scale=1.0,
-                                max_nfev=max_nfev, method="trf")
+            # One unknown (a shared parameter alone): dense and exact, since scipy's
+            # sparse trust-region step assumes a 2-D subspace.
+            sparse = dict(jac_sparsity=S) if z0.size > 1 else dict(tr_solver="exact")
+            sol = least_squares(fun, z, bounds=(0.0, 1.0), diff_step=1e-3, x_scale=1.0, max_nfev=max_nfev,
+                                method="trf", **sparse)
             if best is None or sol.cost < best.cost:
                 best = sol
         fitted = _polish(name, build(best.x), data, skip)
@@ -379,15 +382,23 @@ class GapResult:
     steps: list
     data: GapData
     characterisation: dict = field(default_factory=dict)
+    drake: Optional[tuple] = None  # (before, after) Drake re-simulation tables, set by report.write_report
 
     @property
     def found(self) -> list:
         return [s.accepted.name for s in self.steps if s.accepted is not None]
 
     def table(self, model: ServoModel, part: str = "test") -> dict:
+        """Per joint RMS and max of the readings' residual on ``part``, the
+        camera's per joint RMS (with frames), and the RMS pooled over all channels."""
         res = residuals(model, self.data)
         m = self.data.mask(part)
-        return {"rms": rms_per_joint(res, m), "max": max_per_joint(res, m), "pooled_rms": pooled_rms(res, m)}
+        n = self.data.num_joints
+        out = {"rms": rms_per_joint(res[:n], m[:n]), "max": max_per_joint(res[:n], m[:n]),
+               "pooled_rms": pooled_rms(res, m)}
+        if self.data.has_camera:
+            out["camera_rms"] = rms_per_joint(res[n:], m[n:])
+        return out
 
 
 def analyse_gap(data: GapData, nominal: ServoModel, candidates=None, min_improvement: float = 0.10,

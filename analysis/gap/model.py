@@ -448,11 +448,13 @@ def link_grid(model: ServoModel, data, grid=None, skip=()) -> np.ndarray:
 
 def predict_camera(model: ServoModel, data, grid) -> list:
     """Predicted camera positions per joint at the frames' stamps: the link
-    side (``grid`` from ``link_grid``) at ``stamp - t_camera - o``, the rest
-    pose before t0. Reading-stage effects (dead time, quantisation) do not
+    side (``grid`` from ``link_grid``) at ``stamp - t_camera - o`` (linear
+    between grid values), the rest pose before t0. Reading-stage effects (dead time, quantisation) do not
     reach the camera."""
     o = float(np.ravel(model.effects["camera_offset"]["o"])[0]) if "camera_offset" in model.effects else 0.0
-    return [read_grid(grid[:, j], data.t0, model.period, data.t_camera[j], data.camera_delay, o)
+    # The whole delay as a fractional one (blended), so that t_camera + o is
+    # one number: the same prediction as a scenario whose t_camera is corrected.
+    return [read_grid(grid[:, j], data.t0, model.period, data.t_camera[j], 0.0, data.camera_delay + o)
             for j in range(data.num_joints)]
 
 

@@ -1,10 +1,15 @@
-"""The gap report: markdown, a PNG of the residuals before/after per joint,
-and a YAML of the fitted effects (``effects.yaml``).
+"""The gap report: ``gap.md``, ``gap.png`` and the new scenario.
 
-``effects.yaml`` is what item 5 of issue 7 will add to the scenario; this
-version of ``rtvla simulate`` does **not** read it (the effects live in the
-replay model ``rtvla.analysis.gap.model`` only). Beside it,
-``scenario.yaml`` is the resolved scenario the gap was measured against.
+- ``scenario.yaml``: the scenario the gap was measured against with the
+  effects found added (``plant.effects``; a camera offset corrects
+  ``delays.t_camera``), so that ``rtvla simulate --scenario DIR/scenario.yaml``
+  and every later simulation use them;
+- ``measured_against.yaml``: the scenario as it was;
+- ``gap.md``: the verdict with the fitted parameters and the evidence, the
+  held-out residual per joint (RMS and max) before and after **re-simulated
+  in Drake** through both scenarios' plant paths (``resimulate``), the
+  replay's fit, every round's ranking and the characterisation;
+- ``gap.png``: the Drake re-simulation's residuals per joint, before and after.
 """
 
 from __future__ import annotations
@@ -26,20 +31,6 @@ def _fmt_params(name: str, values: dict) -> str:
     return "; ".join(parts)
 
 
-def effects_yaml(result: GapResult, scenario_name: str = "") -> str:
-    lines = ["# Effects found by `rtvla gap` (issue 7), per joint, SI units.",
-             "# NOT read by `rtvla simulate` yet: adding them to the Drake plants is the follow-up (item 5).",
-             f"scenario: {scenario_name!r}", "effects:"]
-    if not result.found:
-        lines[-1] = "effects: []"
-    for name in result.found:
-        lines.append(f"  - name: {name}")
-        for p in EFFECTS[name].params:
-            v = np.asarray(result.final.effects[name][p.name], dtype=float)
-            lines.append(f"    {p.name}: [{', '.join(repr(float(x)) for x in v)}]  # {p.unit}")
-    return "\n".join(lines) + "\n"
-
-
 def held_out_spans(d, t_first: float, t_last: float) -> list:
     """The held-out intervals of ``d``'s split within [t_first, t_last]."""
     if d.block <= 0:
@@ -55,28 +46,40 @@ def held_out_spans(d, t_first: float, t_last: float) -> list:
     return out
 
 
-def plot(result: GapResult, path) -> None:
+def plot(result: GapResult, path, before=None, after=None, title: str = "") -> None:
+    """Residuals per joint before/after (default: the replay's; the report
+    passes Drake's), held-out blocks grey."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     d = result.data
-    before = residuals(result.nominal, d)
-    after = residuals(result.final, d)
+    before = residuals(result.nominal, d) if before is None else before
+    after = residuals(result.final, d) if after is None else after
     n = d.num_joints
-    fig, axes = plt.subplots(n, 1, figsize=(10, 1.7 * n + 0.6), sharex=True, squeeze=False)
+    rows = n + (1 if d.has_camera and len(before) > n else 0)
+    fig, axes = plt.subplots(rows, 1, figsize=(10, 1.7 * rows + 0.6), sharex=True, squeeze=False)
+    if rows > n:  # the camera's positions, all joints in one panel
+        ax = axes[n, 0]
+        for j in range(n):
+            t = d.t_camera[j]
+            ax.plot(t, before[n + j] * 1e3, ".", ms=1.5, color="tab:red")
+            ax.plot(t, after[n + j] * 1e3, ".", ms=1.5, color="tab:blue")
+        for a, b in held_out_spans(d, d.t_camera[0][0], d.t_camera[0][-1]):
+            ax.axvspan(a, b, color="0.92", zorder=-1)
+        ax.set_ylabel("camera\nall joints\nmrad")
     for j in range(n):
         ax = axes[j, 0]
         t = d.t_reported[j]
-        ax.plot(t, before[j] * 1e3, lw=0.6, color="tab:red", label="nominal")
-        ax.plot(t, after[j] * 1e3, lw=0.6, color="tab:blue", label="with effects")
+        ax.plot(t, before[j] * 1e3, lw=0.6, color="tab:red", label="before")
+        ax.plot(t, after[j] * 1e3, lw=0.6, color="tab:blue", label="with the effects")
         for a, b in held_out_spans(d, t[0], t[-1]):
             ax.axvspan(a, b, color="0.92", zorder=-1)
         ax.set_ylabel(f"joint {j}\nmrad")
     axes[0, 0].legend(loc="upper right", fontsize=8, ncol=2)
-    axes[0, 0].set_title("residual measured - replay (grey: held-out part); found: "
-                         + (", ".join(result.found) or "no effect needed"))
+    axes[0, 0].set_title((title or "reading residual, measured - replay") + " (grey: held out); found: "
+                         + (", ".join(result.found) or "no effect needed"), fontsize=9)
     axes[-1, 0].set_xlabel("time (s)")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -91,30 +94,63 @@ def _split_text(d) -> str:
             f"the training part.")
 
 
-def markdown(result: GapResult, source: str = "", scenario_name: str = "") -> str:
+def _table(L, nom, fin, what: str) -> None:
+    L += [f"| joint | RMS before | RMS after | max before | max after |"
+          + (" camera RMS before | camera RMS after |" if "camera_rms" in nom else ""),
+          "|---|---|---|---|---|" + ("---|---|" if "camera_rms" in nom else "")]
+    for j in range(len(nom["rms"])):
+        row = (f"| {j} | {nom['rms'][j] * 1e3:.3f} | {fin['rms'][j] * 1e3:.3f} | {nom['max'][j] * 1e3:.3f} | "
+               f"{fin['max'][j] * 1e3:.3f} |")
+        if "camera_rms" in nom:
+            row += f" {nom['camera_rms'][j] * 1e3:.3f} | {fin['camera_rms'][j] * 1e3:.3f} |"
+        L.append(row)
+    shrink = 1 - fin["pooled_rms"] / nom["pooled_rms"] if nom["pooled_rms"] > 0 else 0.0
+    L += ["", f"{what}: held-out RMS over all channels {nom['pooled_rms'] * 1e3:.3f} -> "
+              f"{fin['pooled_rms'] * 1e3:.3f} mrad, shrink {100 * shrink:.1f} %.", ""]
+
+
+def markdown(result: GapResult, source: str = "", scenario_name: str = "", drake=None, new_name: str = "") -> str:
+    """The report (module docstring); ``drake``: (before, after) of ``resimulate.drake_table``."""
     nom, fin = result.table(result.nominal), result.table(result.final)
+    base = ", ".join(result.nominal.effects) or "none"
     L = [f"# Simulation-vs-measurement gap: {source}", "",
-         f"Scenario `{scenario_name}`: replay model = the scenario's LagPlant-equivalent (first-order lag "
-         f"tau = {result.nominal.tau * 1e3:.1f} ms at h = {result.nominal.period * 1e3:.1f} ms, reading delay "
-         f"t_proprio = {result.nominal.t_proprio * 1e3:.1f} ms). The effects below are in this replay model only; "
-         "`rtvla simulate` does not use them yet (issue 7, item 5).", "",
+         f"Scenario `{scenario_name}`, measured against its plant path as the controller models it: the first-order "
+         f"lag (LagPlant) tau = {result.nominal.tau * 1e3:.1f} ms at h = {result.nominal.period * 1e3:.1f} ms, "
+         f"reading delay t_proprio = {result.nominal.t_proprio * 1e3:.1f} ms"
+         + (f", camera t_camera = {result.data.camera_delay * 1e3:.1f} ms" if result.data.has_camera else "")
+         + f"; effects it already had: {base}.", "",
          _split_text(result.data), "",
          "## Verdict", ""]
     if result.found:
         for i, name in enumerate(result.found):
             L.append(f"{i + 1}. **{name}** -- {EFFECTS[name].describe()} Fitted: "
                      f"{_fmt_params(name, result.final.effects[name])}.")
+        step_of = {s.accepted.name: (i, s) for i, s in enumerate(result.steps) if s.accepted is not None}
+        L += ["", "Evidence: " + "; ".join(
+            f"round {i + 1}: {name} cut the held-out RMS to {100 * s.accepted.ratio:.1f} % of what remained "
+            f"({s.test_rms_before * 1e3:.3f} mrad), runner-up {s.candidates[1].name} to "
+            f"{100 * s.candidates[1].ratio:.1f} %" if len(s.candidates) > 1 else
+            f"round {i + 1}: {name} cut the held-out RMS to {100 * s.accepted.ratio:.1f} %"
+            for name, (i, s) in step_of.items()) + "."]
+        last = result.steps[-1]
+        if last.accepted is None and last.candidates:
+            L.append(f"Stopped: the best further candidate ({last.candidates[0].name}) would cut what remains by "
+                     f"only {100 * (1 - last.candidates[0].ratio):.1f} %.")
     else:
-        L.append("**No effect needed**: no candidate reduces the held-out residual by a significant part.")
-    L += ["", "## Held-out residual per joint (mrad)", "",
-          "| joint | RMS before | RMS after | max before | max after |", "|---|---|---|---|---|"]
-    for j in range(len(nom["rms"])):
-        L.append(f"| {j} | {nom['rms'][j] * 1e3:.3f} | {fin['rms'][j] * 1e3:.3f} | {nom['max'][j] * 1e3:.3f} | "
-                 f"{fin['max'][j] * 1e3:.3f} |")
-    shrink = 1 - fin["pooled_rms"] / nom["pooled_rms"] if nom["pooled_rms"] > 0 else 0.0
-    L += [f"| all | {nom['pooled_rms'] * 1e3:.3f} | {fin['pooled_rms'] * 1e3:.3f} | | |", "",
-          f"Held-out RMS shrink: {100 * shrink:.1f} %.", "", "![residuals](gap.png)", "",
-          "## Rounds (candidates ranked by score = held-out RMS ratio x (1 + 0.02 per parameter))", ""]
+        best = result.steps[0].candidates[0] if result.steps and result.steps[0].candidates else None
+        L.append("**No effect needed**: no candidate reduces the held-out residual by a significant part"
+                 + (f" (best: {best.name}, {100 * (1 - best.ratio):.1f} %)." if best else "."))
+    if drake is not None:
+        L += ["", f"## Re-simulated in Drake: `{scenario_name}` before, `{new_name}` (scenario.yaml) after", "",
+              "The log's commands through each scenario's plant path (LagPlant"
+              + (" and ServoEffects" if result.found else "") + ", the sensor's and camera's delays), the same "
+              "systems `rtvla simulate` builds. Held-out residual (mrad):", ""]
+        _table(L, drake[0], drake[1], "Drake")
+        L += ["![residuals](gap.png)", "",
+              f"Use it: `rtvla simulate --scenario scenario.yaml` (from this folder).", ""]
+    L += ["## The replay's fit (numpy, the model the effects were fitted in; held-out, mrad)", ""]
+    _table(L, nom, fin, "Replay")
+    L += ["## Rounds (candidates ranked by score = held-out RMS ratio x (1 + 0.02 per parameter))", ""]
     for i, s in enumerate(result.steps):
         L += [f"### Round {i + 1}: held-out RMS before {s.test_rms_before * 1e3:.3f} mrad; accepted: "
               f"{s.accepted.name if s.accepted else 'none'}", "",
@@ -135,18 +171,32 @@ def markdown(result: GapResult, source: str = "", scenario_name: str = "") -> st
 
 
 def write_report(result: GapResult, out, source: str = "", scenario=None) -> dict:
-    """Write ``gap.md``, ``gap.png``, ``effects.yaml`` (and ``scenario.yaml``) into ``out``."""
+    """Write ``gap.md``, ``gap.png`` and, given the ``scenario`` the gap was
+    measured against, ``scenario.yaml`` (with the effects) and
+    ``measured_against.yaml`` into ``out`` (module docstring)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    name = getattr(scenario, "name", "") if scenario is not None else ""
-    paths = {"report": out / "gap.md", "figure": out / "gap.png", "effects": out / "effects.yaml"}
-    plot(result, paths["figure"])
-    paths["report"].write_text(markdown(result, source, name))
-    paths["effects"].write_text(effects_yaml(result, name))
-    if scenario is not None:
-        from rtvla.diagrams.scenario import dump_scenario
+    paths = {"report": out / "gap.md", "figure": out / "gap.png"}
+    if scenario is None:
+        plot(result, paths["figure"])
+        paths["report"].write_text(markdown(result, source))
+        return paths
+    from rtvla.analysis.gap.resimulate import drake_table, scenario_with_effects
+    from rtvla.diagrams.scenario import dump_scenario
 
-        paths["scenario"] = out / "scenario.yaml"
-        paths["scenario"].write_text("# The scenario the gap was measured against; the fitted effects are in "
-                                     "effects.yaml (not read by `rtvla simulate` yet).\n" + dump_scenario(scenario))
+    new = scenario_with_effects(scenario, result.final, result.data.num_joints)
+    before, after = drake_table(scenario, result.data), drake_table(new, result.data)
+    n = result.data.num_joints
+    plot(result, paths["figure"], before["residuals"], after["residuals"],
+         title="residual, measured - Drake re-simulation")
+    paths["report"].write_text(markdown(result, source, scenario.name, (before, after), new.name))
+    paths["scenario"] = out / "scenario.yaml"
+    found = ", ".join(result.found) or "none"
+    paths["scenario"].write_text(
+        f"# Written by `rtvla gap` from {source}: the scenario {scenario.name!r} with the effects found ({found})\n"
+        "# in its plant path (plant.effects, per joint, SI units; a camera offset is in delays.t_camera).\n"
+        "# `rtvla simulate --scenario THIS_FILE` uses them.\n" + dump_scenario(new))
+    paths["measured_against"] = out / "measured_against.yaml"
+    paths["measured_against"].write_text("# The scenario the gap was measured against.\n" + dump_scenario(scenario))
+    result.drake = (before, after)
     return paths

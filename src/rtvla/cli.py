@@ -8,7 +8,7 @@ Commands:
 - ``rtvla calibrate led|sway ...``: estimate the delays from a calibration
   recording and write a YAML of delays that a scenario accepts.
 - ``rtvla gap MEASURED --scenario S --out DIR``: replay a measured log, name
-  the effect the model lacks, write a report and the fitted effects.
+  the effect the model lacks, write a report and the scenario with the effects.
 
 Every command is a thin layer over the library (``rtvla.diagrams``), so what
 it does can be done from Python too.
@@ -75,6 +75,19 @@ def _calibrate(args) -> int:
     return run(args)
 
 
+def _candidates(text):
+    """``--effects a,b``: the candidates to try (default all); an unknown name is an error."""
+    if not text:
+        return None
+    from rtvla.analysis.gap.model import EFFECTS
+
+    names = [x.strip() for x in text.split(",") if x.strip()]
+    bad = [x for x in names if x not in EFFECTS]
+    if bad:
+        raise ValueError(f"--effects: unknown effects {bad}; the effects are {', '.join(EFFECTS)}")
+    return names
+
+
 def _gap(args) -> int:
     from rtvla.analysis.gap import run_gap
     from rtvla.analysis.gap.report import write_report
@@ -83,14 +96,22 @@ def _gap(args) -> int:
     try:
         result = run_gap(args.measured, scenario, columns=args.columns, units=args.units,
                          header={"auto": "auto", "yes": True, "no": False}[args.header],
-                         min_improvement=args.min_improvement, max_effects=args.max_effects)
+                         min_improvement=args.min_improvement, max_effects=args.max_effects,
+                         candidates=_candidates(args.effects))
     except ValueError as e:
         print(f"rtvla gap: error: {e}", file=sys.stderr)
         return 2
     paths = write_report(result, args.out, source=args.measured, scenario=scenario)
     nom, fin = result.table(result.nominal), result.table(result.final)
+    before, after = result.drake
     print(f"found: {', '.join(result.found) or 'no effect needed'}; held-out residual RMS "
-          f"{nom['pooled_rms'] * 1e3:.3f} -> {fin['pooled_rms'] * 1e3:.3f} mrad")
+          f"{nom['pooled_rms'] * 1e3:.3f} -> {fin['pooled_rms'] * 1e3:.3f} mrad (replay), "
+          f"{before['pooled_rms'] * 1e3:.3f} -> {after['pooled_rms'] * 1e3:.3f} mrad (re-simulated in Drake)")
+    for j in range(len(before["rms"])):
+        print(f"  joint {j}: RMS {before['rms'][j] * 1e3:.3f} -> {after['rms'][j] * 1e3:.3f} mrad, "
+              f"max {before['max'][j] * 1e3:.3f} -> {after['max'][j] * 1e3:.3f} mrad"
+              + (f"; camera RMS {before['camera_rms'][j] * 1e3:.3f} -> {after['camera_rms'][j] * 1e3:.3f} mrad"
+                 if "camera_rms" in before else ""))
     for name, path in paths.items():
         print(f"  wrote {name:<8} {path}")
     return 0
@@ -169,8 +190,9 @@ def make_parser() -> argparse.ArgumentParser:
         "gap", help="find where a measured log and the model disagree, and the missing effect",
         description="Replay the commands of a measured joint log through the scenario's servo model (its "
                     "LagPlant-equivalent), rank candidate effects by held-out residual reduction, add them in "
-                    "turn, and write gap.md, gap.png, effects.yaml and scenario.yaml into --out. effects.yaml "
-                    "is not read by `rtvla simulate` yet. Format: rtvla/analysis/gap/data.py and the README.")
+                    "turn, re-simulate in Drake with them, and write gap.md, gap.png, scenario.yaml (the "
+                    "scenario with the effects: `rtvla simulate --scenario DIR/scenario.yaml` uses them) and "
+                    "measured_against.yaml into --out. Format: rtvla/analysis/gap/data.py and the README.")
     gap.add_argument("measured", metavar="MEASURED", help="the log: .csv/.tsv/.txt (header optional) or .parquet")
     gap.add_argument("--scenario", default="default", help="a named scenario or a scenario YAML file")
     gap.add_argument("--set", metavar="YAML", default=None, help="scenario overrides as YAML text")
@@ -183,6 +205,8 @@ def make_parser() -> argparse.ArgumentParser:
     gap.add_argument("--min-improvement", type=float, default=0.10,
                      help="accept an effect only if it cuts the held-out RMS by this fraction (default 0.10)")
     gap.add_argument("--max-effects", type=int, default=3, help="at most this many effects (default 3)")
+    gap.add_argument("--effects", metavar="A,B", default=None,
+                     help="only try these candidate effects (default: the whole library)")
     gap.set_defaults(func=_gap)
     return p
 
