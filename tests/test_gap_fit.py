@@ -4,7 +4,7 @@ full sweep is analysis/gap/bench_gap.py)."""
 import numpy as np
 import pytest
 
-from rtvla.analysis.gap.fit import analyse_gap, arm_gravity, prepare
+from rtvla.analysis.gap.fit import analyse_gap, arm_gravity, pooled_rms, prepare, residuals
 from rtvla.analysis.gap.model import ServoModel
 from rtvla.analysis.gap.synthetic import MAGNITUDES, make_log
 
@@ -12,16 +12,19 @@ NOMINAL = ServoModel(0.15, 0.004, 0.05)
 SOME = ["dead_time", "lag_tau", "backlash", "coulomb_friction", "gravity_sag", "quantisation"]
 
 
-def _run(hidden, seed, candidates=SOME, duration=6.0):
+def _run(hidden, seed, candidates=SOME, duration=5.0, max_effects=2):
     s = make_log(hidden, seed=seed, duration=duration)
     data = prepare(s.log, 0.004, 0.05, gravity_fn=arm_gravity)
-    r = analyse_gap(data, NOMINAL, candidates=candidates)
-    return r, 1 - r.table(r.final)["pooled_rms"] / r.table(NOMINAL)["pooled_rms"]
+    r = analyse_gap(data, NOMINAL, candidates=candidates, max_effects=max_effects)
+    # the shrink of the joint readings' held-out RMS (the camera's positions, noisier, would dilute it)
+    n, test = data.num_joints, data.mask("test")
+    before, after = (pooled_rms(residuals(m, data)[:n], test[:n]) for m in (NOMINAL, r.final))
+    return r, 1 - after / before
 
 
 @pytest.mark.parametrize("name,level", [("dead_time", 0), ("backlash", 1), ("gravity_sag", 1), ("quantisation", 1)])
 def test_names_the_hidden_effect_and_the_gap_shrinks(name, level):
-    r, shrink = _run([(name, MAGNITUDES[name][level])], seed=level + 7)
+    r, shrink = _run([(name, MAGNITUDES[name][level])], seed=level + 7, duration=6.0)
     assert r.found[:1] == [name]
     # quantisation: sensor noise before the encoder flips roundings the replay cannot predict
     assert shrink >= (0.25 if name == "quantisation" else 0.8)
@@ -39,7 +42,7 @@ def test_no_hidden_effect_says_none_needed():
 
 def test_two_hidden_effects_found_in_turn():
     r, shrink = _run([("dead_time", MAGNITUDES["dead_time"][1]), ("backlash", MAGNITUDES["backlash"][1])], seed=5,
-                     candidates=["dead_time", "backlash", "lag_tau", "coulomb_friction"])
+                     candidates=["dead_time", "backlash", "lag_tau", "coulomb_friction"], max_effects=3)
     assert set(r.found) == {"dead_time", "backlash"}
     assert shrink >= 0.8
 
@@ -49,9 +52,9 @@ def test_camera_offset_found_and_fitted():
     r, _ = _run([("camera_offset", {"o": -0.02})], seed=11, candidates=["camera_offset", "dead_time", "lag_tau"])
     assert r.found == ["camera_offset"]
     assert r.final.effects["camera_offset"]["o"][0] == pytest.approx(-0.02, abs=0.002)
-    n = r.data.num_joints
     before, after = r.table(NOMINAL), r.table(r.final)
-    assert np.all(after["camera_rms"] < 0.3 * before["camera_rms"])  # the camera's gap closes
+    cam = lambda t: np.sqrt(np.mean(t["camera_rms"] ** 2))  # noqa: E731
+    assert cam(after) < 0.2 * cam(before)  # the camera's gap closes
     assert np.allclose(after["rms"], before["rms"])  # the joint readings never had one
 
 
@@ -64,3 +67,11 @@ def test_quantiser_predicts_the_expected_reading():
     draws = delta * np.round((x[None, :] + rng.normal(0, sigma, (20000, x.size))) / delta)
     assert np.max(np.abs(draws.mean(axis=0) - quantise(x, delta, sigma))) < 5e-5
     assert np.array_equal(quantise(x, delta), delta * np.round(x / delta))
+
+
+@pytest.mark.parametrize("hidden", ["stiction", "coulomb_friction"])
+def test_stiction_and_coulomb_friction_told_apart(hidden):
+    # They predict the same except at breakaway; the tie-break judges them where they differ.
+    r, _ = _run([(hidden, MAGNITUDES[hidden][0])], seed=17, candidates=["coulomb_friction", "stiction"],
+                max_effects=1)
+    assert r.found == [hidden]

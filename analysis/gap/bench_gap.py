@@ -23,9 +23,18 @@ boundary lands on is random, so even the best predictor (the expected
 reading, which the workflow uses) leaves an error of about
 ``sqrt(0.33 * noise * delta)``: shrinks of roughly 40-70 % at most.
 
+Inactive: a saturation the log's motion never reaches leaves the log as the
+nominal model predicts it (the truth's own shrink is then ~0): no method can
+name it from that log. Such logs (oracle shrink < 10 %) are listed as
+*unidentifiable* and still counted as misses in ``identification_rate``;
+``identification_rate_identifiable`` leaves them out. Seen with seed 0:
+``velocity_saturation`` at 1.4 rad/s and ``acceleration_saturation`` at
+12 rad/s^2 (level 0), where the random path stays below the limits.
+
 Prints one row per log and a summary, and ends with one line of JSON:
 
 - ``identification_rate``: fraction of one-effect logs whose first named effect is the hidden one;
+- ``identification_rate_identifiable``, ``n_identifiable``: the same over the logs whose oracle shrink is >= 10 %;
 - ``median_shrink``, ``min_shrink``: held-out shrink (above) on those logs;
 - ``fraction_shrink_ge_80``: fraction of them with a shrink >= 80 %;
 - ``fraction_shrink_ge_80_attainable``, ``n_attainable``: the same over the logs whose oracle shrink is >= 80 %;
@@ -109,7 +118,10 @@ def main(argv=None):
     ok = [bool(r["found"]) and r["found"][0] == r["hidden"][0] for r in single]
     attainable = [r for r in single if r["oracle_shrink"] >= 0.8]
     shr = np.array([r["shrink"] for r in single]) if single else np.array([np.nan])
+    ident = [k for r, k in zip(single, ok) if r["oracle_shrink"] >= 0.1]
     out = dict(identification_rate=float(np.mean(ok)) if ok else None,
+               identification_rate_identifiable=float(np.mean(ident)) if ident else None,
+               n_identifiable=len(ident),
                median_shrink=float(np.median(shr)), min_shrink=float(np.min(shr)),
                fraction_shrink_ge_80=float(np.mean(shr >= 0.8)),
                fraction_shrink_ge_80_attainable=float(np.mean([r["shrink"] >= 0.8 for r in attainable]))
@@ -120,6 +132,8 @@ def main(argv=None):
                n_logs=len(rows), seconds=time.perf_counter() - t0)
     wrong = [(r["hidden"][0], r["level"], r["found"]) for r, k in zip(single, ok) if not k]
     print(f"identified {sum(ok)}/{len(ok)}; misses: {wrong}")
+    print("unidentifiable (the truth model itself shrinks < 10 %: the effect is inactive in the log): "
+          f"{[(r['hidden'][0], r['level']) for r in single if r['oracle_shrink'] < 0.1]}")
     print("unattainable (the truth model itself shrinks < 80 %): "
           f"{[(r['hidden'][0], r['level'], round(r['oracle_shrink'], 3)) for r in single if r['oracle_shrink'] < 0.8]}")
     print(f"shrink < 80 %: {[(r['hidden'][0], r['level'], round(r['shrink'], 3)) for r in single if r['shrink'] < 0.8]}")

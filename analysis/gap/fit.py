@@ -249,7 +249,7 @@ def fit_candidate(name: str, base: ServoModel, data: GapData, max_nfev: int = 40
                                 method="trf", **sparse)
             if best is None or sol.cost < best.cost:
                 best = sol
-        fitted = _polish(name, build(best.x), data, skip)
+        fitted = _polish(name, build(best.x), data, skip, alternatives=direct if not refit else ())
     else:
         fitted = model
     # restore the order: effects already in the base first
@@ -268,16 +268,18 @@ def fit_candidate(name: str, base: ServoModel, data: GapData, max_nfev: int = 40
 PENALTY_PER_PARAM = 0.02
 
 
-POLISH_FACTORS = (0.6, 0.75, 0.87, 0.94, 1.06, 1.15, 1.3, 1.6)
+# Two passes, coarse then fine: a saturation's limit fitted to within ~1 %.
+POLISH_FACTORS = ((0.6, 0.75, 0.87, 0.94, 1.06, 1.15, 1.3, 1.6), (0.97, 0.985, 1.015, 1.03))
 
 
-def _polish(name: str, model: ServoModel, data: GapData, skip=()) -> ServoModel:
-    """Refine the candidate's ``Param.polish`` parameters (thresholds with no
-    useful gradient, e.g. stiction's breakaway) by a local search per joint
-    around the least-squares result, the others held."""
+def _polish(name: str, model: ServoModel, data: GapData, skip=(), alternatives=()) -> ServoModel:
+    """Refine the candidate's ``Param.polish`` parameters (thresholds and
+    limits with no useful finite-difference gradient: stiction's breakaway, a
+    saturation's limit) by a local search per joint around the least-squares
+    result, the others held."""
     eff = EFFECTS[name]
     pols = [p for p in eff.params if p.polish]
-    if not pols:
+    if not pols or eff.shared:
         return model
     n = data.num_joints
     train = data.mask("train")
@@ -288,10 +290,23 @@ def _polish(name: str, model: ServoModel, data: GapData, skip=()) -> ServoModel:
             out[c % n] += float(np.sum(r[mk] ** 2))
         return out
 
-    for p in pols:
+    # A least-squares step is accepted on the total cost, so it may worsen a
+    # joint whose cost is jagged in the parameter: keep, per joint, the
+    # better of the fit and its start (the grid's best).
+    cur = {k: np.asarray(v, dtype=float) for k, v in model.effects[name].items()}
+    cur_sse = sse(model)
+    for alt in alternatives:
+        vals = {k: np.broadcast_to(np.asarray(alt.get(k, cur[k]), dtype=float), (n,)) for k in cur}
+        e = sse(model.with_effect(name, vals))
+        better = e < cur_sse
+        cur = {k: np.where(better, vals[k], cur[k]) for k in cur}
+        cur_sse = np.where(better, e, cur_sse)
+    model = model.with_effect(name, cur)
+
+    for p, factors in ((p, f) for f in POLISH_FACTORS for p in pols):
         cur = {k: np.asarray(v, dtype=float) for k, v in model.effects[name].items()}
         best_sse, best = sse(model), cur[p.name].copy()
-        for f in POLISH_FACTORS:
+        for f in factors:
             trial = dict(cur)
             trial[p.name] = np.clip(cur[p.name] * f, p.lower, p.upper)
             e = sse(model.with_effect(name, trial))
@@ -420,6 +435,7 @@ def analyse_gap(data: GapData, nominal: ServoModel, candidates=None, min_improve
             # of a second one); the others keep their screening fit.
             top = [fit_candidate(f.name, model, data, max_nfev=max_nfev, refit=True) for f in fits[:REFIT_TOP]]
             fits = sorted(top, key=lambda f: f.score) + fits[REFIT_TOP:]
+        fits = _tie_break(fits, data)
         best = fits[0]
         ok = best.ratio <= 1.0 - min_improvement
         steps.append(GapStep(fits, best if ok else None, before))
@@ -430,6 +446,42 @@ def analyse_gap(data: GapData, nominal: ServoModel, candidates=None, min_improve
 
 
 REFIT_TOP = 3  # candidates refitted jointly with the accepted effects in rounds >= 2
+
+# Tie-break between the two leading candidates (``_tie_break``).
+TIE_SCORE = 0.03  # scores within 3 % of each other: too close to call on the whole held-out part
+TIE_FRACTION = 0.05  # the held-out samples where the two predictions differ most
+TIE_MARGIN = 0.10  # the candidate with more parameters must be this much better there
+
+
+def _tie_break(fits: list, data: GapData) -> list:
+    """When the two leading candidates score within ``TIE_SCORE``, judge them
+    where they disagree: on the ``TIE_FRACTION`` of held-out samples where
+    their predictions differ most, the one whose residual RMS is lower there
+    leads (the one with more parameters only if lower by ``TIE_MARGIN``).
+
+    Why: alternatives such as Coulomb friction and stiction predict the same
+    almost everywhere and differ only briefly (the breakaway after a stop);
+    over the whole held-out part those moments are drowned by noise, where
+    they happen they are not."""
+    if len(fits) < 2 or not (fits[1].score <= fits[0].score * (1 + TIE_SCORE)):
+        return fits
+    a, b = fits[0], fits[1]
+    test = data.mask("test")
+    ra = np.concatenate([r[m] for r, m in zip(residuals(a.model, data), test)])
+    rb = np.concatenate([r[m] for r, m in zip(residuals(b.model, data), test)])
+    diff = np.abs(ra - rb)  # = |prediction a - prediction b|
+    k = max(int(TIE_FRACTION * diff.size), 20)
+    if diff.size < 2 * k or np.partition(diff, -k)[-k] <= 0:
+        return fits
+    sel = diff >= np.partition(diff, -k)[-k]
+    rms_a, rms_b = math.sqrt(np.mean(ra[sel] ** 2)), math.sqrt(np.mean(rb[sel] ** 2))
+    simple, rich = (a, b) if a.num_params <= b.num_params else (b, a)
+    rms_simple, rms_rich = (rms_a, rms_b) if simple is a else (rms_b, rms_a)
+    margin = TIE_MARGIN if rich.num_params > simple.num_params else 0.0
+    winner = rich if rms_rich < (1 - margin) * rms_simple else simple
+    if winner is a:
+        return fits
+    return [b, a] + fits[2:]
 
 # Alternatives to one another: a model takes at most one of each group.
 EXCLUSIVE = [{"lag_tau", "second_order"}, {"coulomb_friction", "stiction"}]

@@ -14,9 +14,10 @@ vectorised over joints and run at the servo period ``h``:
   ``rtvla.systems.proprio_sensor.ProprioSensor``.
 
 It is *not* the MultibodyPlant ``ArmPlant``: the gap is measured against the
-first-order lag the controller assumes. Adding a fitted effect to the Drake
-plants, so that ``rtvla simulate`` uses it, is a follow-up (issue 7 item 5);
-the effects here live in the replay model only.
+first-order lag the controller assumes. The same effects run in the Drake
+plant path as ``rtvla.systems.servo_effects.ServoEffects`` (a scenario's
+``plant.effects``), checked against this replay per effect in
+``tests/test_servo_effects.py``.
 
 Effects
 -------
@@ -24,8 +25,12 @@ Each effect is a small class: a name, parameters (``Param``: name, unit,
 bounds, initial guess) given per joint, the stage of the model it changes,
 and a docstring saying what physical cause it models. The stages run in this
 order: servo *dynamics* (on the grid) -> *output* (the measured link side,
-on the grid) -> *reading* (at each reading's stamp). Effects compose: a model
-holds any set of them, at most one of each.
+on the grid) -> *reading* (at each reading's stamp); the *camera* stage
+(``camera_offset``) acts on the camera frames' link positions only. Effects
+compose: a model holds any set of them, at most one of each. Known
+approximation: ``gravity_sag`` takes the gravity load on the nominal grid
+(computed once per log), the Drake system at the plant's position; they
+differ only when a dynamics effect is present too (second order in both).
 """
 
 from __future__ import annotations
@@ -131,8 +136,8 @@ class VelocitySaturation(Effect):
 
     name = "velocity_saturation"
     stage = "dynamics"
-    params = (Param("vmax", "rad/s", 0.05, 6.0, 2.0, starts=(1.0, 0.5)),)
-    grid = {"vmax": np.geomspace(0.1, 5.0, 14)}
+    params = (Param("vmax", "rad/s", 0.05, 6.0, 2.0, starts=(1.0, 0.5), polish=True),)
+    grid = {"vmax": np.geomspace(0.1, 5.0, 30)}  # fine: the fit in the limit is jagged
 
 
 class AccelerationSaturation(Effect):
@@ -142,8 +147,8 @@ class AccelerationSaturation(Effect):
 
     name = "acceleration_saturation"
     stage = "dynamics"
-    params = (Param("amax", "rad/s^2", 0.5, 80.0, 20.0, starts=(8.0, 3.0)),)
-    grid = {"amax": np.geomspace(0.8, 60.0, 14)}
+    params = (Param("amax", "rad/s^2", 0.5, 80.0, 20.0, starts=(8.0, 3.0), polish=True),)
+    grid = {"amax": np.geomspace(0.8, 60.0, 40)}  # fine: the fit in the limit is jagged
 
 
 class CoulombFriction(Effect):

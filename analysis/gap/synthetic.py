@@ -7,11 +7,13 @@ pose, fast and slow, with dwells: reversals, high speeds and accelerations,
 creeping, changing gravity load). Its readings are then made to look like a
 real arm's: host sampling about every 5 ms with jitter, sensor noise,
 encoder quantisation (fine, below the noise), dropped readings (empty
-cells) and dropped rows. The workflow is not told which effect is hidden.
+cells) and dropped rows, and camera frames at 30 fps measuring each joint's
+link position with noise (every log has them, so their presence tells
+nothing). The workflow is not told which effect is hidden.
 
 Note: the truth is generated with the same discretisation as the replay
 model, so these logs test identification, not the replay's fidelity to
-``ArmPlant`` (that is item 5's business).
+``ArmPlant``.
 """
 
 from __future__ import annotations
