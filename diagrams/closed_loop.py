@@ -96,7 +96,12 @@ class ClosedLoop:
         q = self.initial_q if q is None else np.asarray(q, dtype=float)
         for system in (self.plant, self.sensor, self.executor, self.command):
             if hasattr(system, "set_initial_q"):  # the baseline command stage has no state
-                system.set_initial_q(system.GetMyMutableContextFromRoot(root_context), q)
+                q_system = q
+                if system is self.sensor and hasattr(self.plant, "effects"):
+                    # The sensor has read the arm through the fitted effects
+                    # (quantisation, sag, ...) since before t = 0.
+                    q_system = self.plant.effects.rest_reading(q)
+                system.set_initial_q(system.GetMyMutableContextFromRoot(root_context), q_system)
 
 
 def _indexed(prefix: str, n: int) -> list[str]:

@@ -204,3 +204,15 @@ def test_a_policy_past_its_deadline_fails_the_task_with_policy_timeout():
     assert np.all(ref >= lim.lower - 1e-12) and np.all(ref <= lim.upper + 1e-12)
     after = log["time"] >= t_timeout
     assert log.loc[after, "executor.request.request_id"].nunique() == 1  # no new request after it
+
+
+def test_with_fitted_effects_the_reading_starts_as_the_sensor_reads_the_resting_arm():
+    """No start-up transient: before t = 0 the sensor has already read the arm
+    at rest through the effects (here a coarse encoder quantisation)."""
+    s = load_scenario("lag", "{duration: 0.2, plant: {effects: [{name: quantisation, params: {delta: [0.07]}}]}}")
+    r = run(s)
+    loop = build(s)
+    expected = loop.plant.effects.rest_reading(loop.initial_q)
+    assert np.any(np.abs(expected - loop.initial_q) > 1e-6)  # the quantisation does change the reading
+    q_read = r.log[[f"proprio.q[{i}]" for i in range(6)]].to_numpy()
+    np.testing.assert_allclose(q_read[:40], np.tile(expected, (40, 1)), atol=1e-12)
