@@ -191,7 +191,8 @@ class ChunkExecutor(LeafSystem):
         # held as abstract state and updated *in place* by the tick. Why not a
         # discrete state group: Drake copies a leaf's whole discrete state into
         # and out of every discrete update, and the plan (~5k values) made
-        # those copies ~25% of the LagPlant loop's cost (callgrind). In place
+        # those copies ~20% of the LagPlant loop's instructions (callgrind;
+        # ~6% of its wall time, memcpy being cheap per instruction). In place
         # is safe here: nothing else reads the plan (no output or cache entry
         # depends on it, the outputs are the small groups below), updates are
         # never rolled back in a discrete-only loop, and every context has its
