@@ -207,38 +207,54 @@ def read_joint_log(path, columns: Union[str, Mapping], units: Union[str, Mapping
     if missing_roles:
         raise ValueError(f"joint log: the column map does not say which column holds {', '.join(missing_roles)} "
                          f"(give e.g. --columns time=t,commanded=cmd,reported=pos)")
+    ts, ps = log_units(units, "joint log")
+    df, has_header = _read_table(path, header)
+    return joint_log_from_table(df, has_header, cols, ts, ps, where=f"joint log {path.name!r}", source=str(path))
+
+
+def log_units(units: Mapping, what: str) -> tuple[float, float]:
+    """(seconds per time unit, radians per position unit) of a parsed ``units`` map."""
     bad_units = [k for k in units if k not in ("time", "position")]
     if bad_units:
-        raise ValueError(f"joint log: unknown unit keys {bad_units}; use time=s|ms|us|ns, position=rad|deg|mrad")
-    ts = _unit(units, "time", TIME_UNITS, "s")
-    ps = _unit(units, "position", POSITION_UNITS, "rad")
-    df, has_header = _read_table(path, header)
-    where = f"joint log {path.name!r}"
+        raise ValueError(f"{what}: unknown unit keys {bad_units}; use time=s|ms|us|ns, position=rad|deg|mrad")
+    return _unit(units, "time", TIME_UNITS, "s"), _unit(units, "position", POSITION_UNITS, "rad")
+
+
+def numeric_column(df: pd.DataFrame, has_header: bool, key, role: str, where: str) -> np.ndarray:
+    """Column ``key`` (a 0-based index, or a header name) of ``df`` as floats:
+    an empty cell is nan (a dropped sample); anything else that is not a
+    number is an error naming the column, its role and the row."""
+    if isinstance(key, int):
+        if not 0 <= key < df.shape[1]:
+            raise ValueError(f"{where}: column {key} ({role}) does not exist; the file has {df.shape[1]} "
+                             f"columns (0..{df.shape[1] - 1})")
+        s = df.iloc[:, key]
+    else:
+        if not has_header:
+            raise ValueError(f"{where}: has no header line, so columns must be given by 0-based index, "
+                             f"not name ({role}={key!r})")
+        if key not in df.columns:
+            raise ValueError(f"{where}: column {key!r} ({role}) not found; the columns are "
+                             f"{', '.join(map(str, df.columns))}")
+        s = df[key]
+    v = pd.to_numeric(s.map(lambda x: x.strip() if isinstance(x, str) else x).replace("", np.nan),
+                      errors="coerce")
+    bad = v.isna() & ~s.map(lambda x: x is None or (isinstance(x, float) and math.isnan(x))
+                             or (isinstance(x, str) and not x.strip()))
+    if bad.any():
+        i = int(np.flatnonzero(bad.to_numpy())[0])
+        raise ValueError(f"{where}: column {key!r} ({role}) has a value that is not a number at row {i}: "
+                         f"{s.iloc[i]!r} ({int(bad.sum())} such rows)")
+    return v.to_numpy(dtype=float)
+
+
+def joint_log_from_table(df: pd.DataFrame, has_header: bool, cols: Mapping, ts: float, ps: float,
+                         where: str, source: str = "") -> JointLog:
+    """The ``JointLog`` of one joint from a table already read (``read_joint_log``
+    without the file): ``cols`` role -> column, ``ts``/``ps`` the unit scales."""
 
     def column(role):
-        key = cols[role]
-        if isinstance(key, int):
-            if not 0 <= key < df.shape[1]:
-                raise ValueError(f"{where}: column {key} ({role}) does not exist; the file has {df.shape[1]} "
-                                 f"columns (0..{df.shape[1] - 1})")
-            s = df.iloc[:, key]
-        else:
-            if not has_header:
-                raise ValueError(f"{where}: has no header line, so columns must be given by 0-based index, "
-                                 f"not name ({role}={key!r})")
-            if key not in df.columns:
-                raise ValueError(f"{where}: column {key!r} ({role}) not found; the columns are "
-                                 f"{', '.join(map(str, df.columns))}")
-            s = df[key]
-        v = pd.to_numeric(s.map(lambda x: x.strip() if isinstance(x, str) else x).replace("", np.nan),
-                          errors="coerce")
-        bad = v.isna() & ~s.map(lambda x: x is None or (isinstance(x, float) and math.isnan(x))
-                                 or (isinstance(x, str) and not x.strip()))
-        if bad.any():
-            i = int(np.flatnonzero(bad.to_numpy())[0])
-            raise ValueError(f"{where}: column {key!r} ({role}) has a value that is not a number at row {i}: "
-                             f"{s.iloc[i]!r} ({int(bad.sum())} such rows)")
-        return v.to_numpy(dtype=float)
+        return numeric_column(df, has_header, cols[role], role, where)
 
     t = column("time")
     if np.isnan(t).any():
@@ -266,7 +282,7 @@ def read_joint_log(path, columns: Union[str, Mapping], units: Union[str, Mapping
     tr, r = signal(stamp, rep, "reported",
                    f"column {cols.get('reported_stamp', cols['time'])!r} "
                    f"({'reported_stamp' if 'reported_stamp' in cols else 'time'})")
-    return JointLog(tc, c, tr, r, str(path))
+    return JointLog(tc, c, tr, r, source)
 
 
 def write_joint_log(path, log: JointLog, time_unit: str = "s", position_unit: str = "rad",

@@ -1,5 +1,6 @@
-"""Measured arm logs for the gap workflow: several joints, read with
-``rtvla.analysis.calibration.readers.read_joint_log`` (one call per joint).
+"""Measured arm logs for the gap workflow: several joints, read from one
+table with the checks of ``rtvla.analysis.calibration.readers.read_joint_log``
+(``joint_log_from_table`` per joint).
 
 Format
 ------
@@ -56,7 +57,7 @@ from typing import Mapping, Optional, Union
 
 import numpy as np
 
-from rtvla.analysis.calibration.readers import _read_table, parse_mapping, read_joint_log
+from rtvla.analysis.calibration.readers import _read_table, joint_log_from_table, log_units, numeric_column, parse_mapping
 
 
 @dataclass
@@ -117,8 +118,8 @@ def read_arm_log(path, columns: Union[str, Mapping, None] = None, units: Union[s
     if not path.is_file():
         raise ValueError(f"gap log {str(path)!r} does not exist")
     _reject_nan_cells(path)
+    df, has_header = _read_table(path, header)  # read once: every joint's columns come from it
     if columns is None or (isinstance(columns, str) and not columns.strip()):
-        df, has_header = _read_table(path, header)
         ncol = df.shape[1]
         if num_joints is not None and ncol in (2 * num_joints + 1, 3 * num_joints + 2):
             n = num_joints
@@ -162,13 +163,14 @@ def read_arm_log(path, columns: Union[str, Mapping, None] = None, units: Union[s
     if num_joints is not None and nc != num_joints:
         raise ValueError(f"gap log {path.name!r}: mismatched joint count: the log has {nc} joints, the scenario's "
                          f"arm has {num_joints}")
+    ts, ps = log_units(parse_mapping(units, "gap log --units"), "gap log")
     tc, c, tr, r = [], [], [], []
     for j in range(nc):
         m = {"time": cols["time"][0], "commanded": cols["commanded"][j], "reported": cols["reported"][j]}
         if "reported_stamp" in cols:
             m["reported_stamp"] = cols["reported_stamp"][0]
         try:
-            log = read_joint_log(path, m, parse_mapping(units, "gap log --units"), header=header)
+            log = joint_log_from_table(df, has_header, m, ts, ps, where=f"joint log {path.name!r}", source=str(path))
         except ValueError as e:
             raise ValueError(f"joint {j}: {e}") from None
         tc.append(log.t_commanded)
@@ -177,47 +179,19 @@ def read_arm_log(path, columns: Union[str, Mapping, None] = None, units: Union[s
         r.append(log.reported)
     out = ArmLog(tc, c, tr, r, str(path))
     if "camera" in cols:
-        out.t_camera, out.camera = _read_camera(path, cols, parse_mapping(units, "gap log --units"), header)
+        out.t_camera, out.camera = _read_camera(df, has_header, cols, ts, ps, f"gap log {path.name!r}")
     return out
 
 
 ROLES = ("time", "commanded", "reported", "reported_stamp", "camera_stamp", "camera")
 
 
-def _read_camera(path: Path, cols: dict, units: dict, header) -> tuple:
+def _read_camera(df, has_header: bool, cols: dict, ts: float, ps: float, where: str) -> tuple:
     """The camera frames: per joint, the stamps of the rows with a frame and a
     value for that joint, and the values (same checks as read_joint_log)."""
-    import pandas as pd
-
-    from rtvla.analysis.calibration.readers import POSITION_UNITS, TIME_UNITS, _unit
-
-    ts = _unit(units, "time", TIME_UNITS, "s")
-    ps = _unit(units, "position", POSITION_UNITS, "rad")
-    df, has_header = _read_table(path, header)
-    where = f"gap log {path.name!r}"
 
     def column(key, role):
-        if isinstance(key, int):
-            if not 0 <= key < df.shape[1]:
-                raise ValueError(f"{where}: column {key} ({role}) does not exist; the file has {df.shape[1]} columns")
-            col = df.iloc[:, key]
-        else:
-            if not has_header:
-                raise ValueError(f"{where}: has no header line, so columns must be given by 0-based index, "
-                                 f"not name ({role}={key!r})")
-            if key not in df.columns:
-                raise ValueError(f"{where}: column {key!r} ({role}) not found; the columns are "
-                                 f"{', '.join(map(str, df.columns))}")
-            col = df[key]
-        text = col.map(lambda x: x.strip() if isinstance(x, str) else x)
-        empty = text.map(lambda x: x is None or (isinstance(x, float) and np.isnan(x)) or x == "")
-        v = pd.to_numeric(text.where(~empty, np.nan), errors="coerce")
-        bad = v.isna() & ~empty
-        if bad.any():
-            i = int(np.flatnonzero(bad.to_numpy())[0])
-            raise ValueError(f"{where}: column {key!r} ({role}) has a value that is not a number at row {i}: "
-                             f"{col.iloc[i]!r}")
-        return v.to_numpy(dtype=float)
+        return numeric_column(df, has_header, key, role, where)
 
     stamp = column(cols["camera_stamp"][0], "camera_stamp") * ts
     t_cam, cam = [], []
