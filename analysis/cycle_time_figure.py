@@ -21,6 +21,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from rtvla.analysis.plotting import save_figure
 from rtvla.analysis.rollout import RolloutError, resolve_task
 
 
@@ -102,9 +103,4 @@ def plot_cycle_times(table: pd.DataFrame, path, min_success: float = 0.8, title:
     ax.set_title(title or f"time to complete each task\nVLA: median of the successful episodes; sped up: the "
                           f"fastest speed with >= {min_success:.0%} success", fontsize=9)
     ax.margins(y=0.15)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)

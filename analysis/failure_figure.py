@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from rtvla.analysis.plotting import save_figure
 from rtvla.analysis.rollout import RolloutError, resolve_task
 
 # One colour per phase kind (rtvla.models.tasks.KINDS); the bottleneck kinds warm.
@@ -126,9 +127,4 @@ def plot_failure_distribution(table: pd.DataFrame, task: str, path, speeds=(1.0,
     axes[0, 0].legend(handles=[Patch(color=KIND_COLOURS.get(k, "grey"), label=k) for k in kinds], ncol=len(kinds),
                       fontsize=7, loc="lower left", bbox_to_anchor=(0, 1.0), frameon=False)
     fig.suptitle(title or f"{name}: where the failures happen, by speed", y=0.995, fontsize=10)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)

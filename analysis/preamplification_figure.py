@@ -21,6 +21,8 @@ import argparse
 
 import numpy as np
 
+from rtvla.analysis.plotting import save_figure
+
 
 def pick_window(log, span: float = 0.9):
     """(joint, t0, t1): the joint and window around the episode's largest
@@ -70,10 +72,7 @@ def plot(mpc_log, baseline_log, path, joint=None, window=None, title: str = "") 
     ax2.set_xlabel("time (s)")
     ax2.legend(loc="best", fontsize=9)
     ax2.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return str(path)
+    return str(save_figure(fig, path))
 
 
 def main(argv=None) -> str:

@@ -22,6 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
+from rtvla.analysis.plotting import save_figure
+
 DEFAULT_OVERRIDES = "{plant: {kind: lag}, duration: 6.0, speed: {factor: 2.0}, demo: {kind: ramps}}"
 
 
@@ -101,12 +103,7 @@ def before_after_figure(path, methods=("uniform", "accel_sqp"), overrides: str =
     fig.suptitle(f"Joint {joint + 1}, one run before vs after temporal optimisation "
                  f"({s.plant.kind} plant, {s.demo.kind} demo, {s.speed.factor:g}x, seed {s.seed}; "
                  f"| = splices)", fontsize=11)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 if __name__ == "__main__":

@@ -14,13 +14,13 @@
 
 from __future__ import annotations
 
-import math
 from pathlib import Path
 
 import numpy as np
 
 from rtvla.analysis.gap.fit import GapResult, residuals
 from rtvla.analysis.gap.model import EFFECTS
+from rtvla.analysis.plotting import save_figure
 
 
 def _fmt_params(name: str, values: dict) -> str:
@@ -81,9 +81,7 @@ def plot(result: GapResult, path, before=None, after=None, title: str = "") -> N
     axes[0, 0].set_title((title or "reading residual, measured - replay") + " (grey: held out); found: "
                          + (", ".join(result.found) or "no effect needed"), fontsize=9)
     axes[-1, 0].set_xlabel("time (s)")
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path, dpi=110)
 
 
 def _split_text(d) -> str:
@@ -95,7 +93,7 @@ def _split_text(d) -> str:
 
 
 def _table(L, nom, fin, what: str) -> None:
-    L += [f"| joint | RMS before | RMS after | max before | max after |"
+    L += ["| joint | RMS before | RMS after | max before | max after |"
           + (" camera RMS before | camera RMS after |" if "camera_rms" in nom else ""),
           "|---|---|---|---|---|" + ("---|---|" if "camera_rms" in nom else "")]
     for j in range(len(nom["rms"])):
@@ -147,7 +145,7 @@ def markdown(result: GapResult, source: str = "", scenario_name: str = "", drake
               "systems `rtvla simulate` builds. Held-out residual (mrad):", ""]
         _table(L, drake[0], drake[1], "Drake")
         L += ["![residuals](gap.png)", "",
-              f"Use it: `rtvla simulate --scenario scenario.yaml` (from this folder).", ""]
+              "Use it: `rtvla simulate --scenario scenario.yaml` (from this folder).", ""]
     L += ["## The replay's fit (numpy, the model the effects were fitted in; held-out, mrad)", ""]
     _table(L, nom, fin, "Replay")
     L += ["## Rounds (candidates ranked by score = held-out RMS ratio x (1 + 0.02 per parameter))", ""]
@@ -186,7 +184,6 @@ def write_report(result: GapResult, out, source: str = "", scenario=None) -> dic
 
     new = scenario_with_effects(scenario, result.final, result.data.num_joints)
     before, after = drake_table(scenario, result.data), drake_table(new, result.data)
-    n = result.data.num_joints
     plot(result, paths["figure"], before["residuals"], after["residuals"],
          title="residual, measured - Drake re-simulation")
     paths["report"].write_text(markdown(result, source, scenario.name, (before, after), new.name))
