@@ -266,23 +266,31 @@ def joint_log_from_table(df: pd.DataFrame, has_header: bool, cols: Mapping, ts: 
     cmd, rep = column("commanded") * ps, column("reported") * ps
 
     def signal(tt, x, role, trole):
-        ok = ~np.isnan(x) & ~np.isnan(tt)
-        tt, x = tt[ok], x[ok]
-        rows = np.flatnonzero(ok)
-        d = np.diff(tt)
-        if np.any(d <= 0):
-            j = int(np.flatnonzero(d <= 0)[0]) + 1
-            raise ValueError(f"{where}: {trole} does not increase for {role}: row {rows[j]} "
-                             f"({tt[j] / ts!r}) follows row {rows[j - 1]} ({tt[j - 1] / ts!r})")
-        if tt.size < 3:
-            raise ValueError(f"{where}: column {cols[role]!r} ({role}) has only {tt.size} samples")
-        return tt, x
+        return increasing_samples(tt, x, where, role, trole, f"column {cols[role]!r} ({role})", ts)
 
     tc, c = signal(t, cmd, "commanded", f"column {cols['time']!r} (time)")
     tr, r = signal(stamp, rep, "reported",
                    f"column {cols.get('reported_stamp', cols['time'])!r} "
                    f"({'reported_stamp' if 'reported_stamp' in cols else 'time'})")
     return JointLog(tc, c, tr, r, source)
+
+
+def increasing_samples(tt: np.ndarray, x: np.ndarray, where: str, what: str, time_label: str,
+                       column_label: str, ts: float) -> tuple[np.ndarray, np.ndarray]:
+    """The samples of ``x`` with a value and a time (dropped ones are nan),
+    checked: times strictly increasing (an error names the two rows, times
+    in the file's unit ``ts``) and at least 3 samples."""
+    ok = ~np.isnan(x) & ~np.isnan(tt)
+    tt, x = tt[ok], x[ok]
+    rows = np.flatnonzero(ok)
+    d = np.diff(tt)
+    if np.any(d <= 0):
+        j = int(np.flatnonzero(d <= 0)[0]) + 1
+        raise ValueError(f"{where}: {time_label} does not increase for {what}: row {rows[j]} "
+                         f"({tt[j] / ts!r}) follows row {rows[j - 1]} ({tt[j - 1] / ts!r})")
+    if tt.size < 3:
+        raise ValueError(f"{where}: {column_label} has only {tt.size} samples")
+    return tt, x
 
 
 def write_joint_log(path, log: JointLog, time_unit: str = "s", position_unit: str = "rad",

@@ -57,7 +57,8 @@ from typing import Mapping, Optional, Union
 
 import numpy as np
 
-from rtvla.analysis.calibration.readers import _read_table, joint_log_from_table, log_units, numeric_column, parse_mapping
+from rtvla.analysis.calibration.readers import (_read_table, increasing_samples, joint_log_from_table, log_units,
+                                                numeric_column, parse_mapping)
 
 
 @dataclass
@@ -201,15 +202,8 @@ def _read_camera(df, has_header: bool, cols: dict, ts: float, ps: float, where: 
             i = int(np.flatnonzero(~np.isnan(x) & np.isnan(stamp))[0])
             raise ValueError(f"{where}: column {key!r} (camera joint {j}) has a value at row {i} but the row has no "
                              f"camera_stamp")
-        ok = ~np.isnan(x)
-        t, x = stamp[ok], x[ok]
-        d = np.diff(t)
-        if np.any(d <= 0):
-            i = int(np.flatnonzero(d <= 0)[0]) + 1
-            raise ValueError(f"{where}: camera_stamp does not increase for camera joint {j}: {t[i] / ts!r} follows "
-                             f"{t[i - 1] / ts!r}")
-        if t.size < 3:
-            raise ValueError(f"{where}: column {key!r} (camera joint {j}) has only {t.size} frames")
+        t, x = increasing_samples(stamp, x, where, f"camera joint {j}", "camera_stamp",
+                                  f"column {key!r} (camera joint {j})", ts)
         t_cam.append(t)
         cam.append(x)
     return t_cam, cam
