@@ -40,6 +40,7 @@ from dataclasses import dataclass, field
 from typing import Optional
 
 import numpy as np
+from numba import njit
 
 
 @dataclass(frozen=True)
@@ -322,17 +323,89 @@ def _second_order_matrices(wn, zeta, h):
     from scipy.linalg import expm
 
     n = wn.size
-    Ad = np.empty((n, 2, 2))
-    Bd = np.empty((n, 2))
-    for j in range(n):
-        A = np.array([[0.0, 1.0], [-wn[j] ** 2, -2 * zeta[j] * wn[j]]])
-        B = np.array([0.0, wn[j] ** 2])
-        M = np.zeros((3, 3))
-        M[:2, :2] = A * h
-        M[:2, 2] = B * h
-        E = expm(M)
-        Ad[j], Bd[j] = E[:2, :2], E[:2, 2]
-    return Ad, Bd
+    # The zero-order-hold discretisation of every joint in one batched expm
+    # (bit-equal to one call per joint, which cost ~100x more: the fits call
+    # this thousands of times).
+    M = np.zeros((n, 3, 3))
+    M[:, 0, 1] = h
+    M[:, 1, 0] = -wn ** 2 * h
+    M[:, 1, 1] = -2 * zeta * wn * h
+    M[:, 1, 2] = wn ** 2 * h
+    E = expm(M)
+    return E[:, :2, :2], E[:, :2, 2]
+
+
+
+# The per-step loops of ``simulate_grid``, compiled with numba: the fits
+# replay a log ~1000 times, and as numpy loops over ~2000 steps these were
+# ~90 % of the workflow's time (each np.clip of a 6-vector costs ~6 us). The
+# arithmetic is the numpy version's, element by element and in the same
+# order (numba contracts nothing into FMAs without fastmath), so results are
+# bit-equal; ``tests/test_gap_model.py`` checks LagPlant bit for bit.
+@njit(cache=True)
+def _lag_steps(y, q0, a, b, out):  # q[k+1] = a q[k] + b y[k]
+    K, n = y.shape
+    q = q0.copy()
+    out[0] = q
+    for k in range(K):
+        for j in range(n):
+            q[j] = a[j] * q[j] + b[j] * y[k, j]
+            out[k + 1, j] = q[j]
+
+
+@njit(cache=True)
+def _clip(x, lo, hi):  # np.clip's order: max with lo, then min with hi
+    return min(max(x, lo), hi)
+
+
+@njit(cache=True)
+def _servo_steps(y, q0, b, h, use_so, a00, a01, a10, a11, b0, b1, use_st, e_s, e_c_st, use_cf, e_c,
+                 use_vs, dq_max, use_as, ddq_max, out):
+    K, n = y.shape
+    q = q0.copy()
+    v = np.zeros(n)
+    dq_prev = np.zeros(n)
+    stuck = np.zeros(n, dtype=np.bool_)
+    out[0] = q
+    for k in range(K):
+        for j in range(n):
+            if use_so:
+                qn = a00[j] * q[j] + a01[j] * v[j] + b0[j] * y[k, j]
+                v[j] = a10[j] * q[j] + a11[j] * v[j] + b1[j] * y[k, j]
+                dq = qn - q[j]
+            else:
+                e = y[k, j] - q[j]
+                if use_st:
+                    ae = abs(e)
+                    stuck_j = stuck[j] and not ae > e_s[j]  # a stuck joint breaks away above e_s
+                    eff = np.sign(e) * max(ae - e_c_st[j], 0.0)
+                    if stuck_j:
+                        eff = 0.0
+                    stuck[j] = stuck_j or eff == 0.0
+                    e = eff
+                elif use_cf:
+                    e = np.sign(e) * max(abs(e) - e_c[j], 0.0)
+                dq = b[j] * e
+            raw = dq
+            if use_as:
+                dq = _clip(dq, dq_prev[j] - ddq_max[j], dq_prev[j] + ddq_max[j])
+            if use_vs:
+                dq = _clip(dq, -dq_max[j], dq_max[j])
+            if use_so and (use_as or use_vs) and dq != raw:
+                v[j] = dq / h  # a clipped step leaves at its mean velocity
+            dq_prev[j] = dq
+            q[j] = q[j] + dq
+            out[k + 1, j] = q[j]
+
+
+@njit(cache=True)
+def _backlash(out, half):  # the link follows the motor within +- half the gap
+    K1, n = out.shape
+    x = out[0].copy()
+    for k in range(K1):
+        for j in range(n):
+            x[j] = _clip(x[j], out[k, j] - half[j], out[k, j] + half[j])
+            out[k, j] = x[j]
 
 
 def simulate_grid(model: ServoModel, y: np.ndarray, q0: np.ndarray, skip=()) -> np.ndarray:
@@ -356,8 +429,8 @@ def simulate_grid(model: ServoModel, y: np.ndarray, q0: np.ndarray, skip=()) -> 
     so = eff.get("second_order")
     if so is not None:
         Ad, Bd = _second_order_matrices(so["wn"], so["zeta"], h)
-        a00, a01, a10, a11 = Ad[:, 0, 0], Ad[:, 0, 1], Ad[:, 1, 0], Ad[:, 1, 1]
-        b0, b1 = Bd[:, 0], Bd[:, 1]
+        a00, a01, a10, a11 = (np.ascontiguousarray(Ad[:, r, c]) for r, c in ((0, 0), (0, 1), (1, 0), (1, 1)))
+        b0, b1 = np.ascontiguousarray(Bd[:, 0]), np.ascontiguousarray(Bd[:, 1])
     if so is not None and vs is None and acs is None:
         # Linear second order: a filter per joint on the deviation from the rest pose.
         from scipy.signal import lfilter, ss2tf
@@ -369,54 +442,21 @@ def simulate_grid(model: ServoModel, y: np.ndarray, q0: np.ndarray, skip=()) -> 
     elif vs is None and acs is None and cf is None and st is None and so is None:
         # The nominal lag, in LagPlant's own arithmetic (bit-equal).
         if "lag_tau" not in eff and n and np.all(tau == model.tau):
-            a = math.exp(-h / model.tau)
+            a = np.full(n, math.exp(-h / model.tau))
             b = 1.0 - a
-        for k in range(K):
-            q = a * q + b * y[k]
-            out[k + 1] = q
+        _lag_steps(y, q, a, b, out)
     else:
-        v = np.zeros(n)
-        dq_prev = np.zeros(n)
-        dq_max = vs["vmax"] * h if vs is not None else None
-        ddq_max = acs["amax"] * h * h if acs is not None else None
-        stuck = np.zeros(n, dtype=bool)
-        for k in range(K):
-            if so is not None:
-                qn = a00 * q + a01 * v + b0 * y[k]
-                v = a10 * q + a11 * v + b1 * y[k]
-                dq = qn - q
-            else:
-                e = y[k] - q
-                if st is not None:
-                    ae = np.abs(e)
-                    es = st["e_s"]
-                    ec = np.minimum(st["e_c"], es)
-                    start = stuck & (ae > es)
-                    stuck = stuck & ~start
-                    eff_e = np.sign(e) * np.maximum(ae - ec, 0.0)
-                    eff_e = np.where(stuck, 0.0, eff_e)
-                    stuck = stuck | (eff_e == 0.0)
-                    e = eff_e
-                elif cf is not None:
-                    e = np.sign(e) * np.maximum(np.abs(e) - cf["e_c"], 0.0)
-                dq = b * e
-            raw = dq
-            if ddq_max is not None:
-                dq = np.clip(dq, dq_prev - ddq_max, dq_prev + ddq_max)
-            if dq_max is not None:
-                dq = np.clip(dq, -dq_max, dq_max)
-            if so is not None and (ddq_max is not None or dq_max is not None):
-                v = np.where(dq != raw, dq / h, v)  # a clipped step leaves at its mean velocity
-            dq_prev = dq
-            q = q + dq
-            out[k + 1] = q
+        zero = np.zeros(n)
+        _servo_steps(y, q, b, h,
+                     so is not None, *((a00, a01, a10, a11, b0, b1) if so is not None else (zero,) * 6),
+                     st is not None, st["e_s"] if st is not None else zero,
+                     np.minimum(st["e_c"], st["e_s"]) if st is not None else zero,
+                     cf is not None, cf["e_c"] if cf is not None else zero,
+                     vs is not None, vs["vmax"] * h if vs is not None else zero,
+                     acs is not None, acs["amax"] * h * h if acs is not None else zero, out)
     bl = eff.get("backlash")
     if bl is not None:
-        half = 0.5 * bl["b"]
-        x = out[0].copy()
-        for k in range(K + 1):
-            x = np.clip(x, out[k] - half, out[k] + half)
-            out[k] = x
+        _backlash(out, 0.5 * np.broadcast_to(np.asarray(bl["b"], dtype=float), (n,)))
     return out
 
 
