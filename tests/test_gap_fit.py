@@ -72,6 +72,27 @@ def test_quantiser_predicts_the_expected_reading():
 @pytest.mark.parametrize("hidden", ["stiction", "coulomb_friction"])
 def test_stiction_and_coulomb_friction_told_apart(hidden):
     # They predict the same except at breakaway; the tie-break judges them where they differ.
-    r, _ = _run([(hidden, MAGNITUDES[hidden][0])], seed=17, candidates=["coulomb_friction", "stiction"],
-                max_effects=1)
-    assert r.found == [hidden]
+    # Stiction with e_s = e_c is Coulomb friction, so hidden Coulomb friction must be named
+    # in every log. Hidden stiction shows only where a joint gets stuck and breaks away in the
+    # held-out part; where a log holds no such moment (Coulomb friction's best fit does as
+    # well as the truth where the two fits differ most), no method can tell them apart and
+    # the simpler one is the right call: such logs are not judged, but three of six must be.
+    judged = 0
+    for seed in range(17, 23):
+        s = make_log([(hidden, MAGNITUDES[hidden][0])], seed=seed, duration=5.0)
+        data = prepare(s.log, 0.004, 0.05, gravity_fn=arm_gravity)
+        r = analyse_gap(data, NOMINAL, candidates=["coulomb_friction", "stiction"], max_effects=1)
+        other = next(f for f in r.steps[0].candidates if f.name != hidden)
+        test = data.mask("test")
+
+        def held_out(model):
+            return np.concatenate([x[m] for x, m in zip(residuals(model, data), test)])
+
+        truth, alt = held_out(s.truth), held_out(other.model)
+        diff = np.abs(alt - held_out(next(f for f in r.steps[0].candidates if f.name == hidden).model))
+        sel = diff >= np.quantile(diff, 0.95)
+        if hidden == "stiction" and np.sqrt(np.mean(alt[sel] ** 2)) < 1.1 * np.sqrt(np.mean(truth[sel] ** 2)):
+            continue  # indistinguishable in this log
+        judged += 1
+        assert r.found == [hidden], f"seed {seed}"
+    assert judged >= 3

@@ -27,9 +27,11 @@ Inactive: a saturation the log's motion never reaches leaves the log as the
 nominal model predicts it (the truth's own shrink is then ~0): no method can
 name it from that log. Such logs (oracle shrink < 10 %) are listed as
 *unidentifiable* and still counted as misses in ``identification_rate``;
-``identification_rate_identifiable`` leaves them out. Seen with seed 0:
-``velocity_saturation`` at 1.4 rad/s and ``acceleration_saturation`` at
-12 rad/s^2 (level 0), where the random path stays below the limits.
+``identification_rate_identifiable`` leaves them out. The synthetic path
+swings every joint over its whole range in its fastest moves
+(``synthetic.command_path``), so that every saturation level is reached;
+before it did, seed 0 stayed below ``velocity_saturation`` at 1.4 rad/s and
+``acceleration_saturation`` at 12 rad/s^2.
 
 Prints one row per log and a summary, and ends with one line of JSON:
 

@@ -12,8 +12,9 @@ link position with noise (every log has them, so their presence tells
 nothing). The workflow is not told which effect is hidden.
 
 Note: the truth is generated with the same discretisation as the replay
-model, so these logs test identification, not the replay's fidelity to
-``ArmPlant``.
+model (readings and camera frames alike), so these logs test identification,
+not the replay's fidelity to ``ArmPlant`` or to a real camera, which sees the
+link move continuously where the replay reads a 4 ms grid.
 """
 
 from __future__ import annotations
@@ -25,7 +26,8 @@ import numpy as np
 
 from rtvla.analysis.gap.data import ArmLog
 from rtvla.analysis.gap.fit import GapData, arm_gravity
-from rtvla.analysis.gap.model import ServoModel, command_grid, link_grid, predict_readings, read_grid, simulate_grid
+from rtvla.analysis.gap.model import (ServoModel, command_grid, link_grid, predict_camera, predict_readings,
+                                     simulate_grid)
 
 # Hidden-effect magnitudes (three each): name -> list of {param: value}.
 MAGNITUDES = {
@@ -50,16 +52,34 @@ class SyntheticLog:
     hidden: list
 
 
+MOVE_TIMES = (0.35, 0.6, 1.0, 2.0)  # s, of the random moves; the first is the fastest
+
+
 def command_path(rng, t, home, amplitude=0.4):
-    """Min-jerk moves of all joints between random poses near ``home``."""
+    """Min-jerk moves of all joints between random poses near ``home``.
+
+    Moves in the fastest move time swing every joint over the whole range,
+    to the opposite end (``home -+ A``), and the path opens with one such
+    swing, ``home - s A`` to ``home + s A`` (random signs ``s``), the way an
+    identification run on a real arm would: every log then reaches the speeds
+    and accelerations of the effect library's saturations, in its training
+    blocks and in its held-out blocks alike. With random targets only, a path
+    may stay below them (seed 1 of the benchmark peaked at 11.4 rad/s^2
+    against a 12 rad/s^2 limit): the saturation is then absent from the log,
+    not hidden in it. Dwells of 0.1-0.5 s follow every move."""
     n = home.size
     q = np.empty((t.size, n))
-    t_cur, p_cur = t[0], home.copy()
-    segs = [(t[0], t[0] + 0.3, home, home)]
-    t_cur = t[0] + 0.3
+    sign = rng.choice([-1.0, 1.0], n)
+    low, high = home - sign * amplitude, home + sign * amplitude
+    segs = [(t[0], t[0] + 0.3, home, home), (t[0] + 0.3, t[0] + 0.9, home, low),
+            (t[0] + 0.9, t[0] + 1.1, low, low), (t[0] + 1.1, t[0] + 1.1 + MOVE_TIMES[0], low, high)]
+    t_cur, p_cur = segs[-1][1], high
     while t_cur < t[-1]:
-        T = rng.choice([0.35, 0.6, 1.0, 2.0])
+        T = rng.choice(MOVE_TIMES)
         target = home + rng.uniform(-amplitude, amplitude, n)
+        if T == MOVE_TIMES[0]:  # a swing to the far end of the range
+            side = np.where(p_cur >= home, -1.0, 1.0)
+            target = home + side * amplitude
         segs.append((t_cur, t_cur + T, p_cur, target))
         t_cur += T
         dwell = rng.uniform(0.1, 0.5)
@@ -141,8 +161,10 @@ def make_log(hidden=(), seed: int = 0, duration: float = 12.0, tau: float = 0.15
         stamps = t_exp + t_camera + o
         keep = (stamps < t[-1]) & (rng.random(t_exp.size) >= drop_frame)
         t_exp, stamps = t_exp[keep], stamps[keep]
-        link = link_grid(truth, data)
-        pred_c = [read_grid(link[:, j], t[0], period, t_exp, 0.0) for j in range(num_joints)]
+        # What the frames saw, in the replay's own camera model (as the
+        # readings above): the link side at stamp - t_camera - o.
+        data.t_camera, data.camera_delay = [stamps] * num_joints, t_camera
+        pred_c = predict_camera(truth, data, link_grid(truth, data))
         log.t_camera = [stamps] * num_joints
         log.camera = [p + rng.normal(0.0, camera_noise, p.size) for p in pred_c]
     return SyntheticLog(log, truth, [n for n, _ in hidden])
