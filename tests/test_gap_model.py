@@ -73,3 +73,18 @@ def test_effects_change_the_replay_as_their_cause_says():
     assert np.max(np.abs(bl - q_nom)) <= 0.01 + 1e-12
     cf = simulate_grid(base.with_effect("coulomb_friction", {"e_c": [0.01]}), y, np.zeros(1))
     assert 0.002 < np.max(np.abs(cf - q_nom)) <= 0.011
+
+
+@pytest.mark.parametrize("name", ["velocity_saturation", "acceleration_saturation", "coulomb_friction",
+                                  "stiction", "backlash", "second_order", "lag_tau"])
+def test_a_scalar_parameter_acts_on_every_joint(name):
+    from rtvla.analysis.gap.synthetic import MAGNITUDES
+
+    n = 3
+    y = 0.5 * np.sin(np.linspace(0.0, 6.0, 800))[:, None] * np.array([1.0, -0.7, 0.3])
+    values = MAGNITUDES[name][1]
+    scalar = ServoModel(0.15, 0.004, 0.05).with_effect(name, values)
+    per_joint = ServoModel(0.15, 0.004, 0.05).with_effect(name, {k: np.full(n, v) for k, v in values.items()})
+    q = simulate_grid(scalar, y, np.zeros(n))
+    assert np.array_equal(q, simulate_grid(per_joint, y, np.zeros(n)))
+    assert not np.array_equal(q, simulate_grid(ServoModel(0.15, 0.004, 0.05), y, np.zeros(n)))

@@ -335,13 +335,18 @@ def _second_order_matrices(wn, zeta, h):
     return E[:, :2, :2], E[:, :2, 2]
 
 
-
 # The per-step loops of ``simulate_grid``, compiled with numba: the fits
 # replay a log ~1000 times, and as numpy loops over ~2000 steps these were
 # ~90 % of the workflow's time (each np.clip of a 6-vector costs ~6 us). The
 # arithmetic is the numpy version's, element by element and in the same
 # order (numba contracts nothing into FMAs without fastmath), so results are
 # bit-equal; ``tests/test_gap_model.py`` checks LagPlant bit for bit.
+def _per_joint(v, n: int) -> np.ndarray:
+    """A parameter as the (n,) contiguous float array the kernels index per
+    joint (a value shared by the joints may be given as a scalar)."""
+    return np.ascontiguousarray(np.broadcast_to(np.asarray(v, dtype=float), (n,)))
+
+
 @njit(cache=True)
 def _lag_steps(y, q0, a, b, out):  # q[k+1] = a q[k] + b y[k]
     K, n = y.shape
@@ -414,7 +419,7 @@ def simulate_grid(model: ServoModel, y: np.ndarray, q0: np.ndarray, skip=()) -> 
     ``(t_{k-1}, t_k]``. Effects named in ``skip`` are left out."""
     eff = {k: v for k, v in model.effects.items() if k not in skip}
     h = model.period
-    y = np.asarray(y, dtype=float)
+    y = np.ascontiguousarray(y, dtype=float)
     K, n = y.shape
     q = np.array(q0, dtype=float)
     out = np.empty((K + 1, n))
@@ -428,7 +433,7 @@ def simulate_grid(model: ServoModel, y: np.ndarray, q0: np.ndarray, skip=()) -> 
     st = eff.get("stiction")
     so = eff.get("second_order")
     if so is not None:
-        Ad, Bd = _second_order_matrices(so["wn"], so["zeta"], h)
+        Ad, Bd = _second_order_matrices(_per_joint(so["wn"], n), _per_joint(so["zeta"], n), h)
         a00, a01, a10, a11 = (np.ascontiguousarray(Ad[:, r, c]) for r, c in ((0, 0), (0, 1), (1, 0), (1, 1)))
         b0, b1 = np.ascontiguousarray(Bd[:, 0]), np.ascontiguousarray(Bd[:, 1])
     if so is not None and vs is None and acs is None:
@@ -444,19 +449,19 @@ def simulate_grid(model: ServoModel, y: np.ndarray, q0: np.ndarray, skip=()) -> 
         if "lag_tau" not in eff and n and np.all(tau == model.tau):
             a = np.full(n, math.exp(-h / model.tau))
             b = 1.0 - a
-        _lag_steps(y, q, a, b, out)
+        _lag_steps(y, q, _per_joint(a, n), _per_joint(b, n), out)
     else:
         zero = np.zeros(n)
-        _servo_steps(y, q, b, h,
+        _servo_steps(y, q, _per_joint(b, n), h,
                      so is not None, *((a00, a01, a10, a11, b0, b1) if so is not None else (zero,) * 6),
-                     st is not None, st["e_s"] if st is not None else zero,
-                     np.minimum(st["e_c"], st["e_s"]) if st is not None else zero,
-                     cf is not None, cf["e_c"] if cf is not None else zero,
-                     vs is not None, vs["vmax"] * h if vs is not None else zero,
-                     acs is not None, acs["amax"] * h * h if acs is not None else zero, out)
+                     st is not None, _per_joint(st["e_s"], n) if st is not None else zero,
+                     _per_joint(np.minimum(st["e_c"], st["e_s"]), n) if st is not None else zero,
+                     cf is not None, _per_joint(cf["e_c"], n) if cf is not None else zero,
+                     vs is not None, _per_joint(vs["vmax"] * h, n) if vs is not None else zero,
+                     acs is not None, _per_joint(acs["amax"] * h * h, n) if acs is not None else zero, out)
     bl = eff.get("backlash")
     if bl is not None:
-        _backlash(out, 0.5 * np.broadcast_to(np.asarray(bl["b"], dtype=float), (n,)))
+        _backlash(out, _per_joint(0.5 * bl["b"], n))
     return out
 
 
