@@ -268,13 +268,15 @@ def fit_candidate(name: str, base: ServoModel, data: GapData, max_nfev: int = 40
 PENALTY_PER_PARAM = 0.02
 
 
-# Passes from coarse to fine: a saturation's limit fitted to within ~0.1 %.
+# Passes from coarse to fine: a saturation's limit fitted to within ~0.01 %.
 # Why so fine: under an acceleration limit a joint's velocity deficit
-# integrates, so a limit 1 % off leaves a residual ~4x the sensor noise, which
-# a second, spurious effect then "explains" (seen in 9 of 15 benchmark logs
-# with a hidden acceleration saturation when the finest pass was 1.5 %).
+# integrates, so a limit 1 % off leaves a residual ~4x the sensor noise and
+# 0.03 % off still ~1.4x, which a second, spurious effect then "explains"
+# (the refit with it moves the limit): seen in 9 of 15 benchmark logs with a
+# hidden acceleration saturation when the finest pass was 1.5 %.
 POLISH_FACTORS = ((0.6, 0.75, 0.87, 0.94, 1.06, 1.15, 1.3, 1.6), (0.97, 0.985, 1.015, 1.03),
-                  (0.993, 0.996, 1.004, 1.007), (0.998, 0.999, 1.001, 1.002))
+                  (0.993, 0.996, 1.004, 1.007), (0.998, 0.999, 1.001, 1.002),
+                  (0.9993, 0.9996, 1.0004, 1.0007), (0.9998, 0.9999, 1.0001, 1.0002))
 
 
 def _polish(name: str, model: ServoModel, data: GapData, skip=(), alternatives=()) -> ServoModel:
