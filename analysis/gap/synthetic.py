@@ -64,7 +64,7 @@ def command_path(rng, t, home, amplitude=0.4):
     identification run on a real arm would: every log then reaches the speeds
     and accelerations of the effect library's saturations, in its training
     blocks and in its held-out blocks alike. With random targets only, a path
-    may stay below them (seed 1 of the benchmark peaked at 11.4 rad/s^2
+    may stay below them (``make_log(seed=1)``, the benchmark's first, peaked at 11.4 rad/s^2
     against a 12 rad/s^2 limit): the saturation is then absent from the log,
     not hidden in it. Dwells of 0.1-0.5 s follow every move."""
     n = home.size
