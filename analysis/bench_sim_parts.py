@@ -1,0 +1,182 @@
+"""Benchmark: where a servo tick of the closed loop goes (issue 2's speed goal).
+
+``bench_sim`` gives the whole loop's real-time factor; this one splits a
+tick into parts, to tell which of them a speed-up can still reach. Each
+figure is the best of ``--repeat`` runs of ``--duration`` simulated seconds
+(wall microseconds per 4 ms servo tick, one core):
+
+- ``floor_us``: a C++ ``LinearSystem`` lag and a ``VectorLogSink``, no Python:
+  what Drake itself costs per tick for the smallest loop;
+- ``python_event_us``: what one Python periodic discrete update with an
+  empty body adds to that floor (pybind dispatch, the state copies);
+- ``pybind_call_us``: per call, inside a Python event: ``get_mutable_value``
+  on a discrete group, an abstract state's ``get_value``, an input ``Eval``;
+- ``executor_tick_us`` / ``policy_poll_us``: ``ChunkExecutor._tick`` and
+  ``AsyncPolicy._poll`` called from Python on the context of a finished 2 s
+  LagPlant episode, into a scratch ``DiscreteValues`` (the bodies, without
+  Drake's dispatch). The executor's plan index runs on, so its first calls
+  follow the plan, one sends a request (into the scratch values), and the
+  rest hold with that request outstanding, reading the chunk notification
+  every call; the policy, whose input never sees that request, polls idle;
+- ``lag_loop_us``: the default scenario with LagPlant, as ``bench_sim``;
+  ``lag_loop_idle_us``: the same with the executor's tick and the policy's
+  poll replaced by empty bodies (so no chunk is asked for either): the rest
+  of the loop, Drake's dispatch of the two events included;
+- ``arm_plant_us``: ``ArmPlant`` alone (its own leaves, a constant command):
+  the MultibodyPlant's four 1 ms steps per tick and its servo;
+  ``arm_loop_us``: the default scenario with ArmPlant.
+
+Prints a table, then one line of JSON with the keys above.
+
+Usage: ``python -m rtvla.analysis.bench_sim_parts [--duration 20] [--repeat 3]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+import timeit
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.framework import DiagramBuilder, LeafSystem
+from pydrake.systems.primitives import ConstantVectorSource, LinearSystem, VectorLogSink
+
+H = 0.004  # the servo period of the default scenario (s)
+
+
+class _Probe(LeafSystem):
+    """A Python leaf with a periodic discrete update whose body is ``body``."""
+
+    def __init__(self, body):
+        super().__init__()
+        self.body = body
+        self.group = self.DeclareDiscreteState(np.zeros(112))  # the size of the executor's reference
+        self.plan = self.DeclareAbstractState(AbstractValue.Make(np.zeros(5000)))
+        self.u = self.DeclareVectorInputPort("u", 7)
+        self.DeclareStateOutputPort("y", self.group)
+        if body is not None:
+            self.DeclarePeriodicDiscreteUpdateEvent(H, 0.0, self._update)
+
+    def _update(self, context, discrete_state):
+        self.body(self, context, discrete_state)
+
+
+def _per_tick(diagram, duration, repeat) -> float:
+    best = np.inf
+    for _ in range(repeat):
+        sim = Simulator(diagram)
+        sim.Initialize()
+        t = time.perf_counter()
+        sim.AdvanceTo(duration)
+        best = min(best, time.perf_counter() - t)
+    return best / (duration / H) * 1e6
+
+
+def _floor_loop(body=None, probe=False):
+    b = DiagramBuilder()
+    n = 7
+    a = np.exp(-H / 0.15)
+    lag = b.AddSystem(LinearSystem(a * np.eye(n), (1 - a) * np.eye(n), np.eye(n), np.zeros((n, n)), H))
+    src = b.AddSystem(ConstantVectorSource(np.ones(n)))
+    b.Connect(src.get_output_port(), lag.get_input_port())
+    log = b.AddSystem(VectorLogSink(n, H))
+    b.Connect(lag.get_output_port(), log.get_input_port())
+    if probe:
+        p = b.AddSystem(_Probe(body))
+        b.Connect(lag.get_output_port(), p.get_input_port(0))
+    return b.Build()
+
+
+def _loop_us(plant: str, duration: float, repeat: int) -> float:
+    from rtvla.diagrams.closed_loop import build, simulate
+    from rtvla.diagrams.scenario import load_scenario
+
+    scenario = load_scenario("default", f"{{plant: {{kind: {plant}}}, duration: {duration}}}")
+    best = min(simulate(build(scenario), progress_step=duration)[1] for _ in range(repeat))
+    return best / (duration / H) * 1e6
+
+
+def _idle_loop_us(duration: float, repeat: int) -> float:
+    from rtvla.systems.async_policy import AsyncPolicy
+    from rtvla.systems.chunk_executor import ChunkExecutor
+
+    tick, poll = ChunkExecutor._tick, AsyncPolicy._poll
+    ChunkExecutor._tick = lambda self, context, discrete_state: None
+    AsyncPolicy._poll = lambda self, context, discrete_state: None
+    try:
+        return _loop_us("lag", duration, repeat)
+    finally:
+        ChunkExecutor._tick, AsyncPolicy._poll = tick, poll
+
+
+def _bodies_us(number: int = 20000) -> tuple[float, float]:
+    from rtvla.diagrams.closed_loop import build, simulate
+    from rtvla.diagrams.scenario import load_scenario
+
+    loop = build(load_scenario("default", "{plant: {kind: lag}, duration: 2}"))
+    sim, _ = simulate(loop, progress_step=2.0)
+    root = sim.get_mutable_context()
+    out = []
+    for system, body in ((loop.executor, loop.executor._tick), (loop.policy, loop.policy._poll)):
+        context = system.GetMyMutableContextFromRoot(root)
+        values = system.AllocateDiscreteVariables()
+        out.append(timeit.timeit(lambda: body(context, values), number=number) / number * 1e6)
+    return out[0], out[1]
+
+
+def _arm_plant_us(duration: float, repeat: int) -> float:
+    from rtvla.models import arm
+    from rtvla.systems.arm_plant import ArmPlant
+
+    b = DiagramBuilder()
+    q0 = arm.HOME_Q.copy()
+    plant = ArmPlant(tau=0.15, period=H, plant_step=0.001, initial_q=q0, builder=b, name="plant")
+    src = b.AddSystem(ConstantVectorSource(q0 + 0.1))
+    b.Connect(src.get_output_port(), plant.GetInputPort("command"))
+    return _per_tick(b.Build(), duration, repeat)
+
+
+def main(argv=None) -> dict:
+    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    p.add_argument("--duration", type=float, default=20.0, help="simulated seconds per run (default 20)")
+    p.add_argument("--repeat", type=int, default=3, help="runs per figure, the best is kept (default 3)")
+    a = p.parse_args(argv)
+    d, r = a.duration, a.repeat
+
+    floor = _per_tick(_floor_loop(), d, r)
+    empty = _per_tick(_floor_loop(lambda s, c, x: None, probe=True), d, r) - floor
+    calls = {
+        "get_mutable_value": lambda s, c, x: x.get_mutable_value(s.group),
+        "abstract get_value": lambda s, c, x: c.get_abstract_state(s.plan).get_value(),
+        "input Eval": lambda s, c, x: s.u.Eval(c),
+    }
+    call_us = {k: _per_tick(_floor_loop(f, probe=True), d, r) - floor - empty for k, f in calls.items()}
+    executor_us, policy_us = _bodies_us()
+    result = {
+        "floor_us": round(floor, 1), "python_event_us": round(empty, 1),
+        "pybind_call_us": {k: round(v, 1) for k, v in call_us.items()},
+        "executor_tick_us": round(executor_us, 1), "policy_poll_us": round(policy_us, 1),
+        "lag_loop_us": round(_loop_us("lag", d, r), 1), "lag_loop_idle_us": round(_idle_loop_us(d, r), 1),
+        "arm_plant_us": round(_arm_plant_us(d, r), 1), "arm_loop_us": round(_loop_us("arm", d, r), 1),
+    }
+    print(f"{'part':<58} {'us/tick':>8}")
+    rows = [("C++ lag + logger (floor)", result["floor_us"]),
+            ("+ one Python periodic update, empty body", result["python_event_us"])]
+    rows += [(f"+ one pybind call in it: {k}", v) for k, v in result["pybind_call_us"].items()]
+    rows += [("ChunkExecutor._tick body, called from Python", result["executor_tick_us"]),
+             ("AsyncPolicy._poll body, called from Python", result["policy_poll_us"]),
+             ("closed loop, LagPlant", result["lag_loop_us"]),
+             ("closed loop, LagPlant, executor tick and policy poll empty", result["lag_loop_idle_us"]),
+             ("ArmPlant alone (constant command)", result["arm_plant_us"]),
+             ("closed loop, ArmPlant", result["arm_loop_us"])]
+    for name, v in rows:
+        print(f"{name:<58} {v:>8.1f}")
+    print(json.dumps(result))
+    return result
+
+
+if __name__ == "__main__":
+    main()
