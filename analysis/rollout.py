@@ -117,14 +117,19 @@ def check_mode(mode: str) -> str:
     return mode
 
 
-def check_speed(speed) -> float:
+def _finite_number(value, what: str, allow_zero: bool) -> float:
+    bound = ">= 0" if allow_zero else "> 0"
     try:
-        v = float(speed)
+        v = float(value)
     except (TypeError, ValueError):
-        raise RolloutError(f"speed must be a number > 0, got {speed!r}") from None
-    if not (math.isfinite(v) and v > 0):
-        raise RolloutError(f"speed must be a finite number > 0, got {speed!r}")
+        raise RolloutError(f"{what} must be a number {bound}, got {value!r}") from None
+    if not (math.isfinite(v) and (v >= 0 if allow_zero else v > 0)):
+        raise RolloutError(f"{what} must be a finite number {bound}, got {value!r}")
     return v
+
+
+def check_speed(speed) -> float:
+    return _finite_number(speed, "speed", allow_zero=False)
 
 
 def check_plant(plant: str) -> str:
@@ -134,13 +139,7 @@ def check_plant(plant: str) -> str:
 
 
 def check_delay_scale(scale) -> float:
-    try:
-        v = float(scale)
-    except (TypeError, ValueError):
-        raise RolloutError(f"delay scale must be a number >= 0, got {scale!r}") from None
-    if not (math.isfinite(v) and v >= 0):
-        raise RolloutError(f"delay scale must be a finite number >= 0, got {scale!r}")
-    return v
+    return _finite_number(scale, "delay scale", allow_zero=True)
 
 
 def check_workers(jobs, max_tasks_per_child) -> None:
