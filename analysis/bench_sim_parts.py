@@ -57,8 +57,7 @@ class _Probe(LeafSystem):
         self.plan = self.DeclareAbstractState(AbstractValue.Make(np.zeros(5000)))
         self.u = self.DeclareVectorInputPort("u", 7)
         self.DeclareStateOutputPort("y", self.group)
-        if body is not None:
-            self.DeclarePeriodicDiscreteUpdateEvent(H, 0.0, self._update)
+        self.DeclarePeriodicDiscreteUpdateEvent(H, 0.0, self._update)
 
     def _update(self, context, discrete_state):
         self.body(self, context, discrete_state)
@@ -75,7 +74,7 @@ def _per_tick(diagram, duration, repeat) -> float:
     return best / (duration / H) * 1e6
 
 
-def _floor_loop(body=None, probe=False):
+def _floor_loop(body=None):
     b = DiagramBuilder()
     n = 7
     a = np.exp(-H / 0.15)
@@ -84,7 +83,7 @@ def _floor_loop(body=None, probe=False):
     b.Connect(src.get_output_port(), lag.get_input_port())
     log = b.AddSystem(VectorLogSink(n, H))
     b.Connect(lag.get_output_port(), log.get_input_port())
-    if probe:
+    if body is not None:
         p = b.AddSystem(_Probe(body))
         b.Connect(lag.get_output_port(), p.get_input_port(0))
     return b.Build()
@@ -147,13 +146,13 @@ def main(argv=None) -> dict:
     d, r = a.duration, a.repeat
 
     floor = _per_tick(_floor_loop(), d, r)
-    empty = _per_tick(_floor_loop(lambda s, c, x: None, probe=True), d, r) - floor
+    empty = _per_tick(_floor_loop(lambda s, c, x: None), d, r) - floor
     calls = {
         "get_mutable_value": lambda s, c, x: x.get_mutable_value(s.group),
         "abstract get_value": lambda s, c, x: c.get_abstract_state(s.plan).get_value(),
         "input Eval": lambda s, c, x: s.u.Eval(c),
     }
-    call_us = {k: _per_tick(_floor_loop(f, probe=True), d, r) - floor - empty for k, f in calls.items()}
+    call_us = {k: _per_tick(_floor_loop(f), d, r) - floor - empty for k, f in calls.items()}
     executor_us, policy_us = _bodies_us()
     result = {
         "floor_us": round(floor, 1), "python_event_us": round(empty, 1),
