@@ -64,7 +64,10 @@ class DemoPath:
 
     def __call__(self, s) -> np.ndarray:
         """Positions at demonstration times ``s`` (scalar or (m,)): (m, n)."""
-        s = np.clip(np.atleast_1d(np.asarray(s, dtype=float)), self.knot_times[0], self.knot_times[-1])
+        # np.maximum/np.minimum: np.clip's Python-level wrapper costs more than
+        # the clipping at the sizes a chunk asks for (same values).
+        s = np.minimum(np.maximum(np.atleast_1d(np.asarray(s, dtype=float)), self.knot_times[0]),
+                       self.knot_times[-1])
         return self._pp.vector_values(s).T
 
 

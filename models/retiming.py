@@ -344,10 +344,22 @@ def path_derivatives(waypoints, step_durations) -> dict[str, np.ndarray]:
 def linear_resample(times: np.ndarray, values: np.ndarray, grid: np.ndarray) -> np.ndarray:
     """Linear interpolation of ``values`` (H, c) at increasing ``times`` (H,)
     onto ``grid`` (K,), held constant outside ``[times[0], times[-1]]``."""
-    idx = np.clip(np.searchsorted(times, grid, side="right") - 1, 0, times.size - 2)
-    span = times[idx + 1] - times[idx]
-    a = np.clip((grid - times[idx]) / span, 0.0, 1.0)[:, None]
-    return values[idx] + a * (values[idx + 1] - values[idx])
+    # Once per chunk on the executor's splice, so written for small arrays,
+    # where numpy's per-call overhead is most of the cost: in-place
+    # np.maximum/np.minimum rather than np.clip (whose Python-level wrapper
+    # costs more than the arithmetic), ``take`` rather than fancy indexing,
+    # and the steps' differences formed once per waypoint rather than
+    # gathered twice per sample. The values are the same to the bit
+    # (``values[1:] - values[:-1]`` is what ``np.diff`` computes; clipping is
+    # a max then a min).
+    idx = np.searchsorted(times, grid, side="right") - 1
+    np.maximum(idx, 0, out=idx)
+    np.minimum(idx, times.size - 2, out=idx)
+    t0 = times.take(idx)
+    a = (grid - t0) / (times.take(idx + 1) - t0)
+    np.maximum(a, 0.0, out=a)
+    np.minimum(a, 1.0, out=a)
+    return values.take(idx, axis=0) + a[:, None] * (values[1:] - values[:-1]).take(idx, axis=0)
 
 
 # -------------------------------------------------------------- validation
@@ -358,9 +370,12 @@ def reference_durations(dt_demo: float, speed_factors) -> np.ndarray:
     f = np.asarray(speed_factors, dtype=float)
     if f.ndim != 1 or f.size < 1:
         raise RetimingError(f"speed_factors must be a non-empty 1-D array, got shape {f.shape}")
-    bad = ~(np.isfinite(f) & (f > 0))
-    if np.any(bad):
-        i = int(np.flatnonzero(bad)[0])
+    # The checks below run once per chunk: ``.all()`` on the test itself is a
+    # few microseconds cheaper than ``np.any`` of its negation (a Python-level
+    # wrapper); the entry at fault is looked for only when there is one.
+    ok = np.isfinite(f) & (f > 0)
+    if not ok.all():
+        i = int(np.flatnonzero(~ok)[0])
         raise RetimingError(f"speed_factors[{i}] must be a finite number > 0, got {float(f[i])!r}")
     if not (np.isfinite(dt_demo) and dt_demo > 0):
         raise RetimingError(f"dt_demo must be a finite number > 0 s, got {dt_demo!r}")
@@ -372,9 +387,8 @@ def _check_waypoints(waypoints) -> np.ndarray:
     if w.ndim != 2 or w.shape[0] < 2 or w.shape[1] < 1:
         raise RetimingError(f"waypoints must be an (H, n) array with H >= 2 and n >= 1, got shape {w.shape}"
                             + (": a single waypoint has no step to time" if w.ndim == 2 and w.shape[0] == 1 else ""))
-    bad = ~np.isfinite(w)
-    if np.any(bad):
-        i, j = (int(x) for x in np.argwhere(bad)[0])
+    if not np.isfinite(w).all():
+        i, j = (int(x) for x in np.argwhere(~np.isfinite(w))[0])
         raise RetimingError(f"waypoints[{i}, {j}] is {float(w[i, j])!r}, not a finite position")
     return w
 
@@ -386,9 +400,9 @@ def check_chunk(waypoints, dt_ref) -> tuple[np.ndarray, np.ndarray]:
     dt = np.asarray(dt_ref, dtype=float)
     if dt.shape != (w.shape[0] - 1,):
         raise RetimingError(f"dt_ref (speed_factors) must have H-1 = {w.shape[0] - 1} entries, got shape {dt.shape}")
-    badt = ~(np.isfinite(dt) & (dt > 0))
-    if np.any(badt):
-        i = int(np.flatnonzero(badt)[0])
+    ok = np.isfinite(dt) & (dt > 0)
+    if not ok.all():
+        i = int(np.flatnonzero(~ok)[0])
         raise RetimingError(f"dt_ref[{i}] is {float(dt[i])!r}, not a finite duration > 0 s")
     return w, dt
 
@@ -616,7 +630,7 @@ class RetimingMethod:
         fields = self._solve(w, dt, **options)
         fields.setdefault("status", "solved")
         out = Retiming(method=self.name, waypoints=w, solve_time=time.perf_counter() - t0, **fields)
-        if not np.all(np.isfinite(out.step_durations) & (out.step_durations > 0)):  # never hand out a NaN
+        if not (np.isfinite(out.step_durations) & (out.step_durations > 0)).all():  # never hand out a NaN
             raise RetimingError(f"{self.name}: produced invalid step durations {out.step_durations!r}")
         return out
 

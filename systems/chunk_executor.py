@@ -264,16 +264,17 @@ class ChunkExecutor(LeafSystem):
         cid = tc.chunk_id
         if w.ndim != 2 or w.shape[1] != self.num_joints or w.shape[0] < 2:
             raise InvalidChunkError(f"chunk {cid}: waypoints must be (H >= 2, n = {self.num_joints}), got {w.shape}")
-        bad = ~np.isfinite(w)
-        if np.any(bad):
-            i, j = (int(x) for x in np.argwhere(bad)[0])
+        # Once per chunk: ``.all()`` of the test is cheaper than ``np.any`` of
+        # its negation; the entry at fault is looked for only if there is one.
+        if not np.isfinite(w).all():
+            i, j = (int(x) for x in np.argwhere(~np.isfinite(w))[0])
             raise InvalidChunkError(f"chunk {cid}: waypoints[{i}, {j}] is {w[i, j]!r}, not a finite position")
         dt = tc.step_durations
         if dt.shape != (w.shape[0] - 1,):
             raise InvalidChunkError(f"chunk {cid}: step_durations must have H-1 = {w.shape[0] - 1} entries, got {dt.shape}")
-        badt = ~(np.isfinite(dt) & (dt > 0))
-        if np.any(badt):
-            i = int(np.flatnonzero(badt)[0])
+        ok = np.isfinite(dt) & (dt > 0)
+        if not ok.all():
+            i = int(np.flatnonzero(~ok)[0])
             raise InvalidChunkError(f"chunk {cid}: step_durations[{i}] is {dt[i]!r}, not a finite duration > 0 s")
         if not math.isfinite(tc.chunk.t_start):
             raise InvalidChunkError(f"chunk {cid}: t_start is {tc.chunk.t_start!r}")
@@ -424,10 +425,13 @@ class ChunkExecutor(LeafSystem):
             times = times - times[0] + (t0 + j * h)
         # Old plan from the next tick up to the splice, held at its end if it ran out.
         keep = np.minimum(np.arange(j, k), last)
-        keep_s, keep_q = plan_s[keep], plan_q[keep]
+        keep_s, keep_q = plan_s.take(keep), plan_q.take(keep, axis=0)
         old_at_splice = plan_q[min(k, last)].copy()  # the plan is overwritten below
         grid0 = t0 + k * h
-        values = np.column_stack([tc.demo_times, tc.chunk.waypoints])
+        w = tc.chunk.waypoints
+        values = np.empty((w.shape[0], w.shape[1] + 1))  # [demo time | q], as np.column_stack, cheaper
+        values[:, 0] = tc.demo_times
+        values[:, 1:] = w
         if self.mode == "sync" and self.execute_demo > 0:
             # Execute only the execution horizon of the chunk, then ask again.
             s_end = tc.demo_times[0] + self.execute_demo
@@ -459,5 +463,5 @@ class ChunkExecutor(LeafSystem):
         meta[self._T0] = t_next
         meta[self._LAST] = total - 1
         meta[self._NEXT] = -1.0  # this tick's update is for t_next, plan row 0
-        jump = float(np.max(np.abs(new[0, 1:] - old_at_splice)))
+        jump = float(np.abs(new[0, 1:] - old_at_splice).max())
         return {"t_splice": grid0, "late": late, "jump": jump, "n_samples": m, "n_clipped": n_clipped}

@@ -97,10 +97,13 @@ class DelayedCamera(LeafSystem):
     def _calc_frame(self, context, output):
         ring = context.get_discrete_state(self._ring).value()[1:].reshape(self._slots, self._row)
         t = context.get_time()
-        ok = (ring[:, 0] >= 0) & (ring[:, 3] <= t + _EPS)
-        if not np.any(ok):
+        index = ring[:, 0]
+        ok = (index >= 0) & (ring[:, 3] <= t + _EPS)
+        if not ok.any():
             output.set_value(None)
             return
-        r = ring[np.flatnonzero(ok)[np.argmax(ring[ok, 0])]]
+        # The newest frame available: the largest index among the rows that
+        # are; rows that are not count as -1 (every real index is >= 0).
+        r = ring[np.where(ok, index, -1.0).argmax()]
         output.set_value(Frame(index=int(r[0]), t_exposure=float(r[1]), stamp=float(r[2]),
                                t_available=float(r[3]), content=r[4:]))

@@ -177,7 +177,13 @@ class TimedChunk:
     @property
     def times(self) -> np.ndarray:
         """(H,) robot times of the waypoints, starting at ``chunk.t_start``."""
-        return self.chunk.t_start + np.concatenate([[0.0], np.cumsum(self.step_durations)])
+        # Computed on every splice, so without np.concatenate's overhead; the
+        # same numbers as ``t_start + concatenate([[0], cumsum(dt)])``.
+        t = np.empty(self.step_durations.size + 1)
+        t[0] = 0.0
+        np.cumsum(self.step_durations, out=t[1:])
+        t += self.chunk.t_start
+        return t
 
     @property
     def demo_times(self) -> np.ndarray:

@@ -147,7 +147,7 @@ class TemporalRetimer(LeafSystem):
             return TimedChunk(chunk=chunk, step_durations=np.zeros(0), speed_factors=factors,
                               method="uniform (fallback: fewer than 2 waypoints)")
         dt_ref = reference_durations(chunk.dt_demo, factors)  # ValueError naming a bad factor
-        if not np.all(np.isfinite(w)):
+        if not np.isfinite(w).all():
             return TimedChunk(chunk=chunk, step_durations=dt_ref, speed_factors=factors,
                               method="uniform (fallback: non-finite waypoints)")
         v_start = None
