@@ -88,3 +88,26 @@ def test_a_scalar_parameter_acts_on_every_joint(name):
     q = simulate_grid(scalar, y, np.zeros(n))
     assert np.array_equal(q, simulate_grid(per_joint, y, np.zeros(n)))
     assert not np.array_equal(q, simulate_grid(ServoModel(0.15, 0.004, 0.05), y, np.zeros(n)))
+
+
+def _numba_cache_dir(tmp_path, **env) -> str:
+    """numba's cache folder in a fresh interpreter that imports the replay model."""
+    import os
+    import subprocess
+    import sys
+
+    base = {k: v for k, v in os.environ.items() if k not in ("NUMBA_CACHE_DIR", "XDG_CACHE_HOME")}
+    code = "import rtvla.analysis.gap.model, numba.core.config as c; print(c.CACHE_DIR)"
+    out = subprocess.run([sys.executable, "-c", code], env={**base, **env}, cwd=tmp_path,
+                         capture_output=True, text=True, check=True)
+    return out.stdout.strip()
+
+
+def test_compiled_kernels_cache_outside_the_package(tmp_path):
+    # Kept in the user's cache folder: numba's default, beside the source, is
+    # inside site-packages for a regular install, and `pip uninstall` would
+    # leave it there as a folder that shadows a later editable install.
+    assert _numba_cache_dir(tmp_path, XDG_CACHE_HOME=str(tmp_path)) == str(tmp_path / "rtvla" / "numba")
+    # A folder the user chose is kept.
+    mine = tmp_path / "mine"
+    assert _numba_cache_dir(tmp_path, NUMBA_CACHE_DIR=str(mine)) == str(mine)

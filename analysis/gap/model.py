@@ -36,11 +36,41 @@ differ only when a dynamics effect is present too (second order in both).
 from __future__ import annotations
 
 import math
+import os
+import sys
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Optional
 
 import numpy as np
-from numba import njit
+
+
+def _default_numba_cache_dir() -> str | None:
+    """Where numba keeps rtvla's compiled kernels unless told otherwise.
+
+    numba's default is a ``__pycache__`` beside the source, i.e. inside
+    site-packages for a regular install. pip does not know those files, so
+    ``pip uninstall rtvla`` leaves ``site-packages/rtvla/...`` behind, and
+    that leftover folder is then imported as a namespace package ahead of a
+    later ``pip install -e .`` (``import rtvla`` finds no CLI). The user's
+    cache folder (``$XDG_CACHE_HOME`` or ``~/.cache``) has no such trap.
+    None if there is no home folder to put it in (numba's default then)."""
+    base = os.environ.get("XDG_CACHE_HOME")
+    if not base:
+        try:
+            base = str(Path.home() / ".cache")
+        except RuntimeError:
+            return None
+    return str(Path(base) / "rtvla" / "numba")
+
+
+# numba reads NUMBA_CACHE_DIR once, when it is imported; so this applies only
+# if nothing imported numba before, and never overrides a folder the user
+# chose. It is process-wide: other numba code of the process caches there too.
+if "numba" not in sys.modules and "NUMBA_CACHE_DIR" not in os.environ and _default_numba_cache_dir():
+    os.environ["NUMBA_CACHE_DIR"] = _default_numba_cache_dir()
+
+from numba import njit  # noqa: E402  (after the cache folder is chosen)
 
 
 @dataclass(frozen=True)
