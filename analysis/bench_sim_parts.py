@@ -24,7 +24,15 @@ figure is the best of ``--repeat`` runs of ``--duration`` simulated seconds
   of the loop, Drake's dispatch of the two events included;
 - ``arm_plant_us``: ``ArmPlant`` alone (its own leaves, a constant command):
   the MultibodyPlant's four 1 ms steps per tick and its servo;
-  ``arm_loop_us``: the default scenario with ArmPlant.
+  ``arm_leaf_us``: what one more leaf adds to that per tick (a C++ ``Gain``
+  on q, no events, the mean of 8): the simulator visits every leaf on every
+  plant step, so with ArmPlant each stage of the loop costs this four times
+  over before its own work; ``arm_loop_us``: the default scenario with ArmPlant;
+- ``chunk_us``: wall microseconds per chunk, in the default LagPlant loop,
+  of the per-chunk work: the policy's inference start (observation, chunk
+  model, latency draw) and the executor's receipt (the chunk pulled through
+  the speed adapter and the retimer, validated and spliced); ``chunks_per_s``:
+  chunks per simulated second there (it grows with the speed-up).
 
 Prints a table, then one line of JSON with the keys above.
 
@@ -138,6 +146,59 @@ def _arm_plant_us(duration: float, repeat: int) -> float:
     return _per_tick(b.Build(), duration, repeat)
 
 
+def _arm_leaf_us(duration: float, repeat: int, leaves: int = 8) -> float:
+    from pydrake.systems.primitives import Gain
+
+    from rtvla.models import arm
+    from rtvla.systems.arm_plant import ArmPlant
+
+    def diagram(k):
+        b = DiagramBuilder()
+        q0 = arm.HOME_Q.copy()
+        plant = ArmPlant(tau=0.15, period=H, plant_step=0.001, initial_q=q0, builder=b, name="plant")
+        src = b.AddSystem(ConstantVectorSource(q0 + 0.1))
+        b.Connect(src.get_output_port(), plant.GetInputPort("command"))
+        for _ in range(k):
+            g = b.AddSystem(Gain(1.0, q0.size))
+            b.Connect(plant.GetOutputPort("q"), g.get_input_port())
+        return b.Build()
+
+    return (_per_tick(diagram(leaves), duration, repeat) - _per_tick(diagram(0), duration, repeat)) / leaves
+
+
+def _chunk_us(duration: float) -> tuple[float, float]:
+    """(us per chunk, chunks per simulated second) in the default LagPlant loop."""
+    from rtvla.diagrams.closed_loop import build, simulate
+    from rtvla.diagrams.scenario import load_scenario
+    from rtvla.systems.async_policy import AsyncPolicy
+    from rtvla.systems.chunk_executor import ChunkExecutor
+
+    spent = [0.0]
+    saved = {}
+
+    def timed(cls, name):
+        f = saved[(cls, name)] = getattr(cls, name)
+
+        def wrapper(*args, **kwargs):
+            t = time.perf_counter()
+            try:
+                return f(*args, **kwargs)
+            finally:
+                spent[0] += time.perf_counter() - t
+        setattr(cls, name, wrapper)
+
+    timed(AsyncPolicy, "_start_inference")
+    timed(ChunkExecutor, "_receive")
+    try:
+        loop = build(load_scenario("default", f"{{plant: {{kind: lag}}, duration: {duration}}}"))
+        sim, _ = simulate(loop, progress_step=duration)
+        chunks = len(loop.executor.splice_log(loop.executor.GetMyContextFromRoot(sim.get_context())))
+    finally:
+        for (cls, name), f in saved.items():
+            setattr(cls, name, f)
+    return spent[0] / max(chunks, 1) * 1e6, chunks / duration
+
+
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--duration", type=float, default=20.0, help="simulated seconds per run (default 20)")
@@ -159,8 +220,11 @@ def main(argv=None) -> dict:
         "pybind_call_us": {k: round(v, 1) for k, v in call_us.items()},
         "executor_tick_us": round(executor_us, 1), "policy_poll_us": round(policy_us, 1),
         "lag_loop_us": round(_loop_us("lag", d, r), 1), "lag_loop_idle_us": round(_idle_loop_us(d, r), 1),
-        "arm_plant_us": round(_arm_plant_us(d, r), 1), "arm_loop_us": round(_loop_us("arm", d, r), 1),
+        "arm_plant_us": round(_arm_plant_us(d, r), 1), "arm_leaf_us": round(_arm_leaf_us(d, r), 1),
+        "arm_loop_us": round(_loop_us("arm", d, r), 1),
     }
+    chunk_us, chunk_rate = _chunk_us(d)
+    result.update(chunk_us=round(chunk_us, 1), chunks_per_s=round(chunk_rate, 2))
     print(f"{'part':<58} {'us/tick':>8}")
     rows = [("C++ lag + logger (floor)", result["floor_us"]),
             ("+ one Python periodic update, empty body", result["python_event_us"])]
@@ -170,9 +234,12 @@ def main(argv=None) -> dict:
              ("closed loop, LagPlant", result["lag_loop_us"]),
              ("closed loop, LagPlant, executor tick and policy poll empty", result["lag_loop_idle_us"]),
              ("ArmPlant alone (constant command)", result["arm_plant_us"]),
+             ("+ one leaf more (4 plant steps per tick)", result["arm_leaf_us"]),
              ("closed loop, ArmPlant", result["arm_loop_us"])]
     for name, v in rows:
         print(f"{name:<58} {v:>8.1f}")
+    print(f"per chunk (policy start + executor receipt, LagPlant loop): {result['chunk_us']:.0f} us, "
+          f"{result['chunks_per_s']:.2f} chunks/s = {result['chunk_us'] * result['chunks_per_s'] * H:.1f} us/tick")
     print(json.dumps(result))
     return result
 
