@@ -111,3 +111,7 @@ def test_compiled_kernels_cache_outside_the_package(tmp_path):
     # A folder the user chose is kept.
     mine = tmp_path / "mine"
     assert _numba_cache_dir(tmp_path, NUMBA_CACHE_DIR=str(mine)) == str(mine)
+    # Where the cache folder cannot be made, numba's own default is left alone.
+    blocker = tmp_path / "a_file"
+    blocker.write_text("")
+    assert _numba_cache_dir(tmp_path, XDG_CACHE_HOME=str(blocker)) == ""

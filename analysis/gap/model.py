@@ -54,21 +54,23 @@ def _default_numba_cache_dir() -> str | None:
     that leftover folder is then imported as a namespace package ahead of a
     later ``pip install -e .`` (``import rtvla`` finds no CLI). The user's
     cache folder (``$XDG_CACHE_HOME`` or ``~/.cache``) has no such trap.
-    None if there is no home folder to put it in (numba's default then)."""
-    base = os.environ.get("XDG_CACHE_HOME")
-    if not base:
-        try:
-            base = str(Path.home() / ".cache")
-        except RuntimeError:
-            return None
-    return str(Path(base) / "rtvla" / "numba")
+    None if that folder cannot be made or written (numba's default then)."""
+    try:
+        base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+        path = base / "rtvla" / "numba"
+        path.mkdir(parents=True, exist_ok=True)
+    except (OSError, RuntimeError):  # RuntimeError: no home folder
+        return None
+    return str(path) if os.access(path, os.W_OK) else None
 
 
 # numba reads NUMBA_CACHE_DIR once, when it is imported; so this applies only
 # if nothing imported numba before, and never overrides a folder the user
 # chose. It is process-wide: other numba code of the process caches there too.
-if "numba" not in sys.modules and "NUMBA_CACHE_DIR" not in os.environ and _default_numba_cache_dir():
-    os.environ["NUMBA_CACHE_DIR"] = _default_numba_cache_dir()
+if "numba" not in sys.modules and "NUMBA_CACHE_DIR" not in os.environ:
+    _cache_dir = _default_numba_cache_dir()
+    if _cache_dir:
+        os.environ["NUMBA_CACHE_DIR"] = _cache_dir
 
 from numba import njit  # noqa: E402  (after the cache folder is chosen)
 
