@@ -343,7 +343,10 @@ def path_derivatives(waypoints, step_durations) -> dict[str, np.ndarray]:
 
 def linear_resample(times: np.ndarray, values: np.ndarray, grid: np.ndarray) -> np.ndarray:
     """Linear interpolation of ``values`` (H, c) at increasing ``times`` (H,)
-    onto ``grid`` (K,), held constant outside ``[times[0], times[-1]]``."""
+    onto ``grid`` (K,), held constant outside ``[times[0], times[-1]]``;
+    ``H >= 2`` (a ValueError otherwise)."""
+    if times.size < 2:
+        raise ValueError(f"linear_resample: needs at least 2 samples to interpolate between, got {times.size}")
     # Once per chunk on the executor's splice, so written for small arrays,
     # where numpy's per-call overhead is most of the cost: in-place
     # np.maximum/np.minimum rather than np.clip (whose Python-level wrapper

@@ -257,11 +257,10 @@ class AsyncPolicy(LeafSystem):
 
 
 def chunk_from_vector(x: np.ndarray, horizon: int, num_joints: int, dt_demo: float) -> ActionChunk:
-    # One conversion of the metadata to Python floats (in _META's order).
-    chunk_id, request_id, s_start, t_start, t_request, t_answer, frame_index, frame_stamp, reading_stamp = \
-        x[:_M].tolist()
+    meta = dict(zip(_META, x[:_M].tolist()))  # Python floats in one conversion, not one per field
     return ActionChunk(
-        chunk_id=int(round(chunk_id)), request_id=int(round(request_id)),
+        chunk_id=int(round(meta["chunk_id"])), request_id=int(round(meta["request_id"])),
         waypoints=x[_M:].reshape(horizon, num_joints), dt_demo=dt_demo,
-        s_start=s_start, t_start=t_start, t_request=t_request, t_answer=t_answer,
-        frame_index=int(round(frame_index)), frame_stamp=frame_stamp, reading_stamp=reading_stamp)
+        s_start=meta["s_start"], t_start=meta["t_start"], t_request=meta["t_request"], t_answer=meta["t_answer"],
+        frame_index=int(round(meta["frame_index"])), frame_stamp=meta["frame_stamp"],
+        reading_stamp=meta["reading_stamp"])

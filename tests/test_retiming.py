@@ -504,3 +504,19 @@ def test_the_figure_is_written(tmp_path):
     path = before_after_figure(tmp_path / "fig.png", overrides="{plant: {kind: lag}, duration: 1.5, "
                                                                "speed: {factor: 2.0}}")
     assert path.stat().st_size > 10_000 and path.read_bytes()[:4] == b"\x89PNG"
+
+
+def test_linear_resample_interpolates_and_holds_at_the_ends():
+    rng = np.random.default_rng(4)
+    times = np.cumsum(rng.uniform(0.005, 0.03, 20))
+    values = rng.normal(size=(20, 3))
+    grid = np.concatenate([[times[0] - 0.1], np.sort(rng.uniform(times[0], times[-1], 200)), times,
+                           [times[-1] + 0.1]])
+    out = linear_resample(times, values, grid)
+    for j in range(3):  # np.interp holds the end values outside the range too
+        np.testing.assert_allclose(out[:, j], np.interp(grid, times, values[:, j]), rtol=0, atol=1e-12)
+    at_knots = linear_resample(times, values, times)
+    np.testing.assert_array_equal(at_knots[:-1], values[:-1])  # every knot but the last exactly (a = 0)
+    np.testing.assert_allclose(at_knots[-1], values[-1], rtol=1e-15, atol=1e-15)  # v[-2] + 1 * (v[-1] - v[-2])
+    with pytest.raises(ValueError, match="at least 2 samples"):
+        linear_resample(times[:1], values[:1], grid)
