@@ -22,9 +22,16 @@ Prints a table, then one line of JSON with the headline figures:
   CPU time grows far less, so comparing CPU time of runs made back to back
   separates a change from the load (the goal itself is on wall time);
 - ``load_avg``: the 1-minute load average when the benchmark started and
-  ended (more than ~1 per core means the wall figures are inflated).
+  ended (more than ~1 per core means the wall figures are inflated);
+- ``set``: the ``--set`` overrides the runs used ("" for the default scenario).
 
-Usage: ``python -m rtvla.analysis.bench_sim [--duration 60] [--repeat 3]``
+``--set`` times a variant of the default scenario (YAML overrides, as
+``rtvla simulate --set``), e.g. ``--set "{speed: {factor: 3}}"``: a faster
+episode asks for more chunks per second, and each chunk costs Python time
+(``bench_sim_parts`` prints how much). The plant kind and the duration are
+the benchmark's own.
+
+Usage: ``python -m rtvla.analysis.bench_sim [--duration 60] [--repeat 3] [--set YAML]``
 """
 
 from __future__ import annotations
@@ -36,11 +43,13 @@ import statistics
 import time
 
 from rtvla.diagrams.closed_loop import build, simulate
-from rtvla.diagrams.scenario import load_scenario
+from rtvla.diagrams.scenario import ScenarioError, apply_overrides, load_scenario, validate
 
 
-def measure(plant: str, duration: float, repeat: int) -> dict:
-    scenario = load_scenario("default", f"{{plant: {{kind: {plant}}}, duration: {duration}}}")
+def measure(plant: str, duration: float, repeat: int, overrides: str = "") -> dict:
+    scenario = load_scenario("default", overrides)
+    scenario = apply_overrides(scenario, f"{{plant: {{kind: {plant}}}, duration: {duration}}}", source="bench_sim")
+    validate(scenario)
     walls, cpus = [], []
     for _ in range(repeat):
         loop = build(scenario)
@@ -60,10 +69,18 @@ def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--duration", type=float, default=60.0, help="simulated seconds per episode (default 60)")
     p.add_argument("--repeat", type=int, default=3, help="runs per plant (default 3)")
+    p.add_argument("--set", dest="overrides", default="",
+                   help='YAML overrides of the default scenario, e.g. "{speed: {factor: 3}}" (default: none)')
     a = p.parse_args(argv)
+    try:
+        load_scenario("default", a.overrides)
+    except ScenarioError as e:
+        p.error(f"--set: {e}")
     load_start = os.getloadavg()[0]
-    arm = measure("arm", a.duration, a.repeat)
-    lag = measure("lag", a.duration, a.repeat)
+    arm = measure("arm", a.duration, a.repeat, a.overrides)
+    lag = measure("lag", a.duration, a.repeat, a.overrides)
+    if a.overrides:
+        print(f"default scenario with --set {a.overrides}")
     load_end = os.getloadavg()[0]
     print(f"{'plant':<10} {'best wall (s)':>14} {'median (s)':>11} {'x real time':>12} {'us/tick':>9} "
           f"{'cpu us/tick':>12}  goal")
@@ -79,7 +96,7 @@ def main(argv=None) -> dict:
               "arm_cpu_us_per_tick": round(arm["cpu_us_per_tick"], 1),
               "lag_cpu_us_per_tick": round(lag["cpu_us_per_tick"], 1),
               "load_avg": [round(load_start, 2), round(load_end, 2)],
-              "duration": a.duration, "plant_step": arm["plant_step"]}
+              "duration": a.duration, "plant_step": arm["plant_step"], "set": a.overrides}
     print(json.dumps(result))
     return result
 
