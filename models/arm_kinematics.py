@@ -26,6 +26,15 @@ class ToolKinematics:
         self._tool = self.plant.GetFrameByName(arm.TOOL_FRAME)
         self._world = self.plant.world_frame()
         self.limits = arm.joint_limits()
+        # One IK program for every call (built on first use): each call swaps
+        # in its goal's position constraint and its seed's cost, so the
+        # program SNOPT sees is the one a fresh build would give (same
+        # variables, constraints and costs, in the same order; the same
+        # solutions to the bit, checked in tests/test_arm_kinematics.py), but
+        # without rebuilding InverseKinematics (~15 % of a call). A policy
+        # asks for a few solves per chunk.
+        self._ik = None
+        self._ik_bindings = ()
 
     def position(self, q) -> np.ndarray:
         """Tool position (3,) in the world (m) at joint positions ``q``."""
@@ -36,11 +45,19 @@ class ToolKinematics:
         """Joint positions putting the tool at ``goal`` (m), within the joint
         limits and close to ``q_seed`` (default home); ``None`` if unreachable."""
         seed = arm.HOME_Q if q_seed is None else np.asarray(q_seed, float)
-        ik = InverseKinematics(self.plant, with_joint_limits=True)
-        g = np.asarray(goal, float)
-        ik.AddPositionConstraint(self._tool, np.zeros(3), self._world, g - tolerance, g + tolerance)
+        if self._ik is None:
+            self._ik = InverseKinematics(self.plant, with_joint_limits=True)
+        ik = self._ik
         prog = ik.get_mutable_prog()
-        prog.AddQuadraticErrorCost(np.eye(arm.NUM_JOINTS), seed, ik.q())
+        position, cost = self._ik_bindings or (None, None)
+        if position is not None:
+            prog.RemoveConstraint(position)
+            prog.RemoveCost(cost)
+            self._ik_bindings = ()
+        g = np.asarray(goal, float)
+        position = ik.AddPositionConstraint(self._tool, np.zeros(3), self._world, g - tolerance, g + tolerance)
+        cost = prog.AddQuadraticErrorCost(np.eye(arm.NUM_JOINTS), seed, ik.q())
+        self._ik_bindings = (position, cost)
         prog.SetInitialGuess(ik.q(), seed)
         result = Solve(prog)
         if not result.is_success():
