@@ -25,6 +25,7 @@ class ToolKinematics:
         self._context = self.plant.CreateDefaultContext()
         self._tool = self.plant.GetFrameByName(arm.TOOL_FRAME)
         self._world = self.plant.world_frame()
+        self._origin = np.zeros((3, 1))
         self.limits = arm.joint_limits()
         # One IK program for every call (built on first use): each call swaps
         # in its goal's position constraint and its seed's cost, so the
@@ -39,7 +40,10 @@ class ToolKinematics:
     def position(self, q) -> np.ndarray:
         """Tool position (3,) in the world (m) at joint positions ``q``."""
         self.plant.SetPositions(self._context, np.asarray(q, float))
-        return self._tool.CalcPoseInWorld(self._context).translation().copy()
+        # The tool origin's position: the same numbers as the translation of
+        # the tool frame's pose in the world, in one call fewer (a task
+        # monitor asks every tick of a contact phase).
+        return self.plant.CalcPointsPositions(self._context, self._tool, self._origin, self._world)[:, 0]
 
     def inverse(self, goal, q_seed=None, tolerance: float = 1e-6):
         """Joint positions putting the tool at ``goal`` (m), within the joint

@@ -41,6 +41,8 @@ Args:
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
@@ -101,7 +103,8 @@ class TaskMonitor(LeafSystem):
             pos = self.kin.position(self._q.Eval(context))
             # Every phase the plan has left must have reached its goal.
             for p in range(cur, new):
-                err = float(np.linalg.norm(pos - self.goals[p]))
+                d = pos - self.goals[p]
+                err = math.sqrt(d.dot(d))  # = np.linalg.norm, without its ~2 us of wrapper
                 st[6] = err
                 if err > self.task.phases[p].tolerance:
                     self._fail(st, t, p, "tolerance missed", err)
@@ -128,13 +131,14 @@ class TaskMonitor(LeafSystem):
         pos = self.kin.position(self._q.Eval(context))
         if mem[0] > 0.5:
             vel = (pos - mem[4:7]) / self.period
-            speed = float(np.linalg.norm(vel))
+            speed = math.sqrt(vel.dot(vel))  # = np.linalg.norm (its 1-D formula), cheaper per tick
             st[7] = max(st[7], speed)
             if phase.max_speed is not None and speed > phase.max_speed:
                 self._fail(st, t, p, "contact too fast")
                 return
             if phase.max_accel is not None and mem[0] > 1.5:
-                acc = float(np.linalg.norm(vel - mem[1:4]) / self.period)
+                dv = vel - mem[1:4]
+                acc = math.sqrt(dv.dot(dv)) / self.period
                 if acc > phase.max_accel:
                     self._fail(st, t, p, "contact too fast")
                     return
