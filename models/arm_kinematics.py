@@ -35,7 +35,8 @@ class ToolKinematics:
         # without rebuilding InverseKinematics (~15 % of a call). A policy
         # asks for a few solves per chunk.
         self._ik = None
-        self._ik_bindings = ()
+        self._ik_position = None
+        self._ik_cost = None
 
     def position(self, q) -> np.ndarray:
         """Tool position (3,) in the world (m) at joint positions ``q``."""
@@ -49,19 +50,29 @@ class ToolKinematics:
         """Joint positions putting the tool at ``goal`` (m), within the joint
         limits and close to ``q_seed`` (default home); ``None`` if unreachable."""
         seed = arm.HOME_Q if q_seed is None else np.asarray(q_seed, float)
+        g = np.asarray(goal, float)
+        # Checked before the shared program is touched, so a bad call cannot
+        # leave half of its constraints in it.
+        if g.shape != (3,) or not np.all(np.isfinite(g)):
+            raise ValueError(f"ToolKinematics.inverse: goal must be 3 finite values (m), got {goal!r}")
+        if seed.shape != (arm.NUM_JOINTS,) or not np.all(np.isfinite(seed)):
+            raise ValueError(f"ToolKinematics.inverse: q_seed must be {arm.NUM_JOINTS} finite values (rad), "
+                             f"got {q_seed!r}")
         if self._ik is None:
             self._ik = InverseKinematics(self.plant, with_joint_limits=True)
         ik = self._ik
         prog = ik.get_mutable_prog()
-        position, cost = self._ik_bindings or (None, None)
-        if position is not None:
-            prog.RemoveConstraint(position)
-            prog.RemoveCost(cost)
-            self._ik_bindings = ()
-        g = np.asarray(goal, float)
-        position = ik.AddPositionConstraint(self._tool, np.zeros(3), self._world, g - tolerance, g + tolerance)
-        cost = prog.AddQuadraticErrorCost(np.eye(arm.NUM_JOINTS), seed, ik.q())
-        self._ik_bindings = (position, cost)
+        # Out with the previous call's goal and seed, in with this call's; each
+        # binding is recorded as soon as it is in the program.
+        if self._ik_position is not None:
+            prog.RemoveConstraint(self._ik_position)
+            self._ik_position = None
+        if self._ik_cost is not None:
+            prog.RemoveCost(self._ik_cost)
+            self._ik_cost = None
+        self._ik_position = ik.AddPositionConstraint(self._tool, np.zeros(3), self._world,
+                                                     g - tolerance, g + tolerance)
+        self._ik_cost = prog.AddQuadraticErrorCost(np.eye(arm.NUM_JOINTS), seed, ik.q())
         prog.SetInitialGuess(ik.q(), seed)
         result = Solve(prog)
         if not result.is_success():

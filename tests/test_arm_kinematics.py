@@ -1,6 +1,7 @@
 """ToolKinematics: forward and inverse kinematics of the tool frame."""
 
 import numpy as np
+import pytest
 from pydrake.multibody.inverse_kinematics import InverseKinematics
 from pydrake.solvers import Solve
 
@@ -56,3 +57,14 @@ def test_reused_program_gives_a_fresh_programs_solutions_to_the_bit():
             assert got is None, i
         else:
             np.testing.assert_array_equal(got, expected)
+
+
+def test_bad_goal_or_seed_is_named_and_leaves_the_program_as_it_was():
+    kin = ToolKinematics()
+    goal = kin.position(arm.HOME_Q + 0.1)
+    q_before = kin.inverse(goal)
+    with pytest.raises(ValueError, match="goal must be 3 finite"):
+        kin.inverse([0.1, 0.2])
+    with pytest.raises(ValueError, match="q_seed must be 6 finite"):
+        kin.inverse(goal, q_seed=[0.0, float("nan"), 0.0, 0.0, 0.0, 0.0])
+    np.testing.assert_array_equal(kin.inverse(goal), q_before)
