@@ -134,7 +134,10 @@ def _bodies_us(number: int = 20000) -> tuple[float, float]:
     return out[0], out[1]
 
 
-def _arm_plant_us(duration: float, repeat: int) -> float:
+def _arm_diagram(leaves: int = 0):
+    """ArmPlant alone on a constant command, plus ``leaves`` C++ Gains on q."""
+    from pydrake.systems.primitives import Gain
+
     from rtvla.models import arm
     from rtvla.systems.arm_plant import ArmPlant
 
@@ -143,27 +146,15 @@ def _arm_plant_us(duration: float, repeat: int) -> float:
     plant = ArmPlant(tau=0.15, period=H, plant_step=0.001, initial_q=q0, builder=b, name="plant")
     src = b.AddSystem(ConstantVectorSource(q0 + 0.1))
     b.Connect(src.get_output_port(), plant.GetInputPort("command"))
-    return _per_tick(b.Build(), duration, repeat)
+    for _ in range(leaves):
+        g = b.AddSystem(Gain(1.0, q0.size))
+        b.Connect(plant.GetOutputPort("q"), g.get_input_port())
+    return b.Build()
 
 
-def _arm_leaf_us(duration: float, repeat: int, leaves: int = 8) -> float:
-    from pydrake.systems.primitives import Gain
-
-    from rtvla.models import arm
-    from rtvla.systems.arm_plant import ArmPlant
-
-    def diagram(k):
-        b = DiagramBuilder()
-        q0 = arm.HOME_Q.copy()
-        plant = ArmPlant(tau=0.15, period=H, plant_step=0.001, initial_q=q0, builder=b, name="plant")
-        src = b.AddSystem(ConstantVectorSource(q0 + 0.1))
-        b.Connect(src.get_output_port(), plant.GetInputPort("command"))
-        for _ in range(k):
-            g = b.AddSystem(Gain(1.0, q0.size))
-            b.Connect(plant.GetOutputPort("q"), g.get_input_port())
-        return b.Build()
-
-    return (_per_tick(diagram(leaves), duration, repeat) - _per_tick(diagram(0), duration, repeat)) / leaves
+def _arm_leaf_us(duration: float, repeat: int, arm_plant_us: float, leaves: int = 8) -> float:
+    """Per leaf, over ``arm_plant_us`` (ArmPlant alone, measured by the caller)."""
+    return (_per_tick(_arm_diagram(leaves), duration, repeat) - arm_plant_us) / leaves
 
 
 def _chunk_us(duration: float) -> tuple[float, float]:
@@ -215,12 +206,13 @@ def main(argv=None) -> dict:
     }
     call_us = {k: _per_tick(_floor_loop(f), d, r) - floor - empty for k, f in calls.items()}
     executor_us, policy_us = _bodies_us()
+    arm_us = _per_tick(_arm_diagram(), d, r)
     result = {
         "floor_us": round(floor, 1), "python_event_us": round(empty, 1),
         "pybind_call_us": {k: round(v, 1) for k, v in call_us.items()},
         "executor_tick_us": round(executor_us, 1), "policy_poll_us": round(policy_us, 1),
         "lag_loop_us": round(_loop_us("lag", d, r), 1), "lag_loop_idle_us": round(_idle_loop_us(d, r), 1),
-        "arm_plant_us": round(_arm_plant_us(d, r), 1), "arm_leaf_us": round(_arm_leaf_us(d, r), 1),
+        "arm_plant_us": round(arm_us, 1), "arm_leaf_us": round(_arm_leaf_us(d, r, arm_us), 1),
         "arm_loop_us": round(_loop_us("arm", d, r), 1),
     }
     chunk_us, chunk_rate = _chunk_us(d)
