@@ -22,12 +22,22 @@ figure is the best of ``--repeat`` runs of ``--duration`` simulated seconds
   ``lag_loop_idle_us``: the same with the executor's tick and the policy's
   poll replaced by empty bodies (so no chunk is asked for either): the rest
   of the loop, Drake's dispatch of the two events included;
+  ``lag_loop_calls_us``: the same with each body reduced to the pybind calls
+  it makes on every tick and nothing else (the executor reads its plan and
+  writes its reference and status groups; the policy writes its status and
+  reads the request): a lower bound for any executor and policy that are
+  Python leaves reacting to each other every tick, before any logic and
+  before any chunk (no chunk is asked for). Against ``bench_sim``'s goal of
+  100x (40 us per tick) it leaves what remains for the logic and the
+  per-chunk work (``chunk_us`` times ``chunks_per_s``);
 - ``arm_plant_us``: ``ArmPlant`` alone (its own leaves, a constant command):
   the MultibodyPlant's four 1 ms steps per tick and its servo;
   ``arm_leaf_us``: what one more leaf adds to that per tick (a C++ ``Gain``
   on q, no events, the mean of 8): the simulator visits every leaf on every
   plant step, so with ArmPlant each stage of the loop costs this four times
   over before its own work; ``arm_loop_us``: the default scenario with ArmPlant;
+  ``arm_loop_idle_us`` / ``arm_loop_calls_us``: as the LagPlant ones, with
+  ArmPlant (the goal of 20x is 200 us per tick);
 - ``chunk_us``: wall microseconds per chunk, in the default LagPlant loop,
   of the per-chunk work: the policy's inference start (observation, chunk
   model, latency draw) and the executor's receipt (the chunk pulled through
@@ -106,17 +116,36 @@ def _loop_us(plant: str, duration: float, repeat: int) -> float:
     return best / (duration / H) * 1e6
 
 
-def _idle_loop_us(duration: float, repeat: int) -> float:
+def _empty_body(system, context, discrete_state) -> None:
+    pass
+
+
+def _executor_calls(executor, context, discrete_state) -> None:
+    # The pybind calls ChunkExecutor._tick makes on every tick (it also reads
+    # the chunk notification while a request is outstanding: not counted).
+    context.get_abstract_state(executor._plan).get_value()
+    discrete_state.get_mutable_value(executor._ref)
+    discrete_state.get_mutable_value(executor._status)
+
+
+def _policy_calls(policy, context, discrete_state) -> None:
+    # The pybind calls AsyncPolicy._poll makes on every idle tick.
+    discrete_state.get_mutable_value(policy._status)
+    policy._request.Eval(context)
+
+
+def _loop_with_bodies_us(plant: str, tick, poll, duration: float, repeat: int) -> float:
+    """The default loop with ``ChunkExecutor._tick`` and ``AsyncPolicy._poll``
+    replaced by ``tick`` and ``poll`` (so no chunk is asked for)."""
     from rtvla.systems.async_policy import AsyncPolicy
     from rtvla.systems.chunk_executor import ChunkExecutor
 
-    tick, poll = ChunkExecutor._tick, AsyncPolicy._poll
-    ChunkExecutor._tick = lambda self, context, discrete_state: None
-    AsyncPolicy._poll = lambda self, context, discrete_state: None
+    saved = ChunkExecutor._tick, AsyncPolicy._poll
+    ChunkExecutor._tick, AsyncPolicy._poll = tick, poll
     try:
-        return _loop_us("lag", duration, repeat)
+        return _loop_us(plant, duration, repeat)
     finally:
-        ChunkExecutor._tick, AsyncPolicy._poll = tick, poll
+        ChunkExecutor._tick, AsyncPolicy._poll = saved
 
 
 def _bodies_us(number: int = 20000) -> tuple[float, float]:
@@ -211,27 +240,33 @@ def main(argv=None) -> dict:
         "floor_us": round(floor, 1), "python_event_us": round(empty, 1),
         "pybind_call_us": {k: round(v, 1) for k, v in call_us.items()},
         "executor_tick_us": round(executor_us, 1), "policy_poll_us": round(policy_us, 1),
-        "lag_loop_us": round(_loop_us("lag", d, r), 1), "lag_loop_idle_us": round(_idle_loop_us(d, r), 1),
         "arm_plant_us": round(arm_us, 1), "arm_leaf_us": round(_arm_leaf_us(d, r, arm_us), 1),
-        "arm_loop_us": round(_loop_us("arm", d, r), 1),
     }
+    for plant in ("lag", "arm"):
+        result[f"{plant}_loop_us"] = round(_loop_us(plant, d, r), 1)
+        result[f"{plant}_loop_idle_us"] = round(_loop_with_bodies_us(plant, _empty_body, _empty_body, d, r), 1)
+        result[f"{plant}_loop_calls_us"] = round(
+            _loop_with_bodies_us(plant, _executor_calls, _policy_calls, d, r), 1)
     chunk_us, chunk_rate = _chunk_us(d)
     result.update(chunk_us=round(chunk_us, 1), chunks_per_s=round(chunk_rate, 2))
-    print(f"{'part':<58} {'us/tick':>8}")
+    print(f"{'part':<68} {'us/tick':>8}")
     rows = [("C++ lag + logger (floor)", result["floor_us"]),
             ("+ one Python periodic update, empty body", result["python_event_us"])]
     rows += [(f"+ one pybind call in it: {k}", v) for k, v in result["pybind_call_us"].items()]
     rows += [("ChunkExecutor._tick body, called from Python", result["executor_tick_us"]),
              ("AsyncPolicy._poll body, called from Python", result["policy_poll_us"]),
-             ("closed loop, LagPlant", result["lag_loop_us"]),
-             ("closed loop, LagPlant, executor tick and policy poll empty", result["lag_loop_idle_us"]),
              ("ArmPlant alone (constant command)", result["arm_plant_us"]),
-             ("+ one leaf more (4 plant steps per tick)", result["arm_leaf_us"]),
-             ("closed loop, ArmPlant", result["arm_loop_us"])]
+             ("+ one leaf more (4 plant steps per tick)", result["arm_leaf_us"])]
+    for plant, name in (("lag", "LagPlant"), ("arm", "ArmPlant")):
+        rows += [(f"closed loop, {name}", result[f"{plant}_loop_us"]),
+                 (f"closed loop, {name}, executor tick and policy poll empty", result[f"{plant}_loop_idle_us"]),
+                 (f"closed loop, {name}, the two bodies' per-tick pybind calls only", result[f"{plant}_loop_calls_us"])]
     for name, v in rows:
-        print(f"{name:<58} {v:>8.1f}")
+        print(f"{name:<68} {v:>8.1f}")
     print(f"per chunk (policy start + executor receipt, LagPlant loop): {result['chunk_us']:.0f} us, "
           f"{result['chunks_per_s']:.2f} chunks/s = {result['chunk_us'] * result['chunks_per_s'] * H:.1f} us/tick")
+    print(f"goals (bench_sim): 100x with LagPlant = {0.01 * H * 1e6:.0f} us/tick, "
+          f"20x with ArmPlant = {0.05 * H * 1e6:.0f} us/tick")
     print(json.dumps(result))
     return result
 
