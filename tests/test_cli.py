@@ -5,6 +5,7 @@ import subprocess
 import sys
 
 import pandas as pd
+import pytest
 
 from rtvla.cli import main
 
@@ -48,3 +49,39 @@ def test_scenarios_lists_and_resolves(capsys):
     assert main(["scenarios", "fast3x", "--set", "{seed: 3}"]) == 0
     out = capsys.readouterr().out
     assert "factor: 3.0" in out and "seed: 3" in out
+
+
+def _must_not_run(*args, **kwargs):
+    raise AssertionError("the command started its work despite an unusable --out")
+
+
+@pytest.mark.parametrize("argv, work", [
+    (["simulate", "--scenario", "lag", "--out", "{file}"], "rtvla.diagrams.closed_loop.run"),
+    (["simulate", "--scenario", "lag", "--out", "{file}/sub"], "rtvla.diagrams.closed_loop.run"),
+    (["gap", "{fixtures}/gap_example.csv", "--scenario", "lag", "--out", "{file}"], "rtvla.analysis.gap.run_gap"),
+    (["rollout", "--task", "latch", "--speed", "1", "--episodes", "1", "--mode", "rtc",
+      "--out", "{file}/episodes.parquet"], "rtvla.analysis.rollout.rollout"),
+    (["rollout", "--task", "latch", "--speed", "1", "--episodes", "1", "--mode", "rtc",
+      "--out", "{folder}.csv"], "rtvla.analysis.rollout.rollout"),
+    (["sweep", "--task", "latch", "--speeds", "1", "--delay-scale", "1", "--modes", "rtc", "--episodes", "1",
+      "--out", "{file}"], "rtvla.analysis.sweep.sweep"),
+    (["calibrate", "sway", "{fixtures}/sway_log.csv", "--columns", "time=t_ms,commanded=cmd_deg,reported=pos_deg",
+      "--units", "time=ms,position=deg", "--frequency", "0.5", "--out", "{file}/delays.yaml"],
+     "rtvla.analysis.calibration.command.run_sway"),
+])
+def test_an_unusable_out_is_a_clear_error_before_any_work(argv, work, tmp_path, monkeypatch, capsys):
+    # Before, the work ran (a whole simulation, rollout or gap analysis) and
+    # then the write failed with a traceback: its results were lost.
+    from pathlib import Path
+
+    module, name = work.rsplit(".", 1)
+    monkeypatch.setattr(__import__(module, fromlist=[name]), name, _must_not_run)
+    file = tmp_path / "a_file"
+    file.write_text("not a folder")
+    (tmp_path / "a_folder.csv").mkdir()
+    fixtures = Path(__file__).parent / "fixtures"
+    argv = [a.format(file=file, folder=tmp_path / "a_folder", fixtures=fixtures) for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("rtvla: error: --out ") and "folder" in err, err
+    assert file.read_text() == "not a folder"

@@ -30,6 +30,39 @@ import sys
 from rtvla.diagrams.scenario import ScenarioError, dump_scenario, load_scenario, scenario_names
 
 
+class OutputPathError(ValueError):
+    """An output path the command cannot write to."""
+
+
+def _output_folder(path, flag: str = "--out"):
+    """Check that the folder ``path`` can be written to, or created, before
+    the work starts: a bad path then fails at once with a clear error, not
+    after a long run whose results it would lose. Nothing is created here
+    (bad arguments found later must leave no folder behind)."""
+    from pathlib import Path
+
+    folder = Path(path)
+    if folder.exists() and not folder.is_dir():
+        raise OutputPathError(f"{flag} {str(path)!r} exists and is not a folder")
+    existing = next(p for p in (folder, *folder.absolute().parents) if p.exists())
+    if not existing.is_dir():
+        raise OutputPathError(f"{flag} {str(path)!r}: {str(existing)!r} is a file, not a folder")
+    if not os.access(existing, os.W_OK | os.X_OK):
+        raise OutputPathError(f"{flag} {str(path)!r}: {str(existing)!r} is not writable")
+    return folder
+
+
+def _output_file(path, flag: str = "--out"):
+    """``_output_folder`` for a file's folder; ``path`` itself must not be a folder."""
+    from pathlib import Path
+
+    file = Path(path)
+    if file.is_dir():
+        raise OutputPathError(f"{flag} {str(path)!r} is a folder; give a file name")
+    _output_folder(file.parent, flag=f"{flag} {str(path)!r}: its folder")
+    return file
+
+
 def _simulate(args) -> int:
     from tqdm import tqdm
 
@@ -37,6 +70,7 @@ def _simulate(args) -> int:
     from rtvla.diagrams.logs import save_episode
 
     scenario = load_scenario(args.scenario, args.set)
+    _output_folder(args.out)
     progress = None
     bar = None
     if not args.quiet:
@@ -80,6 +114,8 @@ def _calibrate(args) -> int:
         return 2
     from rtvla.analysis.calibration.command import run
 
+    if args.out:
+        _output_file(args.out)
     return run(args)
 
 
@@ -101,6 +137,7 @@ def _gap(args) -> int:
     from rtvla.analysis.gap.report import write_report
 
     scenario = load_scenario(args.scenario, args.set)
+    _output_folder(args.out)
     try:
         result = run_gap(args.measured, scenario, columns=args.columns, units=args.units,
                          header={"auto": "auto", "yes": True, "no": False}[args.header],
@@ -164,6 +201,10 @@ def _rollout(args) -> int:
         from rtvla.analysis.rollout import RolloutError
 
         raise RolloutError(f"--out {args.out!r}: give a .parquet or .csv file, or a folder")
+    if out.suffix:
+        _output_file(out)
+    else:
+        _output_folder(out)
     table = rollout(args.task, args.speed, args.mode, episodes=args.episodes if seeds is None else None,
                     seeds=seeds, plant=args.plant, overrides=args.set or "", delay_scale=args.delay_scale,
                     jobs=args.jobs if args.jobs is not None else (os.cpu_count() or 1),
@@ -199,6 +240,7 @@ def _sweep(args) -> int:
         seeds=tuple(_seed_list(args.seeds)) if args.seeds else None,
         plant=args.plant, overrides=args.set or "")
     shard = parse_shard(args.shard) if args.shard else None
+    _output_folder(args.out)
     try:
         result = sweep(grid, args.out, jobs=args.jobs, max_tasks_per_child=args.max_tasks_per_child, shard=shard,
                        progress=not args.quiet, figures=args.figures)
@@ -232,6 +274,7 @@ def _figures(args) -> int:
     from rtvla.analysis.rollout import read_table
 
     table = read_table(args.table)
+    _output_folder(args.out)
     speeds = tuple(float(s) for s in _csv_list(args.speeds, "--speeds"))
     paths = write_figures(table, args.out, where=parse_where(args.where), speeds=speeds,
                           min_success=args.min_success)
@@ -419,7 +462,7 @@ def main(argv=None) -> int:
         return 2
     try:
         return args.func(args)
-    except ScenarioError as e:
+    except (ScenarioError, OutputPathError) as e:
         print(f"rtvla: error: {e}", file=sys.stderr)
         return 2
 
