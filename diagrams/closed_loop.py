@@ -29,7 +29,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, VectorLogSink
 
-from rtvla.diagrams.scenario import Scenario, validate
+from rtvla.diagrams.scenario import Scenario, ScenarioError, validate
 from rtvla.models import arm
 from rtvla.models.demo_path import generate_demo_path
 from rtvla.models.arm_kinematics import ToolKinematics
@@ -132,7 +132,8 @@ def build(s: Scenario, record_command_inputs: bool = False) -> ClosedLoop:
     q0 = np.asarray(s.initial_q, dtype=float) if s.initial_q else arm.HOME_Q.copy()
     limits = arm.joint_limits()
     if np.any(q0 < limits.lower) or np.any(q0 > limits.upper):
-        raise ValueError(f"scenario.initial_q {q0.tolist()} is outside the arm's joint limits")
+        raise ScenarioError(f"scenario.initial_q {q0.tolist()} is outside the arm's joint limits "
+                            f"(lower {limits.lower.tolist()}, upper {limits.upper.tolist()})")
 
     b = DiagramBuilder()
     # The primitive stages (plant, sensor, command) are built straight into

@@ -15,12 +15,13 @@ dotted path (``delays.t_camera``) and what is wrong with it.
 
 import dataclasses
 import math
+import re
 import typing
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
-from pydrake.common.yaml import yaml_dump_typed, yaml_load, yaml_load_typed
+from pydrake.common.yaml import yaml_dump, yaml_dump_typed, yaml_load, yaml_load_typed
 
 
 class ScenarioError(ValueError):
@@ -398,16 +399,45 @@ def apply_overrides(scenario: Scenario, text: str, source: str = "override") -> 
         data = {}
     if not isinstance(data, dict):
         raise ScenarioError(f"{source}: expected a YAML mapping of scenario fields, got {type(data).__name__}")
-    _check_keys(Scenario, data, "", source)
+    if _check_keys(Scenario, data, "", source):  # numbers written as 1e-3: load them as numbers
+        text = yaml_dump(data)
     try:
         return yaml_load_typed(schema=Scenario, data=text, defaults=scenario)
     except Exception as e:
         raise ScenarioError(f"{source}: {e}") from None
 
 
-def _check_keys(schema, data: dict, prefix: str, source: str) -> None:
+# YAML 1.1, which Drake's YAML reader follows, reads a number in exponent
+# form as a number only with a dot and a signed exponent (1.0e-3, 1.0e+9):
+# 1e-3, 5E2 or 1.0e9 are read as text. Where the schema wants a number, such
+# text is taken as the number it spells (Python's float syntax, no nan/inf
+# words: those are .nan/.inf in YAML).
+_NUMBER_TEXT = re.compile(r"[-+]?(\d[\d_]*\.?[\d_]*|\.\d[\d_]*)([eE][-+]?\d+)?")
+
+
+def _as_number(value):
+    """``value``, or the float a number-spelling string in it stands for."""
+    if isinstance(value, str) and _NUMBER_TEXT.fullmatch(value.strip()):
+        try:
+            return float(value.strip())
+        except ValueError:  # e.g. "1__0": not Python's syntax either, left as text (an error below)
+            pass
+    return value
+
+
+def _number_list(values: list) -> tuple[list, bool]:
+    out = [_as_number(v) for v in values]
+    return out, any(a is not b for a, b in zip(out, values))
+
+
+def _check_keys(schema, data: dict, prefix: str, source: str) -> bool:
+    """Raise a ``ScenarioError`` naming the first key of ``data`` that
+    ``schema`` does not have or whose value has the wrong type. Numbers
+    written as text YAML 1.1 does not read as numbers (``1e-3``) are turned
+    into numbers in place; returns whether any was."""
     hints = typing.get_type_hints(schema)
     names = [f.name for f in dataclasses.fields(schema)]
+    changed = False
     for key, value in data.items():
         where = f"{prefix}{key}"
         if key not in names:
@@ -417,7 +447,7 @@ def _check_keys(schema, data: dict, prefix: str, source: str) -> None:
         if dataclasses.is_dataclass(t):
             if not isinstance(value, dict):
                 raise ScenarioError(f"{source}: {where} must be a mapping, got {value!r}")
-            _check_keys(t, value, where + ".", source)
+            changed |= _check_keys(t, value, where + ".", source)
         elif t is bool:
             if not isinstance(value, bool):
                 raise ScenarioError(f"{source}: {where} must be true or false, got {value!r}")
@@ -425,8 +455,11 @@ def _check_keys(schema, data: dict, prefix: str, source: str) -> None:
             if isinstance(value, bool) or not isinstance(value, int):
                 raise ScenarioError(f"{source}: {where} must be an integer, got {value!r}")
         elif t is float:
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
+            number = _as_number(value)
+            if isinstance(number, bool) or not isinstance(number, (int, float)):
                 raise ScenarioError(f"{source}: {where} must be a number, got {value!r}")
+            if number is not value:
+                data[key], changed = number, True
         elif t is str:
             if not isinstance(value, str):
                 raise ScenarioError(f"{source}: {where} must be a string, got {value!r}")
@@ -436,16 +469,25 @@ def _check_keys(schema, data: dict, prefix: str, source: str) -> None:
             for i, item in enumerate(value):
                 if not isinstance(item, dict):
                     raise ScenarioError(f"{source}: {where}[{i}] must be a mapping, got {item!r}")
-                _check_keys(typing.get_args(t)[0], item, f"{where}[{i}].", source)
+                changed |= _check_keys(typing.get_args(t)[0], item, f"{where}[{i}].", source)
         elif typing.get_origin(t) is dict:
+            if isinstance(value, dict) and all(isinstance(v, list) for v in value.values()):
+                for name, values in value.items():
+                    value[name], more = _number_list(values)
+                    changed |= more
             if not isinstance(value, dict) or not all(
                     isinstance(v, list) and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)
                     for v in value.values()):
                 raise ScenarioError(f"{source}: {where} must map names to lists of numbers, got {value!r}")
         elif typing.get_origin(t) is list:
+            if isinstance(value, list):
+                data[key], more = _number_list(value)
+                changed |= more
+                value = data[key]
             if not isinstance(value, list) or not all(
                     isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
                 raise ScenarioError(f"{source}: {where} must be a list of numbers, got {value!r}")
+    return changed
 
 
 def dump_scenario(scenario: Scenario) -> str:

@@ -83,3 +83,35 @@ def test_initial_q_length_is_checked_against_the_arm():
     s = apply_overrides(Scenario(), "{initial_q: [0.0, 0.1]}")
     with pytest.raises(ScenarioError, match="scenario.initial_q must have 6 entries"):
         validate(s, num_joints=6)
+
+
+def test_initial_q_outside_the_joint_limits_is_a_scenario_error():
+    from rtvla.diagrams.closed_loop import build
+
+    with pytest.raises(ScenarioError, match=r"scenario.initial_q \[9.0, .*outside the arm's joint limits \(lower"):
+        build(load_scenario("lag", "{initial_q: [9, 0, 0, 0, 0, 0]}"))
+
+
+def test_numbers_in_exponent_form_that_yaml_reads_as_text_are_numbers():
+    # YAML 1.1 (Drake's reader) reads 5e-2, 1E-2 and 1.0e2 as text; 1.0e+2 as a number.
+    s = load_scenario("default", "{delays: {t_proprio: 5e-2, t_camera: 1E-2}, camera: {fps: 1.0e2}, "
+                                 "initial_q: [0, 1e-1, 0, 0, 0, 0], policy: {latency: {mean: 1.0e+2}}}")
+    assert (s.delays.t_proprio, s.delays.t_camera, s.camera.fps) == (0.05, 0.01, 100.0)
+    assert s.initial_q == [0.0, 0.1, 0.0, 0.0, 0.0, 0.0] and s.policy.latency.mean == 100.0
+    assert s.delays.t_readout == 0.033  # the fields not named keep their values
+    effects = "{plant: {effects: [{name: lag_tau, params: {tau: [1.5e-1, 2e-1]}}]}}"
+    assert apply_overrides(Scenario(), effects).plant.effects[0].params["tau"] == [0.15, 0.2]
+    # Text that is not a number stays an error; an integer field takes no exponent form.
+    for override, words in (("{camera: {fps: 1e}}", "camera.fps must be a number, got '1e'"),
+                            ("{camera: {fps: 1.2.3e-1}}", "camera.fps must be a number"),
+                            ("{seed: 1e3}", "seed must be an integer, got '1e3'")):
+        with pytest.raises(ScenarioError, match=words):
+            load_scenario("default", override)
+
+
+def test_a_scenario_file_with_exponent_numbers_loads(tmp_path):
+    f = tmp_path / "mine.yaml"
+    f.write_text("plant: {kind: lag}\ndelays: {t_proprio: 2e-2}\n")
+    s = load_scenario(str(f))
+    assert s.plant.kind == "lag" and s.delays.t_proprio == 0.02
+    assert load_scenario(str(f), "{delays: {t_camera: 3e-2}}").delays.t_proprio == 0.02
