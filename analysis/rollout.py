@@ -608,15 +608,20 @@ def read_table(path) -> pd.DataFrame:
             raise RolloutError(f"{str(path)!r} holds no episodes.parquet or episodes.csv")
     if not p.is_file():
         raise RolloutError(f"episode table {str(path)!r} does not exist")
-    if p.suffix == ".parquet":
-        table = pd.read_parquet(p)
-    elif p.suffix == ".csv":
-        table = pd.read_csv(p, keep_default_na=False, na_values=[""])
+    if p.suffix not in (".parquet", ".csv"):
+        raise RolloutError(f"episode table {str(path)!r} must be .parquet or .csv")
+    try:
+        if p.suffix == ".parquet":
+            table = pd.read_parquet(p)
+        else:
+            table = pd.read_csv(p, keep_default_na=False, na_values=[""])
+    except Exception as e:  # the reader's own message (pyarrow's or pandas') says what it could not parse
+        raise RolloutError(f"episode table {str(p)!r} cannot be read as {p.suffix[1:]}: "
+                           f"{str(e).strip() or type(e).__name__}") from None
+    if p.suffix == ".csv":
         for c in ("failure_phase", "failure_kind", "failure_cause"):
             if c in table.columns:
                 table[c] = table[c].fillna("").astype(str)
-    else:
-        raise RolloutError(f"episode table {str(path)!r} must be .parquet or .csv")
     missing = [c for c in ("task", "speed", "success", "outcome") if c not in table.columns]
     if missing:
         raise RolloutError(f"episode table {str(path)!r} lacks the column(s) {missing}")

@@ -293,3 +293,25 @@ def test_figures_are_written_and_an_ambiguous_table_is_refused(tmp_path, capsys)
     assert "--where plant=VALUE" in capsys.readouterr().err
     assert main(["figures", str(table_file), "--out", str(tmp_path / "cli"), "--where", "plant=arm"]) == 0
     assert (tmp_path / "cli" / "cycle_times.png").stat().st_size > 10_000
+
+
+def test_read_table_says_what_is_wrong_with_a_file_that_is_no_episode_table(tmp_path):
+    with pytest.raises(RolloutError, match="does not exist"):
+        read_table(tmp_path / "missing.parquet")
+    with pytest.raises(RolloutError, match="holds no episodes.parquet or episodes.csv"):
+        read_table(tmp_path)
+    with pytest.raises(RolloutError, match="must be .parquet or .csv"):
+        (tmp_path / "t.txt").write_text("x")
+        read_table(tmp_path / "t.txt")
+    ragged = tmp_path / "ragged.csv"
+    ragged.write_text("a,b\n1,2\n1,2,3,4\n")
+    with pytest.raises(RolloutError, match="ragged.csv' cannot be read as csv: .*Expected 2 fields"):
+        read_table(ragged)
+    junk = tmp_path / "junk.parquet"
+    junk.write_bytes(b"junk")
+    with pytest.raises(RolloutError, match="junk.parquet' cannot be read as parquet"):
+        read_table(junk)
+    other = tmp_path / "other.csv"
+    other.write_text("task,speed\nlatch,1\n")
+    with pytest.raises(RolloutError, match=r"lacks the column\(s\) \['success', 'outcome'\]"):
+        read_table(other)
