@@ -53,3 +53,16 @@ def test_gap_cli_clear_error(tmp_path, capsys):
     rc = main(["gap", str(FIXTURE), "--out", str(tmp_path / "o"), "--effects", "dead_time,friction"])
     assert rc == 2
     assert "unknown effects ['friction']" in capsys.readouterr().err
+
+
+def test_a_log_too_short_to_split_is_a_clear_error_not_nan_figures(tmp_path, capsys):
+    # Before, a 20 ms log gave "no effect needed" with NaN residuals and wrote its report.
+    lines = FIXTURE.read_text().splitlines()
+    first = next(i for i, line in enumerate(lines) if not line.startswith("#"))
+    short = tmp_path / "short.csv"
+    short.write_text("\n".join(lines[:first + 6]) + "\n")  # the header and 5 samples
+    out = tmp_path / "gap"
+    assert main(["gap", str(short), "--scenario", "lag", "--out", str(out), "--effects", FEW]) == 2
+    err = capsys.readouterr().err
+    assert "joint 0 has 5 readings to fit on and 0 held out" in err and "record a longer one" in err
+    assert not out.exists()

@@ -119,6 +119,7 @@ def prepare(log, period: float, t_proprio: float, train_fraction: float = 0.6, g
         k = int(min(SPLIT_CYCLE - 1, max(1, round(SPLIT_CYCLE * (1 - train_fraction)))))
         data.block, data.origin = float(block), t_start
         data.test_slots = {1: (2,), 2: (1, 3), 3: (1, 2, 4), 4: (1, 2, 3, 4)}[k]
+    _check_split(data, t_end - t_start)
     if getattr(log, "camera", None) is not None:
         data.t_camera = [np.asarray(t) for t in log.t_camera]
         data.camera = [np.asarray(c) for c in log.camera]
@@ -127,6 +128,24 @@ def prepare(log, period: float, t_proprio: float, train_fraction: float = 0.6, g
         grid = simulate_grid(ServoModel(tau, period, t_proprio), y, q0)
         data.gravity = gravity_fn(grid)
     return data
+
+
+MIN_SPLIT_READINGS = 10  # per joint, in the training part and in the held-out part each
+
+
+def _check_split(data: GapData, span: float) -> None:
+    """A log too short for the split would give no held-out residual (NaN
+    figures and "no effect needed", which says nothing): a clear error instead."""
+    for j, t in enumerate(data.t_reported):
+        test = int(np.count_nonzero(data.is_test(t)))
+        train = t.size - test
+        if min(train, test) < MIN_SPLIT_READINGS:
+            split = (f"blocks of {data.block:g} s, {len(data.test_slots)} of every {SPLIT_CYCLE} held out"
+                     if data.block > 0 else f"the part after t = {data.t_split:g} s held out")
+            raise ValueError(
+                f"gap log: joint {j} has {train} readings to fit on and {test} held out ({split}); "
+                f"at least {MIN_SPLIT_READINGS} of each are needed. The log spans {span:.3g} s: record a "
+                f"longer one (the README says what a log should exercise)")
 
 
 def arm_gravity(grid: np.ndarray) -> np.ndarray:
