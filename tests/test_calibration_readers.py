@@ -64,7 +64,7 @@ def _bad(tmp_path, text, name="bad.csv"):
     ("t,cmd,pos\n0,0,0\n1,x1,1\n2,2,2\n3,3,3\n", "time=t,commanded=cmd,reported=pos", None,
      "column 'cmd' \\(commanded\\) has a value that is not a number at row 1: 'x1'"),
     ("t,cmd,pos\n0,0,0\n2,1,1\n1,2,2\n3,3,3\n", "time=t,commanded=cmd,reported=pos", None,
-     "does not increase for commanded: row 2"),
+     "does not increase for commanded: row 2 \\(1.0\\) follows row 1 \\(2.0\\)"),  # plain numbers
     ("t,cmd,pos\n0,0,0\n,1,1\n2,2,2\n3,3,3\n", "time=t,commanded=cmd,reported=pos", None,
      "column 't' \\(time\\) is empty at row 1"),
     ("t,cmd,pos\n0,0,0\n1,1,1\n2,2,2\n", "time=t,reported=pos", None,

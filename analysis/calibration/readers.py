@@ -287,7 +287,7 @@ def increasing_samples(tt: np.ndarray, x: np.ndarray, where: str, what: str, tim
     if np.any(d <= 0):
         j = int(np.flatnonzero(d <= 0)[0]) + 1
         raise ValueError(f"{where}: {time_label} does not increase for {what}: row {rows[j]} "
-                         f"({tt[j] / ts!r}) follows row {rows[j - 1]} ({tt[j - 1] / ts!r})")
+                         f"({float(tt[j] / ts)!r}) follows row {rows[j - 1]} ({float(tt[j - 1] / ts)!r})")
     if tt.size < 3:
         raise ValueError(f"{where}: {column_label} has only {tt.size} samples")
     return tt, x
@@ -359,8 +359,8 @@ def read_frames(folder, stamp_unit: str = "s") -> FrameSet:
     d = np.diff(times["stamp"])
     if np.any(d <= 0):
         j = int(np.flatnonzero(d <= 0)[0]) + 1
-        raise ValueError(f"{index}: stamps do not increase: row {j} ({df['stamp'].iloc[j]!r}, file "
-                         f"{df['file'].iloc[j]!r}) follows row {j - 1} ({df['stamp'].iloc[j - 1]!r})")
+        raise ValueError(f"{index}: stamps do not increase: row {j} ({float(df['stamp'].iloc[j])!r}, file "
+                         f"{df['file'].iloc[j]!r}) follows row {j - 1} ({float(df['stamp'].iloc[j - 1])!r})")
     files = [str(f).strip() for f in df["file"]]
     missing = [f for f in files if not (folder / f).is_file()]
     if missing:
