@@ -60,7 +60,7 @@ def interpolate_reading(stamps, q, t: float, beyond: str = "raise") -> np.ndarra
         raise ValueError(f"interpolate_reading: {s.size} stamps but {q.shape[0]} readings")
     if s.size > 1 and np.any(np.diff(s) <= 0):
         i = int(np.flatnonzero(np.diff(s) <= 0)[0]) + 1
-        raise ValueError(f"interpolate_reading: stamps are not increasing at index {i} ({s[i]!r} after {s[i - 1]!r})")
+        raise ValueError(f"interpolate_reading: stamps are not increasing at index {i} ({float(s[i])!r} after {float(s[i - 1])!r})")
     if not math.isfinite(t):
         raise ValueError(f"interpolate_reading: the wanted stamp must be finite, got {t!r}")
     if t < s[0] or t > s[-1]:

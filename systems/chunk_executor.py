@@ -268,14 +268,14 @@ class ChunkExecutor(LeafSystem):
         # its negation; the entry at fault is looked for only if there is one.
         if not np.isfinite(w).all():
             i, j = (int(x) for x in np.argwhere(~np.isfinite(w))[0])
-            raise InvalidChunkError(f"chunk {cid}: waypoints[{i}, {j}] is {w[i, j]!r}, not a finite position")
+            raise InvalidChunkError(f"chunk {cid}: waypoints[{i}, {j}] is {float(w[i, j])!r}, not a finite position")
         dt = tc.step_durations
         if dt.shape != (w.shape[0] - 1,):
             raise InvalidChunkError(f"chunk {cid}: step_durations must have H-1 = {w.shape[0] - 1} entries, got {dt.shape}")
         ok = np.isfinite(dt) & (dt > 0)
         if not ok.all():
             i = int(np.flatnonzero(~ok)[0])
-            raise InvalidChunkError(f"chunk {cid}: step_durations[{i}] is {dt[i]!r}, not a finite duration > 0 s")
+            raise InvalidChunkError(f"chunk {cid}: step_durations[{i}] is {float(dt[i])!r}, not a finite duration > 0 s")
         if not math.isfinite(tc.chunk.t_start):
             raise InvalidChunkError(f"chunk {cid}: t_start is {tc.chunk.t_start!r}")
 

@@ -28,7 +28,7 @@ def test_interpolates_between_stamps_and_handles_the_ends():
     np.testing.assert_allclose(interpolate_reading(s, q, 0.015, "hold"), q[-1])
     np.testing.assert_allclose(interpolate_reading(s, q, 0.016, "extrapolate"), [0.16, -0.016])
     np.testing.assert_allclose(interpolate_reading(s, q, -0.004, "extrapolate"), [-0.04, 0.004])
-    with pytest.raises(ValueError, match="not increasing at index 2"):
+    with pytest.raises(ValueError, match=r"not increasing at index 2 \(0.004 after 0.004\)"):
         interpolate_reading([0.0, 0.004, 0.004], q[:3], 0.001)
     with pytest.raises(ValueError, match="no readings"):
         interpolate_reading([], np.zeros((0, 2)), 0.0)

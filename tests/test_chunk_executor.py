@@ -164,7 +164,7 @@ def test_non_finite_waypoint_is_rejected_and_the_plan_is_not_disturbed(bad):
     assert st["n_rejected"] == 1 and st["active_chunk_id"] == 1
     log = bad_h.ex.splice_log(bad_h.ctx)
     assert log[-1]["chunk_id"] == 2
-    assert "waypoints[1, 2]" in log[-1]["rejected"] and "not a finite position" in log[-1]["rejected"]
+    assert f"waypoints[1, 2] is {bad!r}, not a finite position" in log[-1]["rejected"]  # nan, inf: plain
 
 
 def test_raise_mode_stops_with_a_clear_error():

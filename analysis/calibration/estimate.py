@@ -111,13 +111,13 @@ def check_times(t, what: str = "time", strict: bool = True) -> np.ndarray:
         raise ValueError(f"{what}: expected a 1-D array of times, got shape {t.shape}")
     bad = np.flatnonzero(~np.isfinite(t))
     if bad.size:
-        raise ValueError(f"{what}: {bad.size} times are not finite numbers (first at index {bad[0]}: {t[bad[0]]!r})")
+        raise ValueError(f"{what}: {bad.size} times are not finite numbers (first at index {bad[0]}: {float(t[bad[0]])!r})")
     d = np.diff(t)
     bad = np.flatnonzero(d <= 0 if strict else d < 0)
     if bad.size:
         i = bad[0] + 1
         raise ValueError(f"{what}: times are not {'strictly ' if strict else ''}increasing: index {i} "
-                         f"(t = {t[i]!r}) follows index {i - 1} (t = {t[i - 1]!r}); "
+                         f"(t = {float(t[i])!r}) follows index {i - 1} (t = {float(t[i - 1])!r}); "
                          f"{bad.size} such place(s)")
     return t
 

@@ -35,7 +35,7 @@ def estimate_t_readout(stamps, arrivals, min_frames: int = MIN_FRAMES) -> Estima
     if arrivals.ndim != 1 or not np.all(np.isfinite(arrivals)):
         bad = np.flatnonzero(~np.isfinite(arrivals.ravel()))
         raise ValueError(f"t_readout: arrival times must be a 1-D array of finite numbers"
-                         + (f" (index {bad[0]} is {arrivals.ravel()[bad[0]]!r})" if bad.size else ""))
+                         + (f" (index {bad[0]} is {float(arrivals.ravel()[bad[0]])!r})" if bad.size else ""))
     if stamps.size != arrivals.size:
         raise ValueError(f"t_readout: {stamps.size} stamps but {arrivals.size} arrival times")
     if stamps.size < min_frames:
