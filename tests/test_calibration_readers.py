@@ -37,10 +37,16 @@ def test_headerless_csv_tsv_and_parquet_read_the_same(tmp_path):
     df.to_csv(tmp_path / "noheader.csv", header=False, index=False)
     df.to_csv(tmp_path / "log.tsv", sep="\t", index=False)
     df.to_parquet(tmp_path / "log.parquet")
+    df.to_csv(tmp_path / "semicolons.csv", sep=";", index=False)  # as written where ',' is the decimal mark
+    df.to_csv(tmp_path / "tabs.csv", sep="\t", index=False, header=False)
+    (tmp_path / "bom_crlf.csv").write_bytes(b"\xef\xbb\xbf" + LOG.read_bytes().replace(b"\n", b"\r\n"))
     a = read_joint_log(tmp_path / "noheader.csv", {"time": 0, "commanded": 1, "reported": 2}, UNITS)
     b = read_joint_log(tmp_path / "log.tsv", COLS, UNITS)
     c = read_joint_log(tmp_path / "log.parquet", COLS, UNITS)
-    for x in (a, b, c):
+    semi = read_joint_log(tmp_path / "semicolons.csv", COLS, UNITS)
+    tabs = read_joint_log(tmp_path / "tabs.csv", {"time": 0, "commanded": 1, "reported": 2}, UNITS)
+    bom = read_joint_log(tmp_path / "bom_crlf.csv", COLS, UNITS)  # a spreadsheet's export
+    for x in (a, b, c, semi, tabs, bom):
         np.testing.assert_allclose(x.t_reported, ref.t_reported)
         np.testing.assert_allclose(x.reported, ref.reported)
         np.testing.assert_allclose(x.commanded, ref.commanded)

@@ -26,6 +26,12 @@ def test_headerless_with_column_map_and_units(tmp_path):
     p = tmp_path / "log.csv"
     p.write_text(rows + "\n")
     a = read_arm_log(p)  # documented order: time, cmd0, cmd1, rep0, rep1
+    semi = tmp_path / "semicolons.csv"
+    semi.write_text(rows.replace(",", ";") + "\n")
+    s = read_arm_log(semi)
+    for j in range(2):
+        np.testing.assert_array_equal(s.reported[j], a.reported[j])
+        np.testing.assert_array_equal(s.t_commanded[j], a.t_commanded[j])
     assert a.num_joints == 2 and a.t_commanded[0][0] == pytest.approx(1000.0)
     b = read_arm_log(p, "time=0,commanded=1..2,reported=3;4", "time=ms,position=deg")
     assert b.t_commanded[0][1] == pytest.approx(1.0054)

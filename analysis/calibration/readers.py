@@ -2,8 +2,9 @@
 
 Joint logs (``read_joint_log``)
 -------------------------------
-A CSV (``.csv`` comma-, ``.tsv`` tab-separated, ``.txt`` either; with or
-without a header line; ``#`` comments skipped) or parquet file, one row per logged sample, irregular sampling allowed. The reader takes
+A CSV (``.csv`` comma-separated, or semicolon- or tab-separated when its
+first line has no comma; ``.tsv`` tab-separated; ``.txt`` any of these,
+detected; with or without a header line; ``#`` comments skipped) or parquet file, one row per logged sample, irregular sampling allowed. The reader takes
 an explicit **column map** -- which column holds what -- and **units**:
 
 ========================  =========================================================
@@ -155,13 +156,33 @@ def _unit(units: Mapping, key: str, table: dict, default: str) -> float:
     return table[u]
 
 
+def text_separator(path: Path):
+    """The column separator of a text log: tab for ``.tsv``; for ``.csv`` a
+    comma, unless its first line (not a ``#`` comment, not blank) has no
+    comma but a semicolon or a tab (CSV as written where the decimal mark is
+    a comma, or tab-separated text saved as .csv); None for ``.txt``
+    (pandas sniffs it)."""
+    suffix = path.suffix.lower()
+    if suffix == ".tsv":
+        return "\t"
+    if suffix != ".csv":
+        return None
+    with open(path, encoding="utf-8-sig", errors="replace") as f:
+        first = next((line for line in f if line.strip() and not line.lstrip().startswith("#")), "")
+    if "," not in first:
+        for sep in (";", "\t"):
+            if sep in first:
+                return sep
+    return ","
+
+
 def _read_table(path: Path, header) -> tuple[pd.DataFrame, bool]:
     suffix = path.suffix.lower()
     if suffix in (".parquet", ".pq"):
         return pd.read_parquet(path), True
     if suffix not in (".csv", ".tsv", ".txt"):
         raise ValueError(f"joint log {str(path)!r}: unknown format {suffix!r}; use .csv, .tsv, .txt or .parquet")
-    sep = {".tsv": "\t", ".csv": ","}.get(suffix)  # .txt: sniffed
+    sep = text_separator(path)
     raw = pd.read_csv(path, header=None, sep=sep, engine="python", dtype=str, skip_blank_lines=True,
                       comment="#")
     if raw.empty:

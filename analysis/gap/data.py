@@ -58,7 +58,7 @@ from typing import Mapping, Optional, Union
 import numpy as np
 
 from rtvla.analysis.calibration.readers import (_read_table, increasing_samples, joint_log_from_table, log_units,
-                                                numeric_column, parse_mapping)
+                                                numeric_column, parse_mapping, text_separator)
 
 
 @dataclass
@@ -220,7 +220,7 @@ def _reject_nan_cells(path: Path) -> None:
     suffix = path.suffix.lower()
     if suffix not in (".csv", ".tsv", ".txt"):
         return
-    sep = {".tsv": "\t", ".csv": ","}.get(suffix)
+    sep = text_separator(path)
     try:
         raw = pd.read_csv(path, header=None, sep=sep, engine="python", dtype=str, keep_default_na=False,
                           comment="#", skip_blank_lines=True)
