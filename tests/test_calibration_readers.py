@@ -46,7 +46,10 @@ def test_headerless_csv_tsv_and_parquet_read_the_same(tmp_path):
     semi = read_joint_log(tmp_path / "semicolons.csv", COLS, UNITS)
     tabs = read_joint_log(tmp_path / "tabs.csv", {"time": 0, "commanded": 1, "reported": 2}, UNITS)
     bom = read_joint_log(tmp_path / "bom_crlf.csv", COLS, UNITS)  # a spreadsheet's export
-    for x in (a, b, c, semi, tabs, bom):
+    (tmp_path / "decimal_comma.csv").write_text(  # 1000,5;0,25: semicolons, and commas as decimal marks
+        (tmp_path / "semicolons.csv").read_text().replace(".", ","))
+    comma = read_joint_log(tmp_path / "decimal_comma.csv", COLS, UNITS)
+    for x in (a, b, c, semi, tabs, bom, comma):
         np.testing.assert_allclose(x.t_reported, ref.t_reported)
         np.testing.assert_allclose(x.reported, ref.reported)
         np.testing.assert_allclose(x.commanded, ref.commanded)

@@ -3,7 +3,8 @@
 Joint logs (``read_joint_log``)
 -------------------------------
 A CSV (``.csv`` comma-separated, or semicolon- or tab-separated when its
-first line has no comma; ``.tsv`` tab-separated; ``.txt`` any of these,
+first line has no comma -- with semicolons, a comma in a number is its
+decimal mark; ``.tsv`` tab-separated; ``.txt`` any of these,
 detected; with or without a header line; ``#`` comments skipped) or parquet file, one row per logged sample, irregular sampling allowed. The reader takes
 an explicit **column map** -- which column holds what -- and **units**:
 
@@ -194,8 +195,11 @@ def _read_table(path: Path, header) -> tuple[pd.DataFrame, bool]:
         names = [str(c).strip() for c in raw.iloc[0].tolist()]
         df = raw.iloc[1:].reset_index(drop=True)
         df.columns = names
-        return df, True
-    return raw, False
+    else:
+        df = raw
+    if sep == ";":  # where ';' separates the columns, ',' is the decimal mark (1000,5 = 1000.5)
+        df = df.apply(lambda col: col.str.replace(",", ".", regex=False))
+    return df, bool(header)
 
 
 def _not_number(s: str) -> bool:
