@@ -26,6 +26,8 @@ from typing import Optional
 
 import numpy as np
 
+from rtvla.models.arguments import whole_number
+
 BEYOND = ("raise", "hold", "extrapolate")
 
 
@@ -107,8 +109,7 @@ class JointHistory:
     """
 
     def __init__(self, num_joints: int, capacity: int = 64):
-        if int(capacity) != capacity or capacity < 2:
-            raise ValueError(f"JointHistory: capacity must be an integer >= 2, got {capacity!r}")
+        whole_number(capacity, "JointHistory: capacity", 2)
         self.num_joints, self.capacity = int(num_joints), int(capacity)
         self._s = np.full(self.capacity, np.nan)
         self._q = np.zeros((self.capacity, self.num_joints))

@@ -77,6 +77,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from rtvla.models.arguments import whole_number
+
 RANGE, DEV, VEL, ACC = range(4)
 BLOCKS = ("range", "deviation", "velocity", "acceleration")
 
@@ -219,8 +221,7 @@ class MpcProblem:
     """
 
     def __init__(self, horizon: int, period: float, tau: float, weights: MpcWeights = MpcWeights()):
-        if int(horizon) != horizon or horizon < 1:
-            raise ValueError(f"MpcProblem: horizon N must be an integer >= 1, got {horizon!r}")
+        whole_number(horizon, "MpcProblem: horizon N", 1)
         for name, v in (("period", period), ("tau", tau)):
             if not (math.isfinite(v) and v > 0):
                 raise ValueError(f"MpcProblem: {name} must be a finite number > 0 s, got {v!r}")

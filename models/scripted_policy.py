@@ -17,6 +17,7 @@ import math
 
 import numpy as np
 
+from rtvla.models.arguments import whole_number
 from rtvla.models.demo_path import DemoPath
 
 
@@ -30,8 +31,7 @@ class ScriptedPathPolicy:
     """
 
     def __init__(self, path: DemoPath, horizon: int, dt_demo: float):
-        if int(horizon) != horizon or horizon < 2:
-            raise ValueError(f"ScriptedPathPolicy: horizon H must be an integer >= 2, got {horizon!r}")
+        whole_number(horizon, "ScriptedPathPolicy: horizon H", 2)
         if not (math.isfinite(dt_demo) and dt_demo > 0):
             raise ValueError(f"ScriptedPathPolicy: dt_demo must be > 0 s, got {dt_demo!r}")
         self.path = path

@@ -58,6 +58,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
+from rtvla.models.arguments import positive_finite
 from rtvla.systems.messages import ActionChunk, RequestLayout
 
 _EPS = 1e-9
@@ -118,7 +119,7 @@ class AsyncPolicy(LeafSystem):
         self.dt_demo = float(model.dt_demo)
         if H < 2:
             raise ValueError(f"AsyncPolicy: the model's horizon H must be >= 2, got {H}")
-        self.period = float(period)
+        self.period = positive_finite(period, "AsyncPolicy: period")
         self.latency = latency
         self.seed = int(seed)
 

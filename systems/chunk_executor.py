@@ -97,6 +97,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
+from rtvla.models.arguments import whole_number
 from rtvla.models.retiming import linear_resample as resample  # the retimer's own interpolation
 from rtvla.systems.messages import RequestLayout, TimedChunk
 
@@ -133,11 +134,9 @@ class ChunkExecutor(LeafSystem):
                  on_invalid_chunk: str = "reject", execute_demo: float = 0.0, mode: str = "rtc",
                  deadline: float = math.inf, position_limits=None):
         super().__init__()
-        n = self.num_joints = int(num_joints)
-        if int(horizon) != horizon or horizon < 1:
-            raise ValueError(f"ChunkExecutor: horizon N must be an integer >= 1, got {horizon!r}")
-        if int(capacity) != capacity or capacity < 2:
-            raise ValueError(f"ChunkExecutor: capacity must be an integer >= 2 ticks, got {capacity!r}")
+        n = self.num_joints = whole_number(num_joints, "ChunkExecutor: num_joints", 1)
+        horizon = whole_number(horizon, "ChunkExecutor: horizon N", 1)
+        capacity = whole_number(capacity, "ChunkExecutor: capacity", 2, "ticks")
         for name, v in (("period", period), ("trigger_remaining", trigger_remaining),
                         ("predicted_latency", predicted_latency)):
             if not (math.isfinite(v) and v >= 0) or (name == "period" and v <= 0):

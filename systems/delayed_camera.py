@@ -38,6 +38,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
+from rtvla.models.arguments import whole_number
 from rtvla.systems.messages import Frame
 
 _EPS = 1e-9
@@ -53,7 +54,7 @@ class DelayedCamera(LeafSystem):
             raise ValueError(f"DelayedCamera: fps must be > 0, got {fps!r}")
         if not (math.isfinite(phase) and 0 <= phase < 1.0 / fps):
             raise ValueError(f"DelayedCamera: phase must be in [0, 1/fps) = [0, {1.0 / fps}) s, got {phase!r}")
-        self.world_size = m = int(world_size)
+        self.world_size = m = whole_number(world_size, "DelayedCamera: world_size", 1)
         self.fps = float(fps)
         self.t_camera = float(t_camera)
         self.t_readout = float(t_readout)

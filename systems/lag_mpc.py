@@ -90,6 +90,7 @@ import math
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
+from rtvla.models.arguments import whole_number
 from rtvla.models.mpc_qp import (CODE_HOLD, CODE_OPTIMAL, CODE_PLAN, CODE_RELAXED, MpcController, MpcLimits,
                                  MpcProblem, MpcWeights, priority_interval, safe_step)
 from rtvla.models.state_estimator import LagStateEstimator
@@ -104,14 +105,10 @@ class LagMpc(LeafSystem):
                  initial_q=None, on_invalid_input: str = "raise", time_budget: float | None = None,
                  backend_options: dict | None = None):
         super().__init__()
-        n = self.num_joints = int(num_joints)
-        if int(horizon) != horizon or horizon < 1:
-            raise ValueError(f"LagMpc: horizon N must be an integer >= 1, got {horizon!r}")
-        M = int(horizon) if solver_horizon is None else solver_horizon
-        if int(M) != M or M < 1:
-            raise ValueError(f"LagMpc: solver_horizon must be an integer >= 1, got {solver_horizon!r}")
-        if int(solve_every) != solve_every or solve_every < 1:
-            raise ValueError(f"LagMpc: solve_every must be an integer >= 1, got {solve_every!r}")
+        n = self.num_joints = whole_number(num_joints, "LagMpc: num_joints", 1)
+        horizon = whole_number(horizon, "LagMpc: horizon N", 1)
+        M = horizon if solver_horizon is None else whole_number(solver_horizon, "LagMpc: solver_horizon", 1)
+        solve_every = whole_number(solve_every, "LagMpc: solve_every", 1)
         if on_invalid_input not in ("raise", "hold"):
             raise ValueError(f"LagMpc: on_invalid_input must be 'raise' or 'hold', got {on_invalid_input!r}")
         limits = MpcLimits.for_arm(tau) if limits is None else limits

@@ -25,6 +25,7 @@ import math
 import numpy as np
 from pydrake.systems.primitives import LinearSystem
 
+from rtvla.models.arguments import whole_number
 from rtvla.systems.stage_wiring import split, stage_builder
 from rtvla.systems.primitive_diagram import PrimitiveDiagram
 
@@ -43,8 +44,7 @@ class LagPlant(PrimitiveDiagram):
     """
 
     def __init__(self, num_joints: int, tau: float, period: float, initial_q=None, builder=None, name: str = "plant"):
-        if int(num_joints) != num_joints or num_joints < 1:
-            raise ValueError(f"LagPlant: num_joints must be a positive integer, got {num_joints!r}")
+        num_joints = whole_number(num_joints, "LagPlant: num_joints", 1)
         if not (math.isfinite(tau) and tau > 0):
             raise ValueError(f"LagPlant: tau must be a finite number > 0 s, got {tau!r}")
         if not (math.isfinite(period) and period > 0):

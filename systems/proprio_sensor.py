@@ -50,6 +50,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from rtvla.models.arguments import positive_finite, whole_number
 from rtvla.systems.stage_wiring import stage_builder
 from rtvla.systems.primitive_diagram import PrimitiveDiagram
 from pydrake.systems.primitives import AffineSystem, DiscreteTimeDelay, ZeroOrderHold
@@ -101,7 +102,8 @@ class ProprioSensor(PrimitiveDiagram):
             raise ValueError(f"ProprioSensor: t_proprio must be a finite delay >= 0 s, got {t_proprio!r}")
         if not (math.isfinite(sample_period) and sample_period > 0):
             raise ValueError(f"ProprioSensor: sample_period must be > 0 s, got {sample_period!r}")
-        self.num_joints = n = int(num_joints)
+        self.num_joints = n = whole_number(num_joints, "ProprioSensor: num_joints", 1)
+        positive_finite(period, "ProprioSensor: period")
         self.sample_period = float(sample_period)
         self.period = float(period)
         self.t_proprio = float(t_proprio)

@@ -24,6 +24,7 @@ Args:
 
 from __future__ import annotations
 
+from rtvla.models.arguments import whole_number
 from rtvla.systems.stage_wiring import stage_builder
 from rtvla.systems.primitive_diagram import PrimitiveDiagram
 from pydrake.systems.primitives import Selector, SelectorParams
@@ -37,8 +38,8 @@ class ReferenceCommand(PrimitiveDiagram):
     # element of ``joint_reading``), which is why it replaced a MatrixGain
     # plus a PassThrough that only gave the joint reading a port to land on.
     def __init__(self, num_joints: int, horizon: int, builder=None, name: str = "command"):
-        self.num_joints = n = int(num_joints)
-        self.horizon = int(horizon)
+        self.num_joints = n = whole_number(num_joints, "ReferenceCommand: num_joints", 1)
+        self.horizon = whole_number(horizon, "ReferenceCommand: horizon N", 0)
         P = SelectorParams
         params = P(
             inputs=[P.InputPortParams(name="reference", size=(self.horizon + 1) * n),

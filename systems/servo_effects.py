@@ -68,6 +68,8 @@ import math
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from rtvla.models.arguments import positive_finite, whole_number
+
 # Each effect's parameters, in order; its stage. (The replay's EFFECTS hold the
 # bounds, units and docs; this is what the system needs to run them.)
 PARAMS = {
@@ -154,12 +156,12 @@ class ServoEffects(LeafSystem):
     def __init__(self, num_joints: int, effects: dict, tau: float, period: float, sample_period: float = None,
                  initial_q=None, gravity=None, reading_shift: float = 0.0):
         super().__init__()
-        n = self.num_joints = int(num_joints)
+        n = self.num_joints = whole_number(num_joints, "ServoEffects: num_joints", 1)
         if not (math.isfinite(tau) and tau > 0):
             raise ValueError(f"ServoEffects: tau must be a finite number > 0 s, got {tau!r}")
         if not (math.isfinite(period) and period > 0):
             raise ValueError(f"ServoEffects: period must be a finite number > 0 s, got {period!r}")
-        sp = float(period if sample_period is None else sample_period)
+        sp = positive_finite(period if sample_period is None else sample_period, "ServoEffects: sample_period")
         ratio = period / sp
         if abs(ratio - round(ratio)) > 1e-6 or round(ratio) < 1:
             raise ValueError(f"ServoEffects: period {period!r} s is not a whole multiple of sample_period {sp!r} s")

@@ -75,6 +75,8 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
+from rtvla.models.arguments import whole_number
+
 TRACKS = ("time", "command", "reported", "tip")
 
 
@@ -89,12 +91,9 @@ class SwayRigLayout:
     background: float = 14.0
 
     def __post_init__(self):
-        if int(self.width) != self.width or self.width < 16:
-            raise ValueError(f"SwayRigLayout: width must be an integer >= 16 pixels, got {self.width!r}")
-        if int(self.band_px) != self.band_px or self.band_px < 1:
-            raise ValueError(f"SwayRigLayout: band_px must be a positive integer, got {self.band_px!r}")
-        if int(self.gap_px) != self.gap_px or self.gap_px < 0:
-            raise ValueError(f"SwayRigLayout: gap_px must be an integer >= 0, got {self.gap_px!r}")
+        whole_number(self.width, "SwayRigLayout: width", 16, "pixels")
+        whole_number(self.band_px, "SwayRigLayout: band_px", 1)
+        whole_number(self.gap_px, "SwayRigLayout: gap_px", 0)
         if not (0 < self.amplitude_px < self.width / 2 - 3 * self.marker_sigma_px):
             raise ValueError(f"SwayRigLayout: amplitude_px must be > 0 and keep the marker inside the width "
                              f"({self.width} px), got {self.amplitude_px!r}")

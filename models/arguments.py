@@ -1,0 +1,32 @@
+"""Argument checks shared by constructors across rtvla (systems and models).
+
+One place for the checks that were written out inline in each constructor,
+so that every one of them also says what is wrong with a NaN, an infinity, a
+bool or a string (``int(nan)`` raises "cannot convert float NaN to integer",
+which names no argument).
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+
+
+def whole_number(value, what: str, minimum: int, unit: str = "") -> int:
+    """``value`` as an int, or a ``ValueError`` saying ``what`` must be an
+    integer >= ``minimum`` (``unit`` is appended to the bound, e.g. "ticks").
+    Integral floats (5.0) and numpy integers are accepted; bools are not."""
+    ok = (isinstance(value, numbers.Real) and not isinstance(value, bool)
+          and math.isfinite(value) and float(value).is_integer() and value >= minimum)
+    if not ok:
+        raise ValueError(f"{what} must be an integer >= {minimum}{' ' + unit if unit else ''}, got {value!r}")
+    return int(value)
+
+
+def positive_finite(value, what: str, unit: str = "s") -> float:
+    """``value`` as a float, or a ``ValueError`` saying ``what`` must be a
+    finite number > 0 (in ``unit``)."""
+    ok = isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value) and value > 0
+    if not ok:
+        raise ValueError(f"{what} must be a finite number > 0{' ' + unit if unit else ''}, got {value!r}")
+    return float(value)
