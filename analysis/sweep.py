@@ -37,7 +37,6 @@ from __future__ import annotations
 import datetime
 import itertools
 import json
-import math
 import os
 import socket
 import tempfile
@@ -50,6 +49,7 @@ import pandas as pd
 from rtvla.analysis.rollout import (EpisodeSpec, RolloutError, build_scenario, check_delay_scale, check_mode,
                                     check_plant, check_speed, check_workers, order_columns, parse_value,
                                     resolve_task, run_specs)
+from rtvla.diagrams.logs import json_safe
 
 SUMMARY_COLUMNS = ("episodes", "successes", "success_rate", "running", "median_cycle_time", "failures_precise",
                    "median_failure_progress", "top_failure_phase", "top_failure_cause")
@@ -160,16 +160,6 @@ def in_shard(spec: EpisodeSpec, shard) -> bool:
 
 # ----------------------------------------------------------------- the store
 
-def _jsonable(v):
-    if isinstance(v, (float, np.floating)):
-        return None if math.isnan(v) else float(v)
-    if isinstance(v, (bool, np.bool_)):
-        return bool(v)
-    if isinstance(v, (int, np.integer)):
-        return int(v)
-    return v
-
-
 class EpisodeStore:
     """One JSON file per finished episode under ``root/episodes/`` (see the
     module docstring).
@@ -205,7 +195,7 @@ class EpisodeStore:
 
     def put(self, spec: EpisodeSpec, row: dict) -> Path:
         """Store ``row`` as the result of ``spec``, durably, now."""
-        record = {"key": spec.key(), "row": {k: _jsonable(v) for k, v in row.items()},
+        record = {"key": spec.key(), "row": json_safe(row),
                   "finished_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
                   "host": socket.gethostname()}
         path = self.path(spec)

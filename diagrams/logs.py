@@ -114,9 +114,30 @@ def frame_table(log: pd.DataFrame) -> pd.DataFrame:
     return df.rename(columns=lambda c: c.removeprefix("camera.")).reset_index(drop=True)
 
 
+def json_safe(value):
+    """``value`` (a dict, list, tuple or scalar, numpy scalars included) with
+    every non-finite float as None, so that it dumps as strict JSON: ``NaN``
+    is not JSON, and JSON readers other than Python's (a browser's
+    ``JSON.parse``, most languages' parsers) refuse it. In our summaries a
+    figure is NaN exactly where it is not defined (no splice, nothing moved),
+    and that is what null says."""
+    if isinstance(value, dict):
+        return {k: json_safe(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_safe(v) for v in value]
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        return float(value) if np.isfinite(value) else None
+    return value
+
+
 def save_episode(result, out_dir) -> dict[str, Path]:
     """Write ``log.parquet``, ``chunks.parquet``, ``frames.parquet``,
-    ``scenario.yaml`` and ``summary.json`` into ``out_dir``; return their paths."""
+    ``scenario.yaml`` and ``summary.json`` (strict JSON: null where a figure
+    is not defined, see ``json_safe``) into ``out_dir``; return their paths."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     paths = {
@@ -130,5 +151,6 @@ def save_episode(result, out_dir) -> dict[str, Path]:
     result.chunks.to_parquet(paths["chunks"], index=False)
     result.frames.to_parquet(paths["frames"], index=False)
     paths["scenario"].write_text(dump_scenario(result.scenario))
-    paths["summary"].write_text(json.dumps(result.summary, indent=2, sort_keys=True) + "\n")
+    paths["summary"].write_text(json.dumps(json_safe(result.summary), indent=2, sort_keys=True, allow_nan=False)
+                                + "\n")
     return paths

@@ -85,3 +85,16 @@ def test_an_unusable_out_is_a_clear_error_before_any_work(argv, work, tmp_path, 
     err = capsys.readouterr().err
     assert err.startswith("rtvla: error: --out ") and "folder" in err, err
     assert file.read_text() == "not a folder"
+
+
+def test_summary_json_is_strict_json_with_null_where_a_figure_is_not_defined(tmp_path, capsys):
+    # 0.1 s: the arm has not moved yet, so the lag that aligns the paths is not defined.
+    out = tmp_path / "run"
+    assert main(["simulate", "--scenario", "lag", "--set", "{duration: 0.1}", "--out", str(out), "--quiet"]) == 0
+
+    def refuse(constant):
+        raise AssertionError(f"{constant} is not JSON")
+
+    summary = json.loads((out / "summary.json").read_text(), parse_constant=refuse)
+    assert summary["lag"] is None and summary["splice_jump_ratio"] is None and summary["peak_velocity"] == 0.0
+    assert isinstance(summary["tracking_rms"], float)

@@ -315,3 +315,16 @@ def test_read_table_says_what_is_wrong_with_a_file_that_is_no_episode_table(tmp_
     other.write_text("task,speed\nlatch,1\n")
     with pytest.raises(RolloutError, match=r"lacks the column\(s\) \['success', 'outcome'\]"):
         read_table(other)
+
+
+def test_the_store_keeps_a_row_with_non_finite_figures_as_null(tmp_path):
+    # Before, an infinite figure made put() raise (strict JSON), losing the episode.
+    grid = SweepGrid(tasks=("latch",), speeds=(3.0,), seeds=(0,), plant="lag", overrides=SHORT)
+    store = EpisodeStore(tmp_path / "sweep", SHORT)
+    spec = next(iter(grid.specs()))
+    path = store.put(spec, {**spec.key(), "success": np.bool_(True), "n": np.int64(3), "cycle_time": np.float64(2.5),
+                            "ratio": float("inf"), "lag": float("nan"), "per_joint": [1.0, float("nan")]})
+    row = json.loads(path.read_text())["row"]
+    assert row["ratio"] is None and row["lag"] is None and row["per_joint"] == [1.0, None]
+    assert row["success"] is True and row["n"] == 3 and row["cycle_time"] == 2.5
+    assert store.load()[path.stem]["cycle_time"] == 2.5
