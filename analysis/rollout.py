@@ -59,6 +59,7 @@ from typing import Callable, Iterable, Iterator
 import numpy as np
 import pandas as pd
 
+from rtvla.diagrams.logs import json_safe
 from rtvla.diagrams.scenario import Scenario, ScenarioError, apply_overrides, load_scenario, scenario_names, validate
 from rtvla.systems.chunk_executor import MODES  # the executor's own list: rtc, naive, sync
 
@@ -295,6 +296,55 @@ def _get(obj, path: str):
     return obj
 
 
+def _override_paths(text: str) -> list:
+    """The dotted paths of the fields the YAML overrides ``text`` sets (into
+    mappings, not into lists); a ``ScenarioError`` if it is not a valid
+    override (``apply_overrides``'s own check)."""
+    from pydrake.common.yaml import yaml_load
+
+    if not (text or "").strip():
+        return []
+    apply_overrides(Scenario(), text, source="--set")  # unknown keys, bad values, bad YAML: its errors
+    paths = []
+
+    def walk(data, prefix):
+        for k, v in data.items():
+            if isinstance(v, dict) and v:
+                walk(v, f"{prefix}{k}.")
+            else:
+                paths.append(f"{prefix}{k}")
+    walk(yaml_load(data=text) or {}, "")
+    return paths
+
+
+def check_overrides(text: str) -> str:
+    """``text`` (the ``--set`` YAML of a rollout or sweep), or a
+    ``RolloutError`` if it sets a field that has its own axis: the axis
+    would silently win (speed, seed, plant, mode), or the rows would name
+    another task than the one that ran (task.name)."""
+    for path in _override_paths(text):
+        if path in RESERVED_FIELDS:
+            raise RolloutError(f"--set sets {path!r}, which has its own axis: use the {RESERVED_FIELDS[path]} "
+                               f"argument")
+    return text or ""
+
+
+def canonical_overrides(text: str) -> str:
+    """The overrides ``text`` as the typed values of the fields it sets
+    (sorted JSON): equal for texts that set the same values however they are
+    written ("{duration: 3}" and "{duration:  3.0}")."""
+    paths = _override_paths(text)
+    if not paths:
+        return ""
+    s = apply_overrides(Scenario(), text, source="--set")
+
+    def plain(v):  # a dataclass (an effect) or a list of them as plain data
+        if dataclasses.is_dataclass(v):
+            return dataclasses.asdict(v)
+        return [plain(x) for x in v] if isinstance(v, list) else v
+    return json.dumps(json_safe({p: plain(_get(s, p)) for p in paths}), sort_keys=True)
+
+
 def build_scenario(spec: EpisodeSpec) -> Scenario:
     """The validated ``Scenario`` of ``spec``: the task's named scenario, then
     ``spec.overrides``, then the grid fields, plant, speed, seed and mode, then
@@ -524,6 +574,7 @@ def rollout(task: str, speed: float, mode: str = "rtc", episodes: int | None = N
     seeds = list(seeds)
     if not seeds:
         raise RolloutError("seeds must not be empty")
+    overrides = check_overrides(overrides)
     specs = [EpisodeSpec(task, speed, mode, seed, plant, delay_scale, tuple((grid or {}).items()), overrides)
              for seed in seeds]
     check_workers(jobs, max_tasks_per_child)

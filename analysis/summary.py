@@ -18,6 +18,9 @@
 - ``n_chunks`` (chunks spliced into the plan), ``n_rejected_chunks``,
   ``n_inferences`` (inferences the policy started), ``mean_latency`` (s, mean
   request-to-answer time of the spliced chunks), ``max_splice_late`` (s).
+- ``policy_timeout`` (bool): a request stayed unanswered past the executor's
+  deadline, so the arm finished its plan and held from then on;
+  ``policy_timeout_time`` (s, the first tick that says so; NaN without one).
 - ``splice_step_max`` / ``chunk_step_max`` (rad): the largest step-to-step
   change of the reference (``executor.reference``, any joint) from the tick
   before a splice to the splice's first tick, and the largest at every other
@@ -113,6 +116,7 @@ def summarize(log: pd.DataFrame, chunks: pd.DataFrame, scenario, wall_time: floa
     duration = float(t[-1] - t[0]) if len(t) else 0.0
     out = task_outcome(log, scenario) if scenario.task.name else {}
     splice_step, chunk_step = splice_steps(log, chunks, h)
+    timed_out = log.index[log["executor.policy_timeout"] > 0.5]
     return out | {
         "scenario": scenario.name,
         "seed": scenario.seed,
@@ -136,4 +140,6 @@ def summarize(log: pd.DataFrame, chunks: pd.DataFrame, scenario, wall_time: floa
         "splice_step_max": splice_step,
         "chunk_step_max": chunk_step,
         "splice_jump_ratio": splice_step / chunk_step if chunk_step > 0 else float("nan"),
+        "policy_timeout": bool(len(timed_out)),
+        "policy_timeout_time": float(log.loc[timed_out[0], "time"]) if len(timed_out) else float("nan"),
     }

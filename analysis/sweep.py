@@ -46,9 +46,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from rtvla.analysis.rollout import (EpisodeSpec, RolloutError, build_scenario, check_delay_scale, check_mode,
-                                    check_plant, check_speed, check_workers, order_columns, parse_value,
-                                    resolve_task, run_specs)
+from rtvla.analysis.rollout import (EpisodeSpec, RolloutError, build_scenario, canonical_overrides, check_delay_scale,
+                                    check_mode, check_overrides, check_plant, check_speed, check_workers,
+                                    order_columns, parse_value, resolve_task, run_specs)
 from rtvla.diagrams.logs import json_safe
 
 SUMMARY_COLUMNS = ("episodes", "successes", "success_rate", "running", "median_cycle_time", "failures_precise",
@@ -105,6 +105,7 @@ class SweepGrid:
             raise RolloutError(f"a grid field is given twice: {[p for p, _ in fields]}")
         object.__setattr__(self, "fields", tuple(fields))
         object.__setattr__(self, "plant", check_plant(self.plant))
+        object.__setattr__(self, "overrides", check_overrides(self.overrides))
         if self.seeds is None:
             e = self.episodes
             if isinstance(e, bool) or not isinstance(e, (int, np.integer)) or e < 1:
@@ -184,7 +185,12 @@ class EpisodeStore:
             if not isinstance(theirs, dict):
                 raise RolloutError(f"{manifest} is not a sweep manifest; use another --out")
             for k in mine:
-                if theirs.get(k) != mine[k]:
+                if k == "overrides":  # the same values, however they are written
+                    same = (isinstance(theirs.get(k), str)
+                            and canonical_overrides(theirs[k]) == canonical_overrides(mine[k]))
+                else:
+                    same = theirs.get(k) == mine[k]
+                if not same:
                     raise RolloutError(f"{self.root} holds a sweep made with {k} {theirs.get(k)!r}; this one has "
                                        f"{mine[k]!r}: use another --out (or the same {k})")
         else:

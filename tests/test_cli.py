@@ -98,3 +98,25 @@ def test_summary_json_is_strict_json_with_null_where_a_figure_is_not_defined(tmp
     summary = json.loads((out / "summary.json").read_text(), parse_constant=refuse)
     assert summary["lag"] is None and summary["splice_jump_ratio"] is None and summary["peak_velocity"] == 0.0
     assert isinstance(summary["tracking_rms"], float)
+
+
+def test_simulate_says_a_task_outcome_and_a_policy_timeout(tmp_path, capsys):
+    # The deadline (30 ms) passes before the first answer (~50 ms): the task fails with cause "policy timeout".
+    argv = ["simulate", "--scenario", "latch", "--set", "{plant: {kind: lag}, executor: {deadline: 0.03}}",
+            "--out", str(tmp_path / "latch"), "--quiet"]
+    assert main(argv) == 0
+    out = capsys.readouterr().out
+    assert "pick_and_latch: failure at t = 0.036 s in phase to_piece0 (policy timeout)" in out
+    assert "policy timeout at t = 0.036 s" in out and "lag not defined (the arm did not move)" in out
+    # Without a task the timeout is in the summary and said too.
+    argv = ["simulate", "--scenario", "lag", "--set", "{duration: 1, policy: {latency: {mean: 5}}}",
+            "--out", str(tmp_path / "lag"), "--quiet"]
+    assert main(argv) == 0
+    assert "policy timeout at t = 0.504 s" in capsys.readouterr().out
+    summary = json.loads((tmp_path / "lag" / "summary.json").read_text())
+    assert summary["policy_timeout"] is True and summary["policy_timeout_time"] == 0.504
+    assert main(["simulate", "--scenario", "lag", "--set", "{duration: 1}", "--out", str(tmp_path / "ok"),
+                 "--quiet"]) == 0
+    assert "policy timeout" not in capsys.readouterr().out
+    summary = json.loads((tmp_path / "ok" / "summary.json").read_text())
+    assert summary["policy_timeout"] is False and summary["policy_timeout_time"] is None

@@ -155,6 +155,17 @@ def test_bad_input_names_the_value():
     (["sweep", "--task", "latch", "--jobs", "0"], "jobs must be an integer >= 1, got 0"),
     (["sweep", "--task", "latch", "--seeds", "0,x"], "--seeds: 'x' is not an integer"),
     (["rollout", "--task", "latch", "--speed", "1", "--jobs", "0"], "jobs must be an integer >= 1, got 0"),
+    # before, each of these ran: 10 seeds, seed 1 counted twice, --episodes ignored, the empty item dropped
+    (["rollout", "--task", "latch", "--speed", "1", "--seeds", ""], "--seeds has no values: ''"),
+    (["rollout", "--task", "latch", "--speed", "1", "--seeds", "1,1"], "--seeds: seed 1 is given twice"),
+    (["rollout", "--task", "latch", "--speed", "1", "--seeds", "1", "--episodes", "3"],
+     "give --episodes or --seeds, not both"),
+    (["sweep", "--task", "latch", "--speeds", "1,,2"], "--speeds: an empty item in '1,,2'"),
+    # the rows would have named latch while shirt folding ran; the axis would have overridden the 2
+    (["rollout", "--task", "latch", "--speed", "1", "--set", "{task: {name: shirt_folding}}"],
+     "--set sets 'task.name', which has its own axis: use the task argument"),
+    (["sweep", "--task", "latch", "--set", "{speed: {factor: 2}}"],
+     "--set sets 'speed.factor', which has its own axis: use the speed argument"),
 ])
 def test_the_cli_refuses_bad_input_with_exit_code_2(tmp_path, capsys, argv, message):
     out = tmp_path / "out"
@@ -293,6 +304,13 @@ def test_figures_are_written_and_an_ambiguous_table_is_refused(tmp_path, capsys)
     assert "--where plant=VALUE" in capsys.readouterr().err
     assert main(["figures", str(table_file), "--out", str(tmp_path / "cli"), "--where", "plant=arm"]) == 0
     assert (tmp_path / "cli" / "cycle_times.png").stat().st_size > 10_000
+    # --speeds: each must be a number the table has (before: 'abc' was a traceback, 5 drew 1, 2, 3 silently)
+    base = ["figures", str(table_file), "--out", str(tmp_path / "cli"), "--where", "plant=arm"]
+    speeds = ", ".join(f"{v:g}" for v in sorted(two_plants["speed"].unique()))
+    assert main(base + ["--speeds", "abc"]) == 2
+    assert "--speeds: 'abc' is not a number" in capsys.readouterr().err
+    assert main(base + ["--speeds", "1,5"]) == 2
+    assert f"--speeds: the table has no episode at speed 5 (its speeds: {speeds})" in capsys.readouterr().err
 
 
 def test_read_table_says_what_is_wrong_with_a_file_that_is_no_episode_table(tmp_path):
@@ -328,3 +346,10 @@ def test_the_store_keeps_a_row_with_non_finite_figures_as_null(tmp_path):
     assert row["ratio"] is None and row["lag"] is None and row["per_joint"] == [1.0, None]
     assert row["success"] is True and row["n"] == 3 and row["cycle_time"] == 2.5
     assert store.load()[path.stem]["cycle_time"] == 2.5
+
+
+def test_the_store_takes_the_same_overrides_however_they_are_written(tmp_path):
+    EpisodeStore(tmp_path, "{duration: 3}")
+    EpisodeStore(tmp_path, "{duration:  3.0}")  # the same value: the sweep resumes
+    with pytest.raises(RolloutError, match="made with overrides '{duration: 3}'"):
+        EpisodeStore(tmp_path, "{duration: 4}")

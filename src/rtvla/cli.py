@@ -89,8 +89,20 @@ def _simulate(args) -> int:
     s = result.summary
     print(f"scenario {s['scenario']} (seed {s['seed']}): {s['duration']:.2f} s simulated "
           f"in {s['wall_time']:.2f} s ({s['realtime_factor']:.1f}x real time)")
+    if "outcome" in s:  # a task: its verdict first
+        if s["outcome"] == "success":
+            print(f"  {s['task']}: success, cycle time {s['cycle_time']:.2f} s")
+        elif s["outcome"] == "failure":
+            print(f"  {s['task']}: failure at t = {s['failure_time']:.3f} s in phase {s['failure_phase']} "
+                  f"({s['failure_cause']}), progress {s['progress']:.0%}")
+        else:
+            print(f"  {s['task']}: not finished when the episode ended, progress {s['progress']:.0%}")
+    if s["policy_timeout"]:
+        print(f"  policy timeout at t = {s['policy_timeout_time']:.3f} s: a request went unanswered past the "
+              f"executor's deadline; the arm finished its plan and held")
+    lag = f"{s['lag'] * 1e3:.0f} ms" if s["lag"] == s["lag"] else "not defined (the arm did not move)"
     print(f"  tracking error (reference vs realised): RMS {s['tracking_rms'] * 1e3:.2f} mrad, "
-          f"max {s['tracking_max'] * 1e3:.2f} mrad; lag {s['lag'] * 1e3:.0f} ms")
+          f"max {s['tracking_max'] * 1e3:.2f} mrad; lag {lag}")
     print(f"  peaks: velocity {s['peak_velocity']:.3f} rad/s, acceleration {s['peak_acceleration']:.2f} rad/s^2, "
           f"jerk {s['peak_jerk']:.1f} rad/s^3")
     print(f"  chunks spliced {s['n_chunks']}, rejected {s['n_rejected_chunks']}, inferences {s['n_inferences']}")
@@ -163,24 +175,41 @@ def _gap(args) -> int:
 
 
 def _csv_list(text: str, what: str) -> list:
-    items = [t.strip() for t in str(text).split(",") if t.strip()]
-    if not items:
-        from rtvla.analysis.rollout import RolloutError
+    """The comma-separated items of ``text``; an empty list or an empty item
+    ("1,,2": a typo, not a value to drop) is an error naming ``what``."""
+    from rtvla.analysis.rollout import RolloutError
 
+    items = [t.strip() for t in str(text).split(",")]
+    if not any(items):
         raise RolloutError(f"{what} has no values: {text!r}")
+    if not all(items):
+        raise RolloutError(f"{what}: an empty item in {text!r}")
     return items
 
 
 def _seed_list(text: str) -> list:
+    from rtvla.analysis.rollout import RolloutError
+
     out = []
     for item in _csv_list(text, "--seeds"):
         try:
             out.append(int(item))
         except ValueError:
-            from rtvla.analysis.rollout import RolloutError
-
             raise RolloutError(f"--seeds: {item!r} is not an integer") from None
+        if out.count(out[-1]) > 1:  # the same episode twice would count twice
+            raise RolloutError(f"--seeds: seed {out[-1]} is given twice in {text!r}")
     return out
+
+
+def _seeds_or_episodes(args):
+    """``(episodes, seeds)`` from ``--episodes`` / ``--seeds``: one of them."""
+    from rtvla.analysis.rollout import RolloutError
+
+    if args.seeds is None:
+        return (10 if args.episodes is None else args.episodes), None
+    if args.episodes is not None:
+        raise RolloutError("give --episodes or --seeds, not both")
+    return None, _seed_list(args.seeds)
 
 
 def _write_scenario(spec, path) -> None:
@@ -195,7 +224,7 @@ def _rollout(args) -> int:
 
     from rtvla.analysis.rollout import EpisodeSpec, describe, rollout, write_table
 
-    seeds = _seed_list(args.seeds) if args.seeds else None
+    episodes, seeds = _seeds_or_episodes(args)
     out = Path(args.out)
     if out.suffix not in ("", ".parquet", ".csv"):
         from rtvla.analysis.rollout import RolloutError
@@ -205,8 +234,7 @@ def _rollout(args) -> int:
         _output_file(out)
     else:
         _output_folder(out)
-    table = rollout(args.task, args.speed, args.mode, episodes=args.episodes if seeds is None else None,
-                    seeds=seeds, plant=args.plant, overrides=args.set or "", delay_scale=args.delay_scale,
+    table = rollout(args.task, args.speed, args.mode, episodes=episodes, seeds=seeds, plant=args.plant, overrides=args.set or "", delay_scale=args.delay_scale,
                     jobs=args.jobs if args.jobs is not None else (os.cpu_count() or 1),
                     max_tasks_per_child=args.max_tasks_per_child,
                     progress=not args.quiet)
@@ -231,13 +259,13 @@ def _sweep(args) -> int:
         from rtvla.analysis.rollout import task_scenarios
 
         tasks = sorted(task_scenarios())
+    episodes, seeds = _seeds_or_episodes(args)
     grid = SweepGrid(
         tasks=tuple(tasks), speeds=tuple(_csv_list(args.speeds, "--speeds")),
         delay_scales=tuple(_csv_list(args.delay_scale, "--delay-scale")),
         modes=tuple(_csv_list(args.modes, "--modes")),
         fields=tuple(parse_grid(g) for g in args.grid or ()),
-        episodes=args.episodes if not args.seeds else None,
-        seeds=tuple(_seed_list(args.seeds)) if args.seeds else None,
+        episodes=episodes, seeds=None if seeds is None else tuple(seeds),
         plant=args.plant, overrides=args.set or "")
     shard = parse_shard(args.shard) if args.shard else None
     _output_folder(args.out)
@@ -275,7 +303,23 @@ def _figures(args) -> int:
 
     table = read_table(args.table)
     _output_folder(args.out)
-    speeds = tuple(float(s) for s in _csv_list(args.speeds, "--speeds"))
+    speeds = (1.0, 2.0, 3.0)
+    if args.speeds is not None:
+        import numpy as np
+
+        from rtvla.analysis.rollout import RolloutError
+
+        present = sorted(table["speed"].astype(float).unique())
+        speeds = []
+        for item in _csv_list(args.speeds, "--speeds"):
+            try:
+                speeds.append(float(item))
+            except ValueError:
+                raise RolloutError(f"--speeds: {item!r} is not a number") from None
+            if not np.isclose(present, speeds[-1]).any():
+                raise RolloutError(f"--speeds: the table has no episode at speed {item} (its speeds: "
+                                   f"{', '.join(f'{v:g}' for v in present)})")
+        speeds = tuple(speeds)
     paths = write_figures(table, args.out, where=parse_where(args.where), speeds=speeds,
                           min_success=args.min_success)
     for name, path in paths.items():
@@ -286,7 +330,7 @@ def _figures(args) -> int:
 def _add_episode_args(a) -> None:
     from rtvla.analysis.rollout import MODES, PLANTS
 
-    a.add_argument("--episodes", type=int, default=10, help="run seeds 0..N-1 (default 10)")
+    a.add_argument("--episodes", type=int, default=None, help="run seeds 0..N-1 (default 10)")
     a.add_argument("--seeds", metavar="LIST", default=None, help="comma-separated seeds instead of --episodes")
     a.add_argument("--plant", default="arm", choices=PLANTS,
                    help="arm: the MultibodyPlant arm (the task scenarios' own); lag: the ideal first-order lag, "
@@ -447,7 +491,9 @@ def make_parser() -> argparse.ArgumentParser:
     fg.add_argument("--out", required=True, metavar="DIR", help="output folder")
     fg.add_argument("--where", action="append", metavar="COLUMN=VALUE",
                     help="keep only these episodes, e.g. mode=naive (repeatable)")
-    fg.add_argument("--speeds", default="1,2,3", help="speeds of the failure figure's rows (default 1,2,3)")
+    fg.add_argument("--speeds", default=None,
+                    help="speeds of the failure figure's rows, each in the table (default: those of 1,2,3 in "
+                         "the table, or all of its speeds if none is)")
     fg.add_argument("--min-success", type=float, default=0.8,
                     help="success rate a speed needs to be the 'sped up' bar (default 0.8)")
     fg.set_defaults(func=_figures)
