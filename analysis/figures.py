@@ -71,7 +71,8 @@ def reference_slice(table: pd.DataFrame, where: dict | None = None) -> tuple:
             continue
         pref = PREFERRED.get(col)
         if pref is None or pref not in set(values):
-            raise RolloutError(f"the table has several values of {col} ({sorted(values)}): choose one with "
+            shown = ", ".join(str(v.item() if hasattr(v, "item") else v) for v in sorted(values))
+            raise RolloutError(f"the table has several values of {col} ({shown}): choose one with "
                                f"--where {col}=VALUE")
         rows, chosen[col] = rows[rows[col] == pref], pref
     return rows, chosen

@@ -13,6 +13,7 @@ dotted path (``delays.t_camera``) and what is wrong with it.
 
 
 
+import copy
 import dataclasses
 import math
 import re
@@ -376,13 +377,21 @@ def load_scenario(name: str = "default", overrides: typing.Optional[str] = None)
     """The named scenario (or a YAML file path), with YAML ``overrides`` applied, validated."""
     path = Path(name)
     if path.suffix in (".yaml", ".yml"):
+        if path.is_dir():
+            raise ScenarioError(f"scenario file {name!r} is a folder, not a YAML file")
         if not path.is_file():
             raise ScenarioError(f"scenario file {name!r} does not exist")
+    elif path.exists() or path.suffix or "/" in str(name) or "\\" in str(name):  # a path, not a name
+        raise ScenarioError(f"scenario {name!r}: give a scenario name ({', '.join(scenario_names())}) or a "
+                            f"scenario file ending in .yaml or .yml")
     else:
         path = scenario_dir() / f"{name}.yaml"
         if not path.is_file():
             raise ScenarioError(f"unknown scenario {name!r}; the named scenarios are: {', '.join(scenario_names())}")
-    scenario = apply_overrides(Scenario(), path.read_text(), source=str(path))
+    text = path.read_text()
+    if not text.strip():
+        raise ScenarioError(f"scenario file {str(path)!r} is empty")
+    scenario = apply_overrides(Scenario(), text, source=str(path))
     if overrides:
         scenario = apply_overrides(scenario, overrides, source="override")
     validate(scenario)
@@ -395,8 +404,8 @@ def apply_overrides(scenario: Scenario, text: str, source: str = "override") -> 
         data = yaml_load(data=text) if text.strip() else {}
     except Exception as e:  # the YAML parser's own message says where
         raise ScenarioError(f"{source}: not valid YAML: {e}") from None
-    if data is None:
-        data = {}
+    if not data:  # empty, only comments, or {}: nothing to apply
+        return copy.deepcopy(scenario)
     if not isinstance(data, dict):
         raise ScenarioError(f"{source}: expected a YAML mapping of scenario fields, got {type(data).__name__}")
     if _check_keys(Scenario, data, "", source):  # numbers written as 1e-3: load them as numbers
@@ -577,6 +586,11 @@ def validate(s: Scenario, num_joints: typing.Optional[int] = None) -> None:
     _one_of(s, "executor.mode", EXECUTOR_MODES)
     _one_of(s, "command.kind", ("reference", "mpc"))
     _one_of(s, "command.backend", ("dense", "osqp", "acados"))
+    if s.command.kind == "mpc" and s.command.backend == "acados":
+        from rtvla.models import mpc_acados
+
+        if not mpc_acados.installed():  # before the run, not as an ImportError inside it
+            raise ScenarioError(f"scenario.command.backend is 'acados', but {mpc_acados.install_hint()}")
     _one_of(s, "command.on_invalid_input", ("raise", "hold"))
     _positive(s, "command.tau")
     for p in ("command.lambda_cmd", "command.lambda_lag", "command.lambda_delta", "command.lambda_delta2",

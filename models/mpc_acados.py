@@ -66,6 +66,18 @@ def configure_environment() -> Path:
     return root
 
 
+def installed() -> bool:
+    """True if the acados package is installed (found without importing it:
+    cheap enough for a scenario check before a run)."""
+    import importlib.util
+
+    return importlib.util.find_spec("acados") is not None
+
+
+def install_hint() -> str:
+    return _INSTALL_HINT
+
+
 def available() -> bool:
     """True if the acados package can be imported."""
     try:

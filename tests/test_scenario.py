@@ -115,3 +115,31 @@ def test_a_scenario_file_with_exponent_numbers_loads(tmp_path):
     s = load_scenario(str(f))
     assert s.plant.kind == "lag" and s.delays.t_proprio == 0.02
     assert load_scenario(str(f), "{delays: {t_camera: 3e-2}}").delays.t_proprio == 0.02
+
+
+def test_a_path_that_is_no_scenario_file_and_an_empty_file_are_clear_errors(tmp_path):
+    with pytest.raises(ScenarioError, match=r"give a scenario name \(default, .*\) or a scenario file ending in .yaml"):
+        load_scenario(str(tmp_path))  # a folder
+    (tmp_path / "log.csv").write_text("t,q\n")
+    with pytest.raises(ScenarioError, match="or a scenario file ending in .yaml or .yml"):
+        load_scenario(str(tmp_path / "log.csv"))
+    (tmp_path / "empty.yaml").write_text("\n")
+    with pytest.raises(ScenarioError, match="empty.yaml' is empty"):  # before: a TypeError from the YAML loader
+        load_scenario(str(tmp_path / "empty.yaml"))
+    (tmp_path / "dir.yaml").mkdir()
+    with pytest.raises(ScenarioError, match="dir.yaml' is a folder"):
+        load_scenario(str(tmp_path / "dir.yaml"))
+    s = load_scenario("lag")
+    for nothing in ("", "# a comment only", "{}"):
+        t = apply_overrides(s, nothing)
+        assert t == s and t is not s and t.delays is not s.delays
+
+
+def test_the_acados_back_end_without_its_package_is_refused_before_the_run(monkeypatch):
+    from rtvla.models import mpc_acados
+
+    monkeypatch.setattr(mpc_acados, "installed", lambda: False)
+    with pytest.raises(ScenarioError, match="scenario.command.backend is 'acados', but the acados back-end needs"):
+        load_scenario("mpc3x", "{command: {backend: acados}}")
+    load_scenario("mpc3x", "{command: {backend: osqp}}")  # the others need nothing
+    load_scenario("default", "{command: {backend: acados}}")  # command = reference: no MPC, no solver

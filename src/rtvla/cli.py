@@ -375,7 +375,7 @@ def make_parser() -> argparse.ArgumentParser:
         "calibrate", help="estimate the delays from calibration recordings; write a delays YAML",
         description="Estimate the system's delays (paper, section 3.2) from recordings of the calibration rigs "
                     "and write them as a YAML override that `rtvla simulate --set \"$(cat delays.yaml)\"` "
-                    "accepts (uncertainties, standard errors, as comments). Formats: rtvla/analysis/calibration/"
+                    "accepts (uncertainties, standard errors, as comments). Formats: analysis/calibration/"
                     "readers.py.")
     cal.set_defaults(func=_calibrate, calibrate_parser=cal)
     cal_sub = cal.add_subparsers(dest="what", metavar="RIG")
@@ -419,7 +419,7 @@ def make_parser() -> argparse.ArgumentParser:
                     "LagPlant-equivalent), rank candidate effects by held-out residual reduction, add them in "
                     "turn, re-simulate in Drake with them, and write gap.md, gap.png, scenario.yaml (the "
                     "scenario with the effects: `rtvla simulate --scenario DIR/scenario.yaml` uses them) and "
-                    "measured_against.yaml into --out. Format: rtvla/analysis/gap/data.py and the README.")
+                    "measured_against.yaml into --out. Format: analysis/gap/data.py (rtvla.analysis.gap.data) and the README.")
     gap.add_argument("measured", metavar="MEASURED", help="the log: .csv/.tsv/.txt (header optional) or .parquet")
     gap.add_argument("--scenario", default="default", help="a named scenario or a scenario YAML file")
     gap.add_argument("--set", metavar="YAML", default=None, help="scenario overrides as YAML text")
@@ -473,7 +473,7 @@ def make_parser() -> argparse.ArgumentParser:
     sw.add_argument("--modes", default="rtc", help=f"comma-separated executor modes of {', '.join(MODES)} "
                                                     "(default rtc)")
     sw.add_argument("--grid", action="append", metavar="FIELD=v1,v2",
-                    help="another axis on any scalar scenario field, e.g. executor.horizon=10,15 (repeatable)")
+                    help="another axis on any scalar scenario field, e.g. policy.latency.mean=0.03,0.1 (repeatable)")
     sw.add_argument("--shard", metavar="I/M", default=None,
                     help="run only the I-th of M disjoint parts of the grid (by key hash), e.g. one per machine")
     sw.add_argument("--figures", action="store_true", help="also write the figures into DIR/figures/")
@@ -511,6 +511,11 @@ def main(argv=None) -> int:
     except (ScenarioError, OutputPathError) as e:
         print(f"rtvla: error: {e}", file=sys.stderr)
         return 2
+    except BrokenPipeError:
+        # The reader of our output went away (``rtvla ... | head``): no traceback. Python's own
+        # advice: point stdout at devnull so the flush at exit does not raise again.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 128 + 13  # as a process ended by SIGPIPE
 
 
 if __name__ == "__main__":
