@@ -100,7 +100,8 @@ def plot_cycle_times(table: pd.DataFrame, path, min_success: float = 0.8, title:
     ax.set_xticks(x, data["task"])
     ax.set_ylabel("time to complete the task (s)")
     ax.legend(fontsize=8, frameon=False)
-    ax.set_title(title or f"time to complete each task\nVLA: median of the successful episodes; sped up: the "
+    # Three lines, not two: on a one-task figure (6 in wide) the long line was cut at the edges.
+    ax.set_title(title or f"time to complete each task\nVLA: median of the successful episodes;\nsped up: the "
                           f"fastest speed with >= {min_success:.0%} success", fontsize=9)
     ax.margins(y=0.15)
     return save_figure(fig, path)

@@ -524,8 +524,8 @@ def run_specs(specs: Iterable[EpisodeSpec], jobs: int = 2, max_tasks_per_child: 
                 continue
             n_ok += bool(row["success"])
             n_done += 1
+            bar.set_postfix_str(f"success {n_ok}/{n_done}", refresh=False)  # before update(), which draws
             bar.update(1)
-            bar.set_postfix_str(f"success {n_ok}/{n_done}", refresh=False)
             if on_row is not None:
                 on_row(spec, row)
             yield spec, row

@@ -114,6 +114,8 @@ def _simulate(args) -> int:
 def _scenarios(args) -> int:
     if args.name:
         print(dump_scenario(load_scenario(args.name, args.set)), end="")
+    elif args.set:
+        raise ScenarioError("--set applies to a scenario: give its NAME (rtvla scenarios NAME --set ...)")
     else:
         for name in scenario_names():
             print(name)
@@ -243,7 +245,7 @@ def _rollout(args) -> int:
                        overrides=args.set or "")
     scenario_path = (out / "scenario.yaml") if not out.suffix else out.with_suffix(".scenario.yaml")
     _write_scenario(spec, scenario_path)
-    print(f"{spec.task} at {spec.speed:g}x, mode {spec.mode}, plant {spec.plant}: {len(table)} episodes")
+    print(f"{spec.task} at {spec.speed:g}x, mode {spec.mode}, plant {spec.plant}: {len(table)} episode{'s' if len(table) != 1 else ''}")
     print("  " + describe(table).replace("\n", "\n  "))
     for p in paths + [scenario_path]:
         print(f"  wrote {p}")
