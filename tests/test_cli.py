@@ -44,6 +44,8 @@ def test_bad_input_is_a_clear_error_not_a_traceback(tmp_path, capsys):
 
 
 def test_scenarios_lists_and_resolves(capsys):
+    assert main(["scenarios", "--set", "{seed: 3}"]) == 2  # overrides without a scenario: not ignored
+    assert "--set applies to a scenario: give its NAME" in capsys.readouterr().err
     assert main(["scenarios"]) == 0
     assert {"default", "lag", "fast3x"} <= set(capsys.readouterr().out.split())
     assert main(["scenarios", "fast3x", "--set", "{seed: 3}"]) == 0
