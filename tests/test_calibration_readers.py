@@ -164,3 +164,10 @@ def test_layout_files(tmp_path):
     (tmp_path / "l.yaml").write_text("kind: led\nn_bitz: 3\n")
     with pytest.raises(ValueError, match="n_bitz"):
         load_layout(tmp_path / "l.yaml")
+
+
+def test_header_line_that_is_data_or_names_columns_alike(tmp_path):
+    with pytest.raises(ValueError, match="first line is all numbers, i.e. data"):
+        read_joint_log(_bad(tmp_path, "0,0,0\n1,1,1\n2,2,2\n3,3,3\n"), "time=0,commanded=1,reported=2", header=True)
+    with pytest.raises(ValueError, match="names several columns alike: 'pos'"):
+        read_joint_log(_bad(tmp_path, "t,pos,pos\n0,0,0\n1,1,1\n2,2,2\n"), "time=t,commanded=pos,reported=pos")

@@ -53,6 +53,11 @@ def test_gap_cli_clear_error(tmp_path, capsys):
     rc = main(["gap", str(FIXTURE), "--out", str(tmp_path / "o"), "--effects", "dead_time,friction"])
     assert rc == 2
     assert "unknown effects ['friction']" in capsys.readouterr().err
+    rc = main(["gap", str(FIXTURE.with_name("gap_camera_example.csv")), "--header", "yes", "--out",
+               str(tmp_path / "o")])  # a file without a header: its first line is data
+    assert rc == 2
+    assert "the first line is all numbers, i.e. data, not column names" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
 
 
 def test_a_log_too_short_to_split_is_a_clear_error_not_nan_figures(tmp_path, capsys):

@@ -102,3 +102,18 @@ def test_camera_clear_errors(tmp_path, text, columns, match):
 def test_documented_order_column_count_error_names_both_layouts(tmp_path):
     with pytest.raises(ValueError, match="13 or 20 for the scenario's 6 joints, but the file has 5 columns"):
         read_arm_log(_write(tmp_path, "0,1,1,1,1\n1,1,1,1,1\n2,1,1,1,1\n"), num_joints=6)
+
+
+def test_header_yes_on_a_file_without_header_is_a_clear_error(tmp_path):
+    # Before, the first data row became the column names (several alike, and
+    # several empty) and pandas raised a TypeError from deep inside the reader.
+    with pytest.raises(ValueError, match="first line is all numbers, i.e. data, not column names.*--header no"):
+        read_arm_log(CAMERA_FIXTURE, header=True, num_joints=6)
+    assert read_arm_log(CAMERA_FIXTURE, header="auto", num_joints=6).camera is not None
+    with pytest.raises(ValueError, match="names several columns alike: 'c0'"):
+        read_arm_log(_write(tmp_path, "t,c0,c0\n0,1,1\n1,1,1\n2,1,1\n"), header=True)
+
+
+def test_blank_header_names_in_documented_order_are_read_by_index(tmp_path):
+    log = read_arm_log(_write(tmp_path, "time,,\n0,1,2\n1,1,2\n2,1,2\n"))
+    assert log.num_joints == 1 and np.all(log.reported[0] == 2.0)

@@ -177,22 +177,32 @@ def text_separator(path: Path):
     return ","
 
 
-def _read_table(path: Path, header) -> tuple[pd.DataFrame, bool]:
+def _read_table(path: Path, header, what: str = "joint log") -> tuple[pd.DataFrame, bool]:
     suffix = path.suffix.lower()
     if suffix in (".parquet", ".pq"):
         return pd.read_parquet(path), True
     if suffix not in (".csv", ".tsv", ".txt"):
-        raise ValueError(f"joint log {str(path)!r}: unknown format {suffix!r}; use .csv, .tsv, .txt or .parquet")
+        raise ValueError(f"{what} {str(path)!r}: unknown format {suffix!r}; use .csv, .tsv, .txt or .parquet")
     sep = text_separator(path)
     raw = pd.read_csv(path, header=None, sep=sep, engine="python", dtype=str, skip_blank_lines=True,
                       comment="#")
     if raw.empty:
-        raise ValueError(f"joint log {str(path)!r}: the file has no rows")
+        raise ValueError(f"{what} {str(path)!r}: the file has no rows")
     if header == "auto":
         first = raw.iloc[0].tolist()
         header = any(_not_number(c) for c in first if isinstance(c, str) and c.strip())
     if header:
-        names = [str(c).strip() for c in raw.iloc[0].tolist()]
+        first = raw.iloc[0].tolist()
+        names = [c.strip() if isinstance(c, str) else "" for c in first]
+        cells = [n for n in names if n]
+        if header is True and cells and not any(_not_number(n) for n in cells):
+            raise ValueError(f"{what} {str(path)!r}: read with a header line (--header yes), but the first line "
+                             f"is all numbers, i.e. data, not column names; read it without one (--header no or "
+                             f"auto)")
+        dup = sorted({n for n in cells if cells.count(n) > 1})
+        if dup:
+            raise ValueError(f"{what} {str(path)!r}: the header line names several columns alike: "
+                             f"{', '.join(map(repr, dup[:5]))}; every column needs its own name")
         df = raw.iloc[1:].reset_index(drop=True)
         df.columns = names
     else:
@@ -261,6 +271,9 @@ def numeric_column(df: pd.DataFrame, has_header: bool, key, role: str, where: st
         if key not in df.columns:
             raise ValueError(f"{where}: column {key!r} ({role}) not found; the columns are "
                              f"{', '.join(map(str, df.columns))}")
+        if int((df.columns == key).sum()) > 1:
+            raise ValueError(f"{where}: column {key!r} ({role}) is ambiguous: {int((df.columns == key).sum())} "
+                             f"columns have that name")
         s = df[key]
     v = pd.to_numeric(s.map(lambda x: x.strip() if isinstance(x, str) else x).replace("", np.nan),
                       errors="coerce")

@@ -119,7 +119,7 @@ def read_arm_log(path, columns: Union[str, Mapping, None] = None, units: Union[s
     if not path.is_file():
         raise ValueError(f"gap log {str(path)!r} does not exist")
     _reject_nan_cells(path)
-    df, has_header = _read_table(path, header)  # read once: every joint's columns come from it
+    df, has_header = _read_table(path, header, what="gap log")  # read once: every joint's columns come from it
     if columns is None or (isinstance(columns, str) and not columns.strip()):
         ncol = df.shape[1]
         if num_joints is not None and ncol in (2 * num_joints + 1, 3 * num_joints + 2):
@@ -141,7 +141,7 @@ def read_arm_log(path, columns: Union[str, Mapping, None] = None, units: Union[s
             cols["camera"] = list(range(2 + 2 * n, 2 + 3 * n))
         if has_header:
             names = [str(c) for c in df.columns]
-            cols = {k: [names[i] for i in v] for k, v in cols.items()}
+            cols = {k: [names[i] if names[i] else i for i in v] for k, v in cols.items()}  # a blank name: its index
     else:
         cols = parse_columns(columns)
     for role in ("time", "commanded", "reported"):
