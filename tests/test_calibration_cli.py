@@ -78,6 +78,24 @@ def test_errors_are_one_line_not_a_traceback(tmp_path, capsys, argv, message):
     assert not (tmp_path / "d.yaml").exists()
 
 
+def test_broken_recordings_are_one_line_errors_naming_the_file(tmp_path, capsys):
+    import shutil
+
+    d = tmp_path / "frames"
+    shutil.copytree(FIX / "led_frames", d)
+    (d / "frame_00002.png").write_text("text, not a PNG\n")
+    assert main(["calibrate", "led", str(d)]) == 2
+    assert "frame_00002.png' is not a readable image" in capsys.readouterr().err
+    shutil.copy(FIX / "led_frames" / "frame_00002.png", d / "frame_00002.png")
+    (d / "layout.yaml").write_text("")
+    assert main(["calibrate", "led", str(d)]) == 2
+    assert "layout.yaml' is empty" in capsys.readouterr().err
+    (d / "layout.yaml").unlink()
+    (d / "frames.csv").write_text("")
+    assert main(["calibrate", "led", str(d)]) == 2
+    assert "frames.csv: the file is empty" in capsys.readouterr().err
+
+
 def test_a_log_without_motion(tmp_path, capsys):
     p = tmp_path / "still.csv"
     p.write_text("t,y,q\n" + "".join(f"{0.004 * i:.3f},0.1,0.1\n" for i in range(1000)))

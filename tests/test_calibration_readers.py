@@ -171,3 +171,27 @@ def test_header_line_that_is_data_or_names_columns_alike(tmp_path):
         read_joint_log(_bad(tmp_path, "0,0,0\n1,1,1\n2,2,2\n3,3,3\n"), "time=0,commanded=1,reported=2", header=True)
     with pytest.raises(ValueError, match="names several columns alike: 'pos'"):
         read_joint_log(_bad(tmp_path, "t,pos,pos\n0,0,0\n1,1,1\n2,2,2\n"), "time=t,commanded=pos,reported=pos")
+
+
+def test_unreadable_images_and_empty_index_or_layout_files_are_named(tmp_path):
+    d = tmp_path / "f"
+    shutil.copytree(FIX / "led_frames", d)
+    (d / "frame_00004.png").write_text("not a picture\n")  # before: PIL.UnidentifiedImageError
+    with pytest.raises(ValueError, match="frame_00004.png' is not a readable image"):
+        read_frames(d)
+    (d / "frame_00004.png").write_bytes((FIX / "led_frames" / "frame_00004.png").read_bytes())
+    (d / "frame_00005.npy").write_text("junk")
+    pd.read_csv(FIX / "led_frames" / "frames.csv").replace("frame_00005.png", "frame_00005.npy").to_csv(
+        d / "frames.csv", index=False)
+    with pytest.raises(ValueError, match="frame_00005.npy' is not a readable image"):
+        read_frames(d)
+    (d / "frames.csv").write_text("")  # before: "No columns to parse from file", no file named
+    with pytest.raises(ValueError, match="frames.csv: the file is empty"):
+        read_frames(d)
+    for text in ("", "\n", "# only a comment\n"):  # before: TypeError from pydrake's yaml_load
+        (tmp_path / "layout.yaml").write_text(text)
+        with pytest.raises(ValueError, match="layout file '.*layout.yaml' is empty"):
+            load_layout(tmp_path / "layout.yaml")
+    (tmp_path / "layout.yaml").write_text("kind: [\n")
+    with pytest.raises(ValueError, match="layout.yaml': not valid YAML"):
+        load_layout(tmp_path / "layout.yaml")

@@ -349,13 +349,20 @@ def write_joint_log(path, log: JointLog, time_unit: str = "s", position_unit: st
 # ------------------------------------------------------------------- frames
 
 def _read_image(path: Path) -> np.ndarray:
-    if path.suffix.lower() == ".npy":
-        a = np.load(path)
-    else:
-        from PIL import Image
+    try:
+        if path.suffix.lower() == ".npy":
+            a = np.load(path)
+        else:
+            from PIL import Image
 
-        with Image.open(path) as im:
-            a = np.asarray(im)
+            with Image.open(path) as im:
+                a = np.asarray(im)
+    except Exception as e:  # PIL's UnidentifiedImageError, numpy's ValueError/UnpicklingError, OSError
+        detail = " ".join(str(e).split())
+        detail = type(e).__name__ if not detail or str(path) in detail else f"{type(e).__name__}: {detail}"
+        raise ValueError(f"frames: {str(path)!r} is not a readable image ({detail})") from None
+    if a.ndim not in (2, 3) or a.size == 0:
+        raise ValueError(f"frames: {str(path)!r} is not an image: its array has shape {a.shape}")
     if a.ndim == 3 and a.shape[2] == 4:
         a = a[..., :3]
     if a.ndim == 3 and a.shape[2] == 1:
@@ -377,7 +384,13 @@ def read_frames(folder, stamp_unit: str = "s") -> FrameSet:
         raise ValueError(f"frames folder {str(folder)!r} has no {INDEX_FILE} (columns: file, stamp[, t_available])")
     if stamp_unit not in TIME_UNITS:
         raise ValueError(f"frames: unknown stamp unit {stamp_unit!r}; use one of {', '.join(TIME_UNITS)}")
-    df = pd.read_csv(index)
+    try:
+        df = pd.read_csv(index)
+    except pd.errors.EmptyDataError:
+        raise ValueError(f"{index}: the file is empty (need a header line file,stamp[,t_available] and one row "
+                         f"per frame)") from None
+    except (pd.errors.ParserError, UnicodeDecodeError) as e:
+        raise ValueError(f"{index}: not a readable CSV ({' '.join(str(e).split())})") from None
     df.columns = [str(c).strip() for c in df.columns]
     for c in ("file", "stamp"):
         if c not in df.columns:
@@ -496,8 +509,19 @@ def load_layout(path):
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"layout file {str(path)!r} does not exist")
-    text = path.read_text()
-    data = yaml_load(data=text) or {}
+    try:
+        text = path.read_text()
+    except UnicodeDecodeError:
+        raise ValueError(f"layout file {str(path)!r} is not a text (YAML) file") from None
+    # (pydrake's yaml_load takes data="" for "no data given" and fails with a TypeError)
+    if not text.strip():
+        raise ValueError(f"layout file {str(path)!r} is empty (expected 'kind: led' or 'kind: sway' and its fields)")
+    try:
+        data = yaml_load(data=text)
+    except Exception as e:  # the YAML parser's message says where
+        raise ValueError(f"layout file {str(path)!r}: not valid YAML ({' '.join(str(e).split())})") from None
+    if data is None:
+        raise ValueError(f"layout file {str(path)!r} is empty (expected 'kind: led' or 'kind: sway' and its fields)")
     kind = data.get("kind") if isinstance(data, dict) else None
     schema = {"led": LedLayoutFile, "sway": SwayLayoutFile}.get(kind)
     if schema is None:
