@@ -71,3 +71,36 @@ def test_a_log_too_short_to_split_is_a_clear_error_not_nan_figures(tmp_path, cap
     err = capsys.readouterr().err
     assert "joint 0 has 5 readings to fit on and 0 held out" in err and "record a longer one" in err
     assert not out.exists()
+
+
+@pytest.mark.parametrize("flag,value,message", [
+    ("--min-improvement", "-0.1", "--min-improvement must be a fraction in \\[0, 1\\).*got -0.1"),
+    ("--min-improvement", "5", "--min-improvement must be a fraction in \\[0, 1\\).*got 5.0"),
+    ("--min-improvement", "1", "--min-improvement must be a fraction"),
+    ("--min-improvement", "nan", "--min-improvement must be a fraction"),
+    ("--max-effects", "0", "--max-effects must be an integer >= 1, got 0"),
+    ("--max-effects", "-3", "--max-effects must be an integer >= 1, got -3"),
+])
+def test_gap_options_are_checked(tmp_path, capsys, flag, value, message):
+    # Before, a negative --min-improvement accepted effects that made the held-out
+    # residual worse, 5 always said "no effect needed", and --max-effects 0 was taken.
+    import re
+
+    out = tmp_path / "gap"
+    assert main(["gap", str(FIXTURE), "--scenario", "lag", "--out", str(out), flag, value]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("rtvla gap: error: ") and re.search(message, err) and len(err.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+def test_gap_options_are_checked_in_the_library_too():
+    from rtvla.analysis.gap import run_gap
+    from rtvla.analysis.gap.fit import analyse_gap
+    from rtvla.diagrams.scenario import load_scenario
+
+    with pytest.raises(ValueError, match="--min-improvement must be a fraction in \\[0, 1\\)"):
+        run_gap(FIXTURE, load_scenario("lag"), min_improvement=-0.2)
+    with pytest.raises(ValueError, match="--max-effects must be an integer >= 1, got 2.5"):
+        run_gap(FIXTURE, load_scenario("lag"), max_effects=2.5)
+    with pytest.raises(ValueError, match="--max-effects must be an integer >= 1, got 0"):
+        analyse_gap(None, None, max_effects=0)  # checked before the data are looked at

@@ -23,13 +23,15 @@ def run_gap(path, scenario, columns=None, units=None, header="auto", candidates=
             min_improvement: float = 0.10, max_effects: int = 3, train_fraction: float = 0.6):
     """Read the log at ``path`` and analyse its gap against ``scenario`` (a ``Scenario``).
 
-    Returns a ``fit.GapResult``.
+    Returns a ``fit.GapResult``. ``min_improvement`` (a fraction in [0, 1))
+    and ``max_effects`` (an integer >= 1): ``fit.check_options``.
     """
     from rtvla.analysis.gap.data import read_arm_log
-    from rtvla.analysis.gap.fit import analyse_gap, arm_gravity, prepare
+    from rtvla.analysis.gap.fit import analyse_gap, arm_gravity, check_options, prepare
     from rtvla.analysis.gap.resimulate import model_from_scenario
     from rtvla.models import arm as arm_model
 
+    check_options(min_improvement, max_effects)  # before the log is read
     log = read_arm_log(path, columns, units, header=header, num_joints=arm_model.NUM_JOINTS)
     # The scenario's plant path, with the effects a previous run added: a
     # further run looks for what those do not explain.

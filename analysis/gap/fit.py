@@ -33,6 +33,7 @@ answer is "no (further) effect needed". At most ``max_effects`` rounds.
 from __future__ import annotations
 
 import math
+import numbers
 import time as _time
 from dataclasses import dataclass, field
 from typing import Optional
@@ -442,9 +443,26 @@ class GapResult:
         return out
 
 
+def check_options(min_improvement, max_effects) -> tuple[float, int]:
+    """``min_improvement`` a fraction in [0, 1) (below 0 an effect that makes
+    the held-out residual worse would be accepted; 1 or more accepts none)
+    and ``max_effects`` an integer >= 1, or a ``ValueError`` naming them as
+    the ``rtvla gap`` flags do."""
+    from rtvla.models.arguments import whole_number
+
+    ok = (isinstance(min_improvement, numbers.Real) and not isinstance(min_improvement, bool)
+          and 0.0 <= min_improvement < 1.0)
+    if not ok:
+        raise ValueError(f"--min-improvement must be a fraction in [0, 1) (the share of the held-out RMS an effect "
+                         f"must cut, e.g. 0.1), got {min_improvement!r}")
+    return float(min_improvement), whole_number(max_effects, "--max-effects", 1)
+
+
 def analyse_gap(data: GapData, nominal: ServoModel, candidates=None, min_improvement: float = 0.10,
                 max_effects: int = 3, max_nfev: int = 25) -> GapResult:
-    """The greedy loop (module docstring)."""
+    """The greedy loop (module docstring). ``min_improvement``, ``max_effects``:
+    see ``check_options``."""
+    min_improvement, max_effects = check_options(min_improvement, max_effects)
     names = [c for c in (candidates or list(EFFECTS)) if not (EFFECTS[c].needs_gravity and data.gravity is None)
              and not (EFFECTS[c].needs_camera and not data.has_camera)]
     model = nominal

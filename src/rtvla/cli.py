@@ -386,8 +386,9 @@ def make_parser() -> argparse.ArgumentParser:
     gap.add_argument("--units", metavar="MAP", default=None, help="time=s|ms|us|ns,position=rad|deg|mrad")
     gap.add_argument("--header", choices=("auto", "yes", "no"), default="auto", help="does the CSV have a header")
     gap.add_argument("--min-improvement", type=float, default=0.10,
-                     help="accept an effect only if it cuts the held-out RMS by this fraction (default 0.10)")
-    gap.add_argument("--max-effects", type=int, default=3, help="at most this many effects (default 3)")
+                     help="accept an effect only if it cuts the held-out RMS by this fraction, in [0, 1) "
+                          "(default 0.10)")
+    gap.add_argument("--max-effects", type=int, default=3, help="at most this many effects, >= 1 (default 3)")
     gap.add_argument("--effects", metavar="A,B", default=None,
                      help="only try these candidate effects (default: the whole library)")
     gap.set_defaults(func=_gap)
