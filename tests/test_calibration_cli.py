@@ -96,6 +96,45 @@ def test_broken_recordings_are_one_line_errors_naming_the_file(tmp_path, capsys)
     assert "frames.csv: the file is empty" in capsys.readouterr().err
 
 
+FILM = ["calibrate", "sway", str(FIX / "sway_frames"), "--t-camera", "0.05"]
+LOG_ARGS = ["calibrate", "sway", str(FIX / "sway_log.csv"), "--columns", "time=t_ms,commanded=cmd_deg,reported=pos_deg",
+            "--units", "time=ms,position=deg", "--frequency", "0.5"]
+
+
+@pytest.mark.parametrize("argv,message", [
+    (FILM + ["--t-camera", "-0.01"], "--t-camera must be >= 0 \\(a delay, s\\), got -0.01"),
+    (FILM + ["--t-camera-se", "-1"], "--t-camera-se must be >= 0"),
+    (FILM + ["--servo-period", "0"], "--servo-period must be > 0 \\(a period, s\\), got 0.0"),
+    (FILM + ["--frequency", "0"], "--frequency must be > 0"),  # was ignored for the layout's frequency
+    (FILM + ["--time-phase", "nan"], "--time-phase must be finite"),
+    # was "give --frequency", as if it were missing
+    (LOG_ARGS + ["--frequency", "0"], "--frequency must be > 0 \\(the sway's frequency, Hz\\), got 0.0"),
+    (LOG_ARGS + ["--servo-period", "-0.004"], "--servo-period must be > 0"),
+    (LOG_ARGS + ["--t-proprio", "-1"], "--t-proprio must be >= 0 \\(a delay, s\\), got -1.0"),  # was about a phase lag
+    (LOG_ARGS + ["--t-proprio", "0.05", "--t-proprio-se", "-0.001"], "--t-proprio-se must be >= 0"),
+    (LOG_ARGS + ["--frequency", "inf"], "--frequency must be > 0"),
+])
+def test_numeric_sway_options_are_checked(tmp_path, capsys, argv, message):
+    import re
+
+    assert main(argv + ["--out", str(tmp_path / "d.yaml")]) == 2
+    err = capsys.readouterr().err
+    assert re.search(message, err) and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "d.yaml").exists()
+
+
+def test_a_zero_frequency_in_the_layout_is_named(tmp_path, capsys):
+    import shutil
+
+    d = tmp_path / "film"
+    shutil.copytree(FIX / "sway_frames", d)
+    text = (d / "layout.yaml").read_text()
+    (d / "layout.yaml").write_text("\n".join("frequency: 0.0" if line.startswith("frequency:") else line
+                                             for line in text.splitlines()) + "\n")
+    assert main(["calibrate", "sway", str(d), "--t-camera", "0.05"]) == 2
+    assert "layout.yaml': frequency must be > 0, got 0.0 (or give --frequency)" in capsys.readouterr().err
+
+
 def test_a_log_without_motion(tmp_path, capsys):
     p = tmp_path / "still.csv"
     p.write_text("t,y,q\n" + "".join(f"{0.004 * i:.3f},0.1,0.1\n" for i in range(1000)))

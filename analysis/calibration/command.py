@@ -17,6 +17,7 @@ delays.yaml)"``; ``--merge`` updates an existing file instead of replacing it.
 
 from __future__ import annotations
 
+import math
 import sys
 from pathlib import Path
 
@@ -85,7 +86,36 @@ def _sway_layout(folder: Path, layout_arg):
     return f, sway_tracks_from_file(f)
 
 
+# The numeric options of ``calibrate sway``: flag -> (attribute, lower bound, bound included, what it is).
+SWAY_OPTIONS = {
+    "--frequency": ("frequency", 0.0, False, "the sway's frequency, Hz"),
+    "--servo-period": ("servo_period", 0.0, False, "a period, s"),
+    "--t-camera": ("t_camera", 0.0, True, "a delay, s"),
+    "--t-camera-se": ("t_camera_se", 0.0, True, "a standard error, s"),
+    "--time-phase": ("time_phase", -math.inf, False, "a phase, rad"),
+    "--t-proprio": ("t_proprio", 0.0, True, "a delay, s"),
+    "--t-proprio-se": ("t_proprio_se", 0.0, True, "a standard error, s"),
+}
+
+
+def check_number(value, flag: str, lower: float, inclusive: bool, what: str) -> None:
+    """A ``ValueError`` unless ``value`` is a finite number > ``lower`` (>= if ``inclusive``)."""
+    ok = math.isfinite(value) and (value >= lower if inclusive else value > lower)
+    if not ok:
+        bound = "finite" if lower == -math.inf else f"{'>=' if inclusive else '>'} {lower:g}"
+        raise ValueError(f"{flag} must be {bound} ({what}), got {value!r}")
+
+
+def check_sway_options(args) -> None:
+    """Each numeric option given (``SWAY_OPTIONS``) in its range."""
+    for flag, (attr, lower, inclusive, what) in SWAY_OPTIONS.items():
+        value = getattr(args, attr, None)
+        if value is not None:
+            check_number(value, flag, lower, inclusive, what)
+
+
 def run_sway(args) -> int:
+    check_sway_options(args)
     source = Path(args.source)
     if not source.exists():
         raise ValueError(f"sway: {str(source)!r} does not exist (a folder of frames, or a joint log file)")
@@ -95,11 +125,18 @@ def run_sway(args) -> int:
         from rtvla.analysis.calibration.sway import estimate_sway, extract_tracks
 
         lf, tracks = _sway_layout(source, args.layout)
-        freq = args.frequency or (lf.frequency if lf else None)
-        period = args.servo_period or (lf.servo_period if lf else 0.004)
+        freq = args.frequency if args.frequency is not None else (lf.frequency if lf else None)
+        period = args.servo_period if args.servo_period is not None else (lf.servo_period if lf else 0.004)
         phase = args.time_phase if args.time_phase is not None else (lf.time_phase if lf else 0.0)
-        if not freq:
+        if freq is None:
             raise ValueError("sway: give --frequency (Hz), or a layout.yaml with 'frequency'")
+        if lf is not None:  # the layout's values (the options are checked above)
+            for key, value, positive in (("frequency", freq, True), ("servo_period", period, True),
+                                         ("time_phase", phase, False)):
+                if not (math.isfinite(value) and (value > 0 or not positive)):
+                    raise ValueError(f"layout file {str(args.layout or source / 'layout.yaml')!r}: {key} must be "
+                                     f"{'> 0' if positive else 'finite'}, got {value!r} (or give "
+                                     f"--{key.replace('_', '-')})")
         if args.t_camera is not None:
             cam = Estimate("t_camera", args.t_camera, args.t_camera_se or 0.0, 0, method="given")
         elif args.led_frames:
@@ -125,12 +162,13 @@ def run_sway(args) -> int:
 
         if not args.columns:
             raise ValueError("sway: a joint log needs --columns time=...,commanded=...,reported=...")
-        if not args.frequency:
+        if args.frequency is None:
             raise ValueError("sway: give --frequency, the sway's frequency (Hz)")
         header = {"auto": "auto", "yes": True, "no": False}[args.header]
         log = read_joint_log(source, args.columns, args.units, header)
         tp = None if args.t_proprio is None else Estimate("t_proprio", args.t_proprio, args.t_proprio_se or 0.0, 0)
-        est = estimate_lag_from_log(log, args.frequency, args.servo_period or 0.004, tp)
+        est = estimate_lag_from_log(log, args.frequency, 0.004 if args.servo_period is None else args.servo_period,
+                                    tp)
         print(f"sway log {source} ({log.t_commanded.size} commands, {log.t_reported.size} readings, "
               f"{args.frequency:g} Hz; split: {est.split}):")
         for e in (est.total, est.t_motion, est.t_proprio, est.tau):
