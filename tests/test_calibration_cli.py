@@ -61,6 +61,14 @@ def test_sway_log(tmp_path, capsys):
 
 @pytest.mark.parametrize("argv,message", [
     (["calibrate", "led", "nope"], "does not exist"),
+    (["calibrate", "led", str(FIX / "sway_log.csv")], "frames folder '.*sway_log.csv' is a file, not a folder"),
+    (["calibrate", "led", str(FIX / "led_frames"), "--layout", str(FIX)], "layout file '.*' is a folder, not a file"),
+    (["calibrate", "sway", str(FIX / "sway_frames"), "--led-frames", str(FIX / "sway_log.csv")],
+     "frames folder '.*sway_log.csv' is a file, not a folder"),
+    (["calibrate", "sway", str(FIX / "sway_frames"), "--t-camera", "0.05", "--layout", str(FIX)],
+     "layout file '.*' is a folder, not a file"),
+    (["calibrate", "sway", str(FIX), "--t-camera", "0.05"], "is a folder, so it is read as a film of the sway, but "
+     "it has no frames.csv; a joint log is given as its file"),
     (["calibrate", "sway", str(FIX / "sway_frames")], "needs the t_camera of the camera that filmed it"),
     (["calibrate", "sway", str(FIX / "sway_log.csv"), "--frequency", "0.5"], "needs --columns"),
     (["calibrate", "sway", str(FIX / "sway_log.csv"), "--columns", "time=t_ms,commanded=cmd,reported=pos_deg",

@@ -99,6 +99,12 @@ def test_missing_or_unknown_files(tmp_path):
         read_joint_log(tmp_path / "nope.csv", COLS)
     with pytest.raises(ValueError, match="unknown format '.xlsx'"):
         read_joint_log(_bad(tmp_path, "x", "log.xlsx"), COLS)
+    with pytest.raises(ValueError, match="joint log '.*' is a folder, not a file"):
+        read_joint_log(tmp_path, COLS)
+    with pytest.raises(ValueError, match="frames folder '.*sway_log.csv' is a file, not a folder"):
+        read_frames(LOG)
+    with pytest.raises(ValueError, match="layout file '.*' is a folder, not a file"):
+        load_layout(tmp_path)
 
 
 def test_frames_folder_fixture():

@@ -57,6 +57,9 @@ def test_gap_cli_clear_error(tmp_path, capsys):
                str(tmp_path / "o")])  # a file without a header: its first line is data
     assert rc == 2
     assert "the first line is all numbers, i.e. data, not column names" in capsys.readouterr().err
+    rc = main(["gap", str(FIXTURE.parent), "--out", str(tmp_path / "o")])
+    assert rc == 2
+    assert "is a folder, not a file" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
 
 

@@ -117,3 +117,8 @@ def test_header_yes_on_a_file_without_header_is_a_clear_error(tmp_path):
 def test_blank_header_names_in_documented_order_are_read_by_index(tmp_path):
     log = read_arm_log(_write(tmp_path, "time,,\n0,1,2\n1,1,2\n2,1,2\n"))
     assert log.num_joints == 1 and np.all(log.reported[0] == 2.0)
+
+
+def test_a_folder_is_not_a_log():
+    with pytest.raises(ValueError, match="gap log '.*fixtures' is a folder, not a file"):
+        read_arm_log(FIXTURE.parent)

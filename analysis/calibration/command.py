@@ -26,13 +26,14 @@ from rtvla.analysis.calibration.estimate import Estimate
 
 
 def _led_layout(folder: Path, layout_arg):
-    from rtvla.analysis.calibration.readers import LAYOUT_FILE, LedLayoutFile, led_layout_from_file, load_layout
+    from rtvla.analysis.calibration.readers import (LAYOUT_FILE, LedLayoutFile, check_file, led_layout_from_file,
+                                                    load_layout)
     from rtvla.systems.led_strip import LedStripLayout
 
     path = Path(layout_arg) if layout_arg else folder / LAYOUT_FILE
+    if layout_arg:
+        check_file(path, "layout file")
     if not path.is_file():
-        if layout_arg:
-            raise ValueError(f"layout file {str(path)!r} does not exist")
         return LedStripLayout(), None
     f = load_layout(path)
     if not isinstance(f, LedLayoutFile):
@@ -73,12 +74,13 @@ def run_led(args) -> int:
 
 
 def _sway_layout(folder: Path, layout_arg):
-    from rtvla.analysis.calibration.readers import LAYOUT_FILE, SwayLayoutFile, load_layout, sway_tracks_from_file
+    from rtvla.analysis.calibration.readers import (LAYOUT_FILE, SwayLayoutFile, check_file, load_layout,
+                                                    sway_tracks_from_file)
 
     path = Path(layout_arg) if layout_arg else folder / LAYOUT_FILE
+    if layout_arg:
+        check_file(path, "layout file")
     if not path.is_file():
-        if layout_arg:
-            raise ValueError(f"layout file {str(path)!r} does not exist")
         return None, None
     f = load_layout(path)
     if not isinstance(f, SwayLayoutFile):
@@ -121,7 +123,11 @@ def run_sway(args) -> int:
         raise ValueError(f"sway: {str(source)!r} does not exist (a folder of frames, or a joint log file)")
     extras, notes = [], []
     if source.is_dir():
-        from rtvla.analysis.calibration.readers import read_frames
+        from rtvla.analysis.calibration.readers import INDEX_FILE, read_frames
+
+        if not (source / INDEX_FILE).is_file():
+            raise ValueError(f"sway: {str(source)!r} is a folder, so it is read as a film of the sway, but it has no "
+                             f"{INDEX_FILE}; a joint log is given as its file")
         from rtvla.analysis.calibration.sway import estimate_sway, extract_tracks
 
         lf, tracks = _sway_layout(source, args.layout)

@@ -150,6 +150,22 @@ def parse_mapping(text: Union[str, Mapping, None], what: str) -> dict:
     return out
 
 
+def check_file(path: Path, what: str) -> None:
+    """A ``ValueError`` unless ``path`` is a file: saying it is a folder, or does not exist."""
+    if path.is_dir():
+        raise ValueError(f"{what} {str(path)!r} is a folder, not a file")
+    if not path.is_file():
+        raise ValueError(f"{what} {str(path)!r} does not exist")
+
+
+def check_folder(path: Path, what: str) -> None:
+    """A ``ValueError`` unless ``path`` is a folder: saying it is a file, or does not exist."""
+    if path.exists() and not path.is_dir():
+        raise ValueError(f"{what} {str(path)!r} is a file, not a folder")
+    if not path.is_dir():
+        raise ValueError(f"{what} {str(path)!r} does not exist")
+
+
 def _unit(units: Mapping, key: str, table: dict, default: str) -> float:
     u = units.get(key, default)
     if u not in table:
@@ -231,8 +247,7 @@ def read_joint_log(path, columns: Union[str, Mapping], units: Union[str, Mapping
         header: True, False or "auto" (a first row that is not all numbers is a header).
     """
     path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"joint log {str(path)!r} does not exist")
+    check_file(path, "joint log")
     cols = parse_mapping(columns, "joint log --columns")
     units = parse_mapping(units, "joint log --units")
     unknown = [k for k in cols if k not in ROLES]
@@ -377,8 +392,7 @@ def _read_image(path: Path) -> np.ndarray:
 def read_frames(folder, stamp_unit: str = "s") -> FrameSet:
     """Read a folder of frames and its ``frames.csv`` (format in the module docstring)."""
     folder = Path(folder)
-    if not folder.is_dir():
-        raise ValueError(f"frames folder {str(folder)!r} does not exist")
+    check_folder(folder, "frames folder")
     index = folder / INDEX_FILE
     if not index.is_file():
         raise ValueError(f"frames folder {str(folder)!r} has no {INDEX_FILE} (columns: file, stamp[, t_available])")
@@ -507,8 +521,7 @@ def load_layout(path):
     from pydrake.common.yaml import yaml_load, yaml_load_typed
 
     path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"layout file {str(path)!r} does not exist")
+    check_file(path, "layout file")
     try:
         text = path.read_text()
     except UnicodeDecodeError:

@@ -57,7 +57,7 @@ from typing import Mapping, Optional, Union
 
 import numpy as np
 
-from rtvla.analysis.calibration.readers import (_read_table, increasing_samples, joint_log_from_table, log_units,
+from rtvla.analysis.calibration.readers import (_read_table, check_file, increasing_samples, joint_log_from_table, log_units,
                                                 numeric_column, parse_mapping, text_separator)
 
 
@@ -116,8 +116,7 @@ def read_arm_log(path, columns: Union[str, Mapping, None] = None, units: Union[s
         num_joints: if given, the log must have this many joints.
     """
     path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"gap log {str(path)!r} does not exist")
+    check_file(path, "gap log")
     _reject_nan_cells(path)
     df, has_header = _read_table(path, header, what="gap log")  # read once: every joint's columns come from it
     if columns is None or (isinstance(columns, str) and not columns.strip()):
