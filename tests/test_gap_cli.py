@@ -60,6 +60,9 @@ def test_gap_cli_clear_error(tmp_path, capsys):
     rc = main(["gap", str(FIXTURE.parent), "--out", str(tmp_path / "o")])
     assert rc == 2
     assert "is a folder, not a file" in capsys.readouterr().err
+    rc = main(["gap", str(FIXTURE), "--columns", "time=time,commanded=foo,reported=bar", "--out", str(tmp_path / "o")])
+    assert rc == 2
+    assert "column 'foo' (commanded joint 0) not found; the columns are time, commanded[0]" in capsys.readouterr().err
     assert not (tmp_path / "o").exists()
 
 

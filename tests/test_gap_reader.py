@@ -122,3 +122,22 @@ def test_blank_header_names_in_documented_order_are_read_by_index(tmp_path):
 def test_a_folder_is_not_a_log():
     with pytest.raises(ValueError, match="gap log '.*fixtures' is a folder, not a file"):
         read_arm_log(FIXTURE.parent)
+
+
+THIRTEEN = "\n".join(",".join(f"{k + 0.01 * c:.2f}" for c in range(13)) for k in range(5)) + "\n"
+
+
+@pytest.mark.parametrize("text,columns,match", [
+    # Before, each of these said "mismatched joint count: the log has 1 (or 7) joints, the scenario's arm has 6".
+    ("time,c0,r0\n0,1,1\n1,1,1\n2,1,1\n", "time=time,commanded=foo,reported=bar",
+     "column 'foo' \\(commanded joint 0\\) not found; the columns are time, c0, r0"),
+    (THIRTEEN, "time=time,commanded=c0,reported=r0", "has no header line, so columns must be given by 0-based "
+     "index, not name \\(time='time'\\)"),
+    (THIRTEEN, "time=0,commanded=1..7,reported=8..14",
+     "column 13 \\(reported joint 5\\) does not exist; the file has 13 columns \\(0..12\\)"),
+    (THIRTEEN, "time=0,commanded=1..6,reported=7..12,camera_stamp=13,camera=14..19",
+     "column 13 \\(camera_stamp\\) does not exist"),
+])
+def test_a_column_map_naming_missing_columns_says_which(tmp_path, text, columns, match):
+    with pytest.raises(ValueError, match=match):
+        read_arm_log(_write(tmp_path, text), columns, num_joints=6)

@@ -270,26 +270,32 @@ def log_units(units: Mapping, what: str) -> tuple[float, float]:
     return _unit(units, "time", TIME_UNITS, "s"), _unit(units, "position", POSITION_UNITS, "rad")
 
 
-def numeric_column(df: pd.DataFrame, has_header: bool, key, role: str, where: str) -> np.ndarray:
-    """Column ``key`` (a 0-based index, or a header name) of ``df`` as floats:
-    an empty cell is nan (a dropped sample); anything else that is not a
-    number is an error naming the column, its role and the row."""
+def table_column(df: pd.DataFrame, has_header: bool, key, role: str, where: str) -> pd.Series:
+    """Column ``key`` (a 0-based index, or a header name) of ``df``, or an
+    error naming the column and its role: an index past the last column, a
+    name not in the header (or a name where the file has no header)."""
     if isinstance(key, int):
         if not 0 <= key < df.shape[1]:
             raise ValueError(f"{where}: column {key} ({role}) does not exist; the file has {df.shape[1]} "
                              f"columns (0..{df.shape[1] - 1})")
-        s = df.iloc[:, key]
-    else:
-        if not has_header:
-            raise ValueError(f"{where}: has no header line, so columns must be given by 0-based index, "
-                             f"not name ({role}={key!r})")
-        if key not in df.columns:
-            raise ValueError(f"{where}: column {key!r} ({role}) not found; the columns are "
-                             f"{', '.join(map(str, df.columns))}")
-        if int((df.columns == key).sum()) > 1:
-            raise ValueError(f"{where}: column {key!r} ({role}) is ambiguous: {int((df.columns == key).sum())} "
-                             f"columns have that name")
-        s = df[key]
+        return df.iloc[:, key]
+    if not has_header:
+        raise ValueError(f"{where}: has no header line, so columns must be given by 0-based index, "
+                         f"not name ({role}={key!r})")
+    if key not in df.columns:
+        raise ValueError(f"{where}: column {key!r} ({role}) not found; the columns are "
+                         f"{', '.join(map(str, df.columns))}")
+    if int((df.columns == key).sum()) > 1:
+        raise ValueError(f"{where}: column {key!r} ({role}) is ambiguous: {int((df.columns == key).sum())} "
+                         f"columns have that name")
+    return df[key]
+
+
+def numeric_column(df: pd.DataFrame, has_header: bool, key, role: str, where: str) -> np.ndarray:
+    """Column ``key`` (a 0-based index, or a header name) of ``df`` as floats:
+    an empty cell is nan (a dropped sample); anything else that is not a
+    number is an error naming the column, its role and the row (``table_column``)."""
+    s = table_column(df, has_header, key, role, where)
     v = pd.to_numeric(s.map(lambda x: x.strip() if isinstance(x, str) else x).replace("", np.nan),
                       errors="coerce")
     bad = v.isna() & ~s.map(lambda x: x is None or (isinstance(x, float) and math.isnan(x))

@@ -58,7 +58,7 @@ from typing import Mapping, Optional, Union
 import numpy as np
 
 from rtvla.analysis.calibration.readers import (_read_table, check_file, increasing_samples, joint_log_from_table, log_units,
-                                                numeric_column, parse_mapping, text_separator)
+                                                numeric_column, parse_mapping, table_column, text_separator)
 
 
 @dataclass
@@ -150,6 +150,10 @@ def read_arm_log(path, columns: Union[str, Mapping, None] = None, units: Union[s
     unknown = [k for k in cols if k not in ROLES]
     if unknown:
         raise ValueError(f"gap log: unknown column roles {unknown}; the roles are {', '.join(ROLES)}")
+    for role, keys in cols.items():  # every column named exists, before the counts are compared
+        for j, key in enumerate(keys):
+            table_column(df, has_header, key, f"{role} joint {j}" if role in ("commanded", "reported", "camera")
+                         else role, f"gap log {path.name!r}")
     if len(cols["time"]) != 1 or len(cols.get("reported_stamp", [0])) != 1 or len(cols.get("camera_stamp", [0])) != 1:
         raise ValueError("gap log: time, reported_stamp and camera_stamp are one column each")
     if ("camera" in cols) != ("camera_stamp" in cols):
