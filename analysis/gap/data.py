@@ -57,8 +57,9 @@ from typing import Mapping, Optional, Union
 
 import numpy as np
 
-from rtvla.analysis.calibration.readers import (_read_table, check_file, increasing_samples, joint_log_from_table, log_units,
-                                                numeric_column, parse_mapping, table_column, text_separator)
+from rtvla.analysis.calibration.readers import (_read_table, check_file, increasing_samples, joint_log_from_table,
+                                                log_units, numeric_column, parse_mapping, table_column,
+                                                text_separator)
 
 
 @dataclass
