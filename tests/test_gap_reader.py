@@ -47,7 +47,8 @@ def _write(tmp_path, text, name="log.csv"):
 @pytest.mark.parametrize("text,columns,match", [
     ("time,c0,r0\n0,1,1\n1,1,1\n2,1,1\n", "time=time,commanded=c0,reported=r9", "r9.*not found"),
     ("time,c0,c1,r0\n0,1,1,1\n1,1,1,1\n2,1,1,1\n", "time=time,commanded=c0;c1,reported=r0", "mismatched joint count"),
-    ("time,c0,r0\n0,1,1\n1,nan,1\n2,1,1\n", None, "NaN/inf cell .'nan'. at row 2"),
+    ("time,c0,r0\n0,1,1\n1,nan,1\n2,1,1\n", None,
+     "NaN/inf cell .'nan'. at row 1, column 1 .0-based data rows, a header not counted"),
     ("time,c0,r0\n0,1,1\n2,1,1\n1,1,1\n", None, "does not increase"),
     ("time,c0,c1,r0\n0,1,1,1\n1,1,1,1\n", None, "2n \\+ 1 columns"),
     ("time,c0,r0\n0,1,1\n1,1,1\n2,1,1\n", "time=time,commanded=c0", "reported"),
@@ -141,3 +142,15 @@ THIRTEEN = "\n".join(",".join(f"{k + 0.01 * c:.2f}" for c in range(13)) for k in
 def test_a_column_map_naming_missing_columns_says_which(tmp_path, text, columns, match):
     with pytest.raises(ValueError, match=match):
         read_arm_log(_write(tmp_path, text), columns, num_joints=6)
+
+
+@pytest.mark.parametrize("header", ["time,c0,r0\n", "# a comment\ntime,c0,r0\n", ""])
+def test_nan_and_text_cells_name_the_same_row(tmp_path, header):
+    # Before, data row 9 was "row 10 (file rows, header counted)" for a NaN cell and "row 9" for text.
+    rows = [f"{k},{k},{k}" for k in range(12)]
+    for cell, match in (("nan", "NaN/inf cell .'nan'. at row 9, column 1 .0-based data rows, a header not counted"),
+                        ("abc", "not a number at row 9: 'abc' .1 such rows; 0-based data rows, a header not counted")):
+        bad = rows.copy()
+        bad[9] = f"9,{cell},9"
+        with pytest.raises(ValueError, match=match):
+            read_arm_log(_write(tmp_path, header + "\n".join(bad) + "\n"))

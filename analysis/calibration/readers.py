@@ -87,6 +87,8 @@ _LED = _LEDSTRIP()
 
 TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 POSITION_UNITS = {"rad": 1.0, "deg": math.pi / 180.0, "mrad": 1e-3}
+# How the errors count rows (the module docstring): said in each message that names a row.
+ROWS = "0-based data rows, a header not counted"
 ROLES = ("time", "commanded", "reported", "reported_stamp")
 REQUIRED = ("time", "commanded", "reported")
 INDEX_FILE = "frames.csv"
@@ -303,7 +305,7 @@ def numeric_column(df: pd.DataFrame, has_header: bool, key, role: str, where: st
     if bad.any():
         i = int(np.flatnonzero(bad.to_numpy())[0])
         raise ValueError(f"{where}: column {key!r} ({role}) has a value that is not a number at row {i}: "
-                         f"{s.iloc[i]!r} ({int(bad.sum())} such rows)")
+                         f"{s.iloc[i]!r} ({int(bad.sum())} such rows; {ROWS})")
     return v.to_numpy(dtype=float)
 
 
@@ -319,7 +321,7 @@ def joint_log_from_table(df: pd.DataFrame, has_header: bool, cols: Mapping, ts: 
     if np.isnan(t).any():
         i = int(np.flatnonzero(np.isnan(t))[0])
         raise ValueError(f"{where}: column {cols['time']!r} (time) is empty at row {i} "
-                         f"({int(np.isnan(t).sum())} such rows)")
+                         f"({int(np.isnan(t).sum())} such rows; {ROWS})")
     t = t * ts
     stamp = column("reported_stamp") * ts if "reported_stamp" in cols else t
     cmd, rep = column("commanded") * ps, column("reported") * ps
@@ -346,7 +348,8 @@ def increasing_samples(tt: np.ndarray, x: np.ndarray, where: str, what: str, tim
     if np.any(d <= 0):
         j = int(np.flatnonzero(d <= 0)[0]) + 1
         raise ValueError(f"{where}: {time_label} does not increase for {what}: row {rows[j]} "
-                         f"({float(tt[j] / ts)!r}) follows row {rows[j - 1]} ({float(tt[j - 1] / ts)!r})")
+                         f"({float(tt[j] / ts)!r}) follows row {rows[j - 1]} ({float(tt[j - 1] / ts)!r}) "
+                         f"({ROWS})")
     if tt.size < 3:
         raise ValueError(f"{where}: {column_label} has only {tt.size} samples")
     return tt, x

@@ -57,7 +57,7 @@ from typing import Mapping, Optional, Union
 
 import numpy as np
 
-from rtvla.analysis.calibration.readers import (_read_table, check_file, increasing_samples, joint_log_from_table,
+from rtvla.analysis.calibration.readers import (ROWS, _read_table, check_file, increasing_samples, joint_log_from_table,
                                                 log_units, numeric_column, parse_mapping, table_column,
                                                 text_separator)
 
@@ -118,8 +118,10 @@ def read_arm_log(path, columns: Union[str, Mapping, None] = None, units: Union[s
     """
     path = Path(path)
     check_file(path, "gap log")
-    _reject_nan_cells(path)
+    cells = _text_cells(path)
     df, has_header = _read_table(path, header, what="gap log")  # read once: every joint's columns come from it
+    if cells is not None:
+        _reject_nan_cells(cells, has_header, path)
     if columns is None or (isinstance(columns, str) and not columns.strip()):
         ncol = df.shape[1]
         if num_joints is not None and ncol in (2 * num_joints + 1, 3 * num_joints + 2):
@@ -205,7 +207,7 @@ def _read_camera(df, has_header: bool, cols: dict, ts: float, ps: float, where: 
         if np.any(~np.isnan(x) & np.isnan(stamp)):
             i = int(np.flatnonzero(~np.isnan(x) & np.isnan(stamp))[0])
             raise ValueError(f"{where}: column {key!r} (camera joint {j}) has a value at row {i} but the row has no "
-                             f"camera_stamp")
+                             f"camera_stamp ({ROWS})")
         t, x = increasing_samples(stamp, x, where, f"camera joint {j}", "camera_stamp",
                                   f"column {key!r} (camera joint {j})", ts)
         t_cam.append(t)
@@ -216,26 +218,32 @@ def _read_camera(df, has_header: bool, cols: dict, ts: float, ps: float, where: 
 _NAN_TOKENS = {"nan", "-nan", "inf", "-inf", "+inf", "na", "n/a", "null", "none"}
 
 
-def _reject_nan_cells(path: Path) -> None:
-    """An empty cell is a dropped sample; a cell saying NaN (or inf, null) is
-    an error (``read_joint_log`` alone would take it for an empty cell)."""
+def _text_cells(path: Path):
+    """A text log's cells as written (no NaN conversion), rows as
+    ``_read_table`` reads them (the header, if any, first); None for parquet."""
     import pandas as pd
 
     suffix = path.suffix.lower()
     if suffix not in (".csv", ".tsv", ".txt"):
-        return
+        return None
     sep = text_separator(path)
     try:
-        raw = pd.read_csv(path, header=None, sep=sep, engine="python", dtype=str, keep_default_na=False,
-                          comment="#", skip_blank_lines=True)
+        return pd.read_csv(path, header=None, sep=sep, engine="python", dtype=str, keep_default_na=False,
+                           comment="#", skip_blank_lines=True)
     except Exception as e:  # not a table at all
-        raise ValueError(f"gap log {path.name!r}: not a readable table: {e}") from None
-    bad = raw.apply(lambda col: col.str.strip().str.lower().isin(_NAN_TOKENS))
-    if bad.to_numpy().any():
-        i, c = map(int, np.argwhere(bad.to_numpy())[0])
-        raise ValueError(f"gap log {path.name!r}: a NaN/inf cell ({raw.iat[i, c]!r}) at row {i} (file rows, "
-                         f"header counted), column {c}; leave the cell empty for a dropped sample "
-                         f"({int(bad.to_numpy().sum())} such cells)")
+        raise ValueError(f"gap log {path.name!r}: not a readable table: {' '.join(str(e).split())}") from None
+
+
+def _reject_nan_cells(raw, has_header: bool, path: Path) -> None:
+    """An empty cell is a dropped sample; a cell saying NaN (or inf, null) is
+    an error (``read_joint_log`` alone would take it for an empty cell). The
+    row is counted as the reader counts it (``ROWS``)."""
+    data = raw.iloc[1:] if has_header else raw
+    bad = data.apply(lambda col: col.str.strip().str.lower().isin(_NAN_TOKENS)).to_numpy()
+    if bad.any():
+        i, c = map(int, np.argwhere(bad)[0])
+        raise ValueError(f"gap log {path.name!r}: a NaN/inf cell ({data.iat[i, c]!r}) at row {i}, column {c} "
+                         f"({ROWS}); leave the cell empty for a dropped sample ({int(bad.sum())} such cells)")
 
 
 def write_arm_log(path, log: ArmLog, decimals: int = 7, header: bool = True) -> None:
