@@ -1,5 +1,6 @@
 """`rtvla gap MEASURED --scenario S --out DIR`: report, figure and the scenario with the effects."""
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -42,6 +43,10 @@ def test_gap_cli_camera_offset_goes_into_t_camera(tmp_path, capsys):
     s = load_scenario(str(out / "scenario.yaml"))
     assert s.delays.t_camera == pytest.approx(0.055 + 0.020, abs=0.002)  # the fixture's frames are 20 ms late
     assert s.plant.effects == []
+    # One value for the camera, as the effect is documented (before: six identical values)
+    md = (out / "gap.md").read_text()
+    assert re.search(r"\*\*camera_offset\*\*.* Fitted: o = 2\d(\.\d)? ms\.", md)
+    assert "o = [" not in md
 
 
 def test_gap_cli_clear_error(tmp_path, capsys):
@@ -110,3 +115,23 @@ def test_gap_options_are_checked_in_the_library_too():
         run_gap(FIXTURE, load_scenario("lag"), max_effects=2.5)
     with pytest.raises(ValueError, match="--max-effects must be an integer >= 1, got 0"):
         analyse_gap(None, None, max_effects=0)  # checked before the data are looked at
+
+
+def test_report_never_says_minus_zero_percent():
+    # Before: "would cut what remains by only -0.0 %" when the best further candidate did not cut it at all.
+    from rtvla.analysis.gap import run_gap
+    from rtvla.analysis.gap.report import markdown
+    from rtvla.diagrams.scenario import load_scenario
+
+    result = run_gap(FIXTURE, load_scenario("lag"), candidates=["dead_time", "lag_tau"], max_effects=2)
+    assert result.found == ["dead_time"] and result.steps[-1].accepted is None
+    best = result.steps[-1].candidates[0]
+    for ratio, text in ((1.0004, "would not cut what remains."), (0.9996, "would not cut what remains."),
+                        (0.95, "would cut what remains by only 5.0 %.")):
+        best.ratio = ratio
+        md = markdown(result)
+        assert f"Stopped: the best further candidate ({best.name}) {text}" in md
+        assert "-0.0" not in md
+    result.steps = result.steps[-1:]  # as if nothing had been accepted: "No effect needed"
+    best.ratio = 1.0004
+    assert f"(the best, {best.name}, does not cut it)." in markdown(result)

@@ -24,11 +24,28 @@ from rtvla.analysis.plotting import save_figure
 
 
 def _fmt_params(name: str, values: dict) -> str:
+    """The parameters as the report prints them: per joint, ``[a, b, ...]``;
+    a shared effect's (one value for all joints, e.g. the camera's offset) once."""
     parts = []
     for p in EFFECTS[name].params:
-        v = np.asarray(values[p.name]) * p.fmt_scale
-        parts.append(f"{p.name} = [{', '.join(f'{x:.3g}' for x in v)}] {p.fmt_unit or p.unit}")
+        v = np.ravel(np.asarray(values[p.name])) * p.fmt_scale
+        if EFFECTS[name].shared:
+            parts.append(f"{p.name} = {v[0]:.3g} {p.fmt_unit or p.unit}")
+        else:
+            parts.append(f"{p.name} = [{', '.join(f'{x:.3g}' for x in v)}] {p.fmt_unit or p.unit}")
     return "; ".join(parts)
+
+
+def _pct(x: float) -> str:
+    """``x`` (a percentage) to 0.1, never "-0.0"."""
+    s = f"{x:.1f}"
+    return "0.0" if s == "-0.0" else s
+
+
+def _cut_text(ratio: float) -> str:
+    """How much a candidate with held-out RMS ratio ``ratio`` cuts what remains."""
+    cut = 100 * (1 - ratio)
+    return "does not cut it" if float(_pct(cut)) <= 0 else f"cuts it by {_pct(cut)} %"
 
 
 def held_out_spans(d, t_first: float, t_last: float) -> list:
@@ -104,7 +121,7 @@ def _table(L, nom, fin, what: str) -> None:
         L.append(row)
     shrink = 1 - fin["pooled_rms"] / nom["pooled_rms"] if nom["pooled_rms"] > 0 else 0.0
     L += ["", f"{what}: held-out RMS over all channels {nom['pooled_rms'] * 1e3:.3f} -> "
-              f"{fin['pooled_rms'] * 1e3:.3f} mrad, shrink {100 * shrink:.1f} %.", ""]
+              f"{fin['pooled_rms'] * 1e3:.3f} mrad, shrink {_pct(100 * shrink)} %.", ""]
 
 
 def markdown(result: GapResult, source: str = "", scenario_name: str = "", drake=None, new_name: str = "") -> str:
@@ -132,12 +149,14 @@ def markdown(result: GapResult, source: str = "", scenario_name: str = "", drake
             for name, (i, s) in step_of.items()) + "."]
         last = result.steps[-1]
         if last.accepted is None and last.candidates:
-            L.append(f"Stopped: the best further candidate ({last.candidates[0].name}) would cut what remains by "
-                     f"only {100 * (1 - last.candidates[0].ratio):.1f} %.")
+            c = last.candidates[0]
+            L.append(f"Stopped: the best further candidate ({c.name}) " + (
+                "would not cut what remains." if _cut_text(c.ratio) == "does not cut it" else
+                f"would cut what remains by only {_pct(100 * (1 - c.ratio))} %."))
     else:
         best = result.steps[0].candidates[0] if result.steps and result.steps[0].candidates else None
         L.append("**No effect needed**: no candidate reduces the held-out residual by a significant part"
-                 + (f" (best: {best.name}, {100 * (1 - best.ratio):.1f} %)." if best else "."))
+                 + (f" (the best, {best.name}, {_cut_text(best.ratio)})." if best else "."))
     if drake is not None:
         L += ["", f"## Re-simulated in Drake: `{scenario_name}` before, `{new_name}` (scenario.yaml) after", "",
               "The log's commands through each scenario's plant path (LagPlant"
