@@ -61,6 +61,14 @@ def test_sway_log(tmp_path, capsys):
 
 @pytest.mark.parametrize("argv,message", [
     (["calibrate", "led", "nope"], "does not exist"),
+    (["calibrate", "led", str(FIX / "sway_log.csv")], "frames folder '.*sway_log.csv' is a file, not a folder"),
+    (["calibrate", "led", str(FIX / "led_frames"), "--layout", str(FIX)], "layout file '.*' is a folder, not a file"),
+    (["calibrate", "sway", str(FIX / "sway_frames"), "--led-frames", str(FIX / "sway_log.csv")],
+     "frames folder '.*sway_log.csv' is a file, not a folder"),
+    (["calibrate", "sway", str(FIX / "sway_frames"), "--t-camera", "0.05", "--layout", str(FIX)],
+     "layout file '.*' is a folder, not a file"),
+    (["calibrate", "sway", str(FIX), "--t-camera", "0.05"], "is a folder, so it is read as a film of the sway, but "
+     "it has no frames.csv; a joint log is given as its file"),
     (["calibrate", "sway", str(FIX / "sway_frames")], "needs the t_camera of the camera that filmed it"),
     (["calibrate", "sway", str(FIX / "sway_log.csv"), "--frequency", "0.5"], "needs --columns"),
     (["calibrate", "sway", str(FIX / "sway_log.csv"), "--columns", "time=t_ms,commanded=cmd,reported=pos_deg",
@@ -76,6 +84,63 @@ def test_errors_are_one_line_not_a_traceback(tmp_path, capsys, argv, message):
 
     assert re.search(message, capsys.readouterr().err)
     assert not (tmp_path / "d.yaml").exists()
+
+
+def test_broken_recordings_are_one_line_errors_naming_the_file(tmp_path, capsys):
+    import shutil
+
+    d = tmp_path / "frames"
+    shutil.copytree(FIX / "led_frames", d)
+    (d / "frame_00002.png").write_text("text, not a PNG\n")
+    assert main(["calibrate", "led", str(d)]) == 2
+    assert "frame_00002.png' is not a readable image" in capsys.readouterr().err
+    shutil.copy(FIX / "led_frames" / "frame_00002.png", d / "frame_00002.png")
+    (d / "layout.yaml").write_text("")
+    assert main(["calibrate", "led", str(d)]) == 2
+    assert "layout.yaml' is empty" in capsys.readouterr().err
+    (d / "layout.yaml").unlink()
+    (d / "frames.csv").write_text("")
+    assert main(["calibrate", "led", str(d)]) == 2
+    assert "frames.csv: the file is empty" in capsys.readouterr().err
+
+
+FILM = ["calibrate", "sway", str(FIX / "sway_frames"), "--t-camera", "0.05"]
+LOG_ARGS = ["calibrate", "sway", str(FIX / "sway_log.csv"), "--columns", "time=t_ms,commanded=cmd_deg,reported=pos_deg",
+            "--units", "time=ms,position=deg", "--frequency", "0.5"]
+
+
+@pytest.mark.parametrize("argv,message", [
+    (FILM + ["--t-camera", "-0.01"], "--t-camera must be >= 0 \\(a delay, s\\), got -0.01"),
+    (FILM + ["--t-camera-se", "-1"], "--t-camera-se must be >= 0"),
+    (FILM + ["--servo-period", "0"], "--servo-period must be > 0 \\(a period, s\\), got 0.0"),
+    (FILM + ["--frequency", "0"], "--frequency must be > 0"),  # was ignored for the layout's frequency
+    (FILM + ["--time-phase", "nan"], "--time-phase must be finite"),
+    # was "give --frequency", as if it were missing
+    (LOG_ARGS + ["--frequency", "0"], "--frequency must be > 0 \\(the sway's frequency, Hz\\), got 0.0"),
+    (LOG_ARGS + ["--servo-period", "-0.004"], "--servo-period must be > 0"),
+    (LOG_ARGS + ["--t-proprio", "-1"], "--t-proprio must be >= 0 \\(a delay, s\\), got -1.0"),  # was about a phase lag
+    (LOG_ARGS + ["--t-proprio", "0.05", "--t-proprio-se", "-0.001"], "--t-proprio-se must be >= 0"),
+    (LOG_ARGS + ["--frequency", "inf"], "--frequency must be > 0"),
+])
+def test_numeric_sway_options_are_checked(tmp_path, capsys, argv, message):
+    import re
+
+    assert main(argv + ["--out", str(tmp_path / "d.yaml")]) == 2
+    err = capsys.readouterr().err
+    assert re.search(message, err) and len(err.strip().splitlines()) == 1
+    assert not (tmp_path / "d.yaml").exists()
+
+
+def test_a_zero_frequency_in_the_layout_is_named(tmp_path, capsys):
+    import shutil
+
+    d = tmp_path / "film"
+    shutil.copytree(FIX / "sway_frames", d)
+    text = (d / "layout.yaml").read_text()
+    (d / "layout.yaml").write_text("\n".join("frequency: 0.0" if line.startswith("frequency:") else line
+                                             for line in text.splitlines()) + "\n")
+    assert main(["calibrate", "sway", str(d), "--t-camera", "0.05"]) == 2
+    assert "layout.yaml': frequency must be > 0, got 0.0 (or give --frequency)" in capsys.readouterr().err
 
 
 def test_a_log_without_motion(tmp_path, capsys):

@@ -1,5 +1,6 @@
 """`rtvla gap MEASURED --scenario S --out DIR`: report, figure and the scenario with the effects."""
 
+import re
 from pathlib import Path
 
 import numpy as np
@@ -42,6 +43,10 @@ def test_gap_cli_camera_offset_goes_into_t_camera(tmp_path, capsys):
     s = load_scenario(str(out / "scenario.yaml"))
     assert s.delays.t_camera == pytest.approx(0.055 + 0.020, abs=0.002)  # the fixture's frames are 20 ms late
     assert s.plant.effects == []
+    # One value for the camera, as the effect is documented (before: six identical values)
+    md = (out / "gap.md").read_text()
+    assert re.search(r"\*\*camera_offset\*\*.* Fitted: o = 2\d(\.\d)? ms\.", md)
+    assert "o = [" not in md
 
 
 def test_gap_cli_clear_error(tmp_path, capsys):
@@ -53,6 +58,17 @@ def test_gap_cli_clear_error(tmp_path, capsys):
     rc = main(["gap", str(FIXTURE), "--out", str(tmp_path / "o"), "--effects", "dead_time,friction"])
     assert rc == 2
     assert "unknown effects ['friction']" in capsys.readouterr().err
+    rc = main(["gap", str(FIXTURE.with_name("gap_camera_example.csv")), "--header", "yes", "--out",
+               str(tmp_path / "o")])  # a file without a header: its first line is data
+    assert rc == 2
+    assert "the first line is all numbers, i.e. data, not column names" in capsys.readouterr().err
+    rc = main(["gap", str(FIXTURE.parent), "--out", str(tmp_path / "o")])
+    assert rc == 2
+    assert "is a folder, not a file" in capsys.readouterr().err
+    rc = main(["gap", str(FIXTURE), "--columns", "time=time,commanded=foo,reported=bar", "--out", str(tmp_path / "o")])
+    assert rc == 2
+    assert "column 'foo' (commanded joint 0) not found; the columns are time, commanded[0]" in capsys.readouterr().err
+    assert not (tmp_path / "o").exists()
 
 
 def test_a_log_too_short_to_split_is_a_clear_error_not_nan_figures(tmp_path, capsys):
@@ -66,3 +82,56 @@ def test_a_log_too_short_to_split_is_a_clear_error_not_nan_figures(tmp_path, cap
     err = capsys.readouterr().err
     assert "joint 0 has 5 readings to fit on and 0 held out" in err and "record a longer one" in err
     assert not out.exists()
+
+
+@pytest.mark.parametrize("flag,value,message", [
+    ("--min-improvement", "-0.1", "--min-improvement must be a fraction in \\[0, 1\\).*got -0.1"),
+    ("--min-improvement", "5", "--min-improvement must be a fraction in \\[0, 1\\).*got 5.0"),
+    ("--min-improvement", "1", "--min-improvement must be a fraction"),
+    ("--min-improvement", "nan", "--min-improvement must be a fraction"),
+    ("--max-effects", "0", "--max-effects must be an integer >= 1, got 0"),
+    ("--max-effects", "-3", "--max-effects must be an integer >= 1, got -3"),
+])
+def test_gap_options_are_checked(tmp_path, capsys, flag, value, message):
+    # Before, a negative --min-improvement accepted effects that made the held-out
+    # residual worse, 5 always said "no effect needed", and --max-effects 0 was taken.
+    import re
+
+    out = tmp_path / "gap"
+    assert main(["gap", str(FIXTURE), "--scenario", "lag", "--out", str(out), flag, value]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith("rtvla gap: error: ") and re.search(message, err) and len(err.strip().splitlines()) == 1
+    assert not out.exists()
+
+
+def test_gap_options_are_checked_in_the_library_too():
+    from rtvla.analysis.gap import run_gap
+    from rtvla.analysis.gap.fit import analyse_gap
+    from rtvla.diagrams.scenario import load_scenario
+
+    with pytest.raises(ValueError, match="--min-improvement must be a fraction in \\[0, 1\\)"):
+        run_gap(FIXTURE, load_scenario("lag"), min_improvement=-0.2)
+    with pytest.raises(ValueError, match="--max-effects must be an integer >= 1, got 2.5"):
+        run_gap(FIXTURE, load_scenario("lag"), max_effects=2.5)
+    with pytest.raises(ValueError, match="--max-effects must be an integer >= 1, got 0"):
+        analyse_gap(None, None, max_effects=0)  # checked before the data are looked at
+
+
+def test_report_never_says_minus_zero_percent():
+    # Before: "would cut what remains by only -0.0 %" when the best further candidate did not cut it at all.
+    from rtvla.analysis.gap import run_gap
+    from rtvla.analysis.gap.report import markdown
+    from rtvla.diagrams.scenario import load_scenario
+
+    result = run_gap(FIXTURE, load_scenario("lag"), candidates=["dead_time", "lag_tau"], max_effects=2)
+    assert result.found == ["dead_time"] and result.steps[-1].accepted is None
+    best = result.steps[-1].candidates[0]
+    for ratio, text in ((1.0004, "would not cut what remains."), (0.9996, "would not cut what remains."),
+                        (0.95, "would cut what remains by only 5.0 %.")):
+        best.ratio = ratio
+        md = markdown(result)
+        assert f"Stopped: the best further candidate ({best.name}) {text}" in md
+        assert "-0.0" not in md
+    result.steps = result.steps[-1:]  # as if nothing had been accepted: "No effect needed"
+    best.ratio = 1.0004
+    assert f"(the best, {best.name}, does not cut it)." in markdown(result)

@@ -47,7 +47,8 @@ def _write(tmp_path, text, name="log.csv"):
 @pytest.mark.parametrize("text,columns,match", [
     ("time,c0,r0\n0,1,1\n1,1,1\n2,1,1\n", "time=time,commanded=c0,reported=r9", "r9.*not found"),
     ("time,c0,c1,r0\n0,1,1,1\n1,1,1,1\n2,1,1,1\n", "time=time,commanded=c0;c1,reported=r0", "mismatched joint count"),
-    ("time,c0,r0\n0,1,1\n1,nan,1\n2,1,1\n", None, "NaN/inf cell .'nan'. at row 2"),
+    ("time,c0,r0\n0,1,1\n1,nan,1\n2,1,1\n", None,
+     "NaN/inf cell .'nan'. at row 1, column 1 .0-based data rows, a header not counted"),
     ("time,c0,r0\n0,1,1\n2,1,1\n1,1,1\n", None, "does not increase"),
     ("time,c0,c1,r0\n0,1,1,1\n1,1,1,1\n", None, "2n \\+ 1 columns"),
     ("time,c0,r0\n0,1,1\n1,1,1\n2,1,1\n", "time=time,commanded=c0", "reported"),
@@ -102,3 +103,54 @@ def test_camera_clear_errors(tmp_path, text, columns, match):
 def test_documented_order_column_count_error_names_both_layouts(tmp_path):
     with pytest.raises(ValueError, match="13 or 20 for the scenario's 6 joints, but the file has 5 columns"):
         read_arm_log(_write(tmp_path, "0,1,1,1,1\n1,1,1,1,1\n2,1,1,1,1\n"), num_joints=6)
+
+
+def test_header_yes_on_a_file_without_header_is_a_clear_error(tmp_path):
+    # Before, the first data row became the column names (several alike, and
+    # several empty) and pandas raised a TypeError from deep inside the reader.
+    with pytest.raises(ValueError, match="first line is all numbers, i.e. data, not column names.*--header no"):
+        read_arm_log(CAMERA_FIXTURE, header=True, num_joints=6)
+    assert read_arm_log(CAMERA_FIXTURE, header="auto", num_joints=6).camera is not None
+    with pytest.raises(ValueError, match="names several columns alike: 'c0'"):
+        read_arm_log(_write(tmp_path, "t,c0,c0\n0,1,1\n1,1,1\n2,1,1\n"), header=True)
+
+
+def test_blank_header_names_in_documented_order_are_read_by_index(tmp_path):
+    log = read_arm_log(_write(tmp_path, "time,,\n0,1,2\n1,1,2\n2,1,2\n"))
+    assert log.num_joints == 1 and np.all(log.reported[0] == 2.0)
+
+
+def test_a_folder_is_not_a_log():
+    with pytest.raises(ValueError, match="gap log '.*fixtures' is a folder, not a file"):
+        read_arm_log(FIXTURE.parent)
+
+
+THIRTEEN = "\n".join(",".join(f"{k + 0.01 * c:.2f}" for c in range(13)) for k in range(5)) + "\n"
+
+
+@pytest.mark.parametrize("text,columns,match", [
+    # Before, each of these said "mismatched joint count: the log has 1 (or 7) joints, the scenario's arm has 6".
+    ("time,c0,r0\n0,1,1\n1,1,1\n2,1,1\n", "time=time,commanded=foo,reported=bar",
+     "column 'foo' \\(commanded joint 0\\) not found; the columns are time, c0, r0"),
+    (THIRTEEN, "time=time,commanded=c0,reported=r0", "has no header line, so columns must be given by 0-based "
+     "index, not name \\(time='time'\\)"),
+    (THIRTEEN, "time=0,commanded=1..7,reported=8..14",
+     "column 13 \\(reported joint 5\\) does not exist; the file has 13 columns \\(0..12\\)"),
+    (THIRTEEN, "time=0,commanded=1..6,reported=7..12,camera_stamp=13,camera=14..19",
+     "column 13 \\(camera_stamp\\) does not exist"),
+])
+def test_a_column_map_naming_missing_columns_says_which(tmp_path, text, columns, match):
+    with pytest.raises(ValueError, match=match):
+        read_arm_log(_write(tmp_path, text), columns, num_joints=6)
+
+
+@pytest.mark.parametrize("header", ["time,c0,r0\n", "# a comment\ntime,c0,r0\n", ""])
+def test_nan_and_text_cells_name_the_same_row(tmp_path, header):
+    # Before, data row 9 was "row 10 (file rows, header counted)" for a NaN cell and "row 9" for text.
+    rows = [f"{k},{k},{k}" for k in range(12)]
+    for cell, match in (("nan", "NaN/inf cell .'nan'. at row 9, column 1 .0-based data rows, a header not counted"),
+                        ("abc", "not a number at row 9: 'abc' .1 such rows; 0-based data rows, a header not counted")):
+        bad = rows.copy()
+        bad[9] = f"9,{cell},9"
+        with pytest.raises(ValueError, match=match):
+            read_arm_log(_write(tmp_path, header + "\n".join(bad) + "\n"))

@@ -17,6 +17,7 @@ delays.yaml)"``; ``--merge`` updates an existing file instead of replacing it.
 
 from __future__ import annotations
 
+import math
 import sys
 from pathlib import Path
 
@@ -25,13 +26,14 @@ from rtvla.analysis.calibration.estimate import Estimate
 
 
 def _led_layout(folder: Path, layout_arg):
-    from rtvla.analysis.calibration.readers import LAYOUT_FILE, LedLayoutFile, led_layout_from_file, load_layout
+    from rtvla.analysis.calibration.readers import (LAYOUT_FILE, LedLayoutFile, check_file, led_layout_from_file,
+                                                    load_layout)
     from rtvla.systems.led_strip import LedStripLayout
 
     path = Path(layout_arg) if layout_arg else folder / LAYOUT_FILE
+    if layout_arg:
+        check_file(path, "layout file")
     if not path.is_file():
-        if layout_arg:
-            raise ValueError(f"layout file {str(path)!r} does not exist")
         return LedStripLayout(), None
     f = load_layout(path)
     if not isinstance(f, LedLayoutFile):
@@ -72,12 +74,13 @@ def run_led(args) -> int:
 
 
 def _sway_layout(folder: Path, layout_arg):
-    from rtvla.analysis.calibration.readers import LAYOUT_FILE, SwayLayoutFile, load_layout, sway_tracks_from_file
+    from rtvla.analysis.calibration.readers import (LAYOUT_FILE, SwayLayoutFile, check_file, load_layout,
+                                                    sway_tracks_from_file)
 
     path = Path(layout_arg) if layout_arg else folder / LAYOUT_FILE
+    if layout_arg:
+        check_file(path, "layout file")
     if not path.is_file():
-        if layout_arg:
-            raise ValueError(f"layout file {str(path)!r} does not exist")
         return None, None
     f = load_layout(path)
     if not isinstance(f, SwayLayoutFile):
@@ -85,21 +88,61 @@ def _sway_layout(folder: Path, layout_arg):
     return f, sway_tracks_from_file(f)
 
 
+# The numeric options of ``calibrate sway``: flag -> (attribute, lower bound, bound included, what it is).
+SWAY_OPTIONS = {
+    "--frequency": ("frequency", 0.0, False, "the sway's frequency, Hz"),
+    "--servo-period": ("servo_period", 0.0, False, "a period, s"),
+    "--t-camera": ("t_camera", 0.0, True, "a delay, s"),
+    "--t-camera-se": ("t_camera_se", 0.0, True, "a standard error, s"),
+    "--time-phase": ("time_phase", -math.inf, False, "a phase, rad"),
+    "--t-proprio": ("t_proprio", 0.0, True, "a delay, s"),
+    "--t-proprio-se": ("t_proprio_se", 0.0, True, "a standard error, s"),
+}
+
+
+def check_number(value, flag: str, lower: float, inclusive: bool, what: str) -> None:
+    """A ``ValueError`` unless ``value`` is a finite number > ``lower`` (>= if ``inclusive``)."""
+    ok = math.isfinite(value) and (value >= lower if inclusive else value > lower)
+    if not ok:
+        bound = "finite" if lower == -math.inf else f"{'>=' if inclusive else '>'} {lower:g}"
+        raise ValueError(f"{flag} must be {bound} ({what}), got {value!r}")
+
+
+def check_sway_options(args) -> None:
+    """Each numeric option given (``SWAY_OPTIONS``) in its range."""
+    for flag, (attr, lower, inclusive, what) in SWAY_OPTIONS.items():
+        value = getattr(args, attr, None)
+        if value is not None:
+            check_number(value, flag, lower, inclusive, what)
+
+
 def run_sway(args) -> int:
+    check_sway_options(args)
     source = Path(args.source)
     if not source.exists():
         raise ValueError(f"sway: {str(source)!r} does not exist (a folder of frames, or a joint log file)")
     extras, notes = [], []
     if source.is_dir():
-        from rtvla.analysis.calibration.readers import read_frames
+        from rtvla.analysis.calibration.readers import INDEX_FILE, read_frames
+
+        if not (source / INDEX_FILE).is_file():
+            raise ValueError(f"sway: {str(source)!r} is a folder, so it is read as a film of the sway, but it has no "
+                             f"{INDEX_FILE}; a joint log is given as its file")
         from rtvla.analysis.calibration.sway import estimate_sway, extract_tracks
 
         lf, tracks = _sway_layout(source, args.layout)
-        freq = args.frequency or (lf.frequency if lf else None)
-        period = args.servo_period or (lf.servo_period if lf else 0.004)
+        freq = args.frequency if args.frequency is not None else (lf.frequency if lf else None)
+        period = args.servo_period if args.servo_period is not None else (lf.servo_period if lf else 0.004)
         phase = args.time_phase if args.time_phase is not None else (lf.time_phase if lf else 0.0)
-        if not freq:
+        if freq is None:
             raise ValueError("sway: give --frequency (Hz), or a layout.yaml with 'frequency'")
+        if lf is not None:  # the layout's values (the options are checked above)
+            for key, value, positive in (("frequency", freq, True), ("servo_period", period, True),
+                                         ("time_phase", phase, False)):
+                if not (math.isfinite(value) and (value > 0 or not positive)):
+                    raise ValueError(f"layout file {str(args.layout or source / 'layout.yaml')!r}: {key} must be "
+                                     f"{'> 0' if positive else 'finite'}, got {value!r} (or give "
+                                     f"--{key.replace('_', '-')})")
         if args.t_camera is not None:
             cam = Estimate("t_camera", args.t_camera, args.t_camera_se or 0.0, 0, method="given")
         elif args.led_frames:
@@ -125,12 +168,13 @@ def run_sway(args) -> int:
 
         if not args.columns:
             raise ValueError("sway: a joint log needs --columns time=...,commanded=...,reported=...")
-        if not args.frequency:
+        if args.frequency is None:
             raise ValueError("sway: give --frequency, the sway's frequency (Hz)")
         header = {"auto": "auto", "yes": True, "no": False}[args.header]
         log = read_joint_log(source, args.columns, args.units, header)
         tp = None if args.t_proprio is None else Estimate("t_proprio", args.t_proprio, args.t_proprio_se or 0.0, 0)
-        est = estimate_lag_from_log(log, args.frequency, args.servo_period or 0.004, tp)
+        est = estimate_lag_from_log(log, args.frequency, 0.004 if args.servo_period is None else args.servo_period,
+                                    tp)
         print(f"sway log {source} ({log.t_commanded.size} commands, {log.t_reported.size} readings, "
               f"{args.frequency:g} Hz; split: {est.split}):")
         for e in (est.total, est.t_motion, est.t_proprio, est.tau):

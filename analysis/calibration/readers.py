@@ -87,6 +87,8 @@ _LED = _LEDSTRIP()
 
 TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 POSITION_UNITS = {"rad": 1.0, "deg": math.pi / 180.0, "mrad": 1e-3}
+# How the errors count rows (the module docstring): said in each message that names a row.
+ROWS = "0-based data rows, a header not counted"
 ROLES = ("time", "commanded", "reported", "reported_stamp")
 REQUIRED = ("time", "commanded", "reported")
 INDEX_FILE = "frames.csv"
@@ -150,6 +152,22 @@ def parse_mapping(text: Union[str, Mapping, None], what: str) -> dict:
     return out
 
 
+def check_file(path: Path, what: str) -> None:
+    """A ``ValueError`` unless ``path`` is a file: saying it is a folder, or does not exist."""
+    if path.is_dir():
+        raise ValueError(f"{what} {str(path)!r} is a folder, not a file")
+    if not path.is_file():
+        raise ValueError(f"{what} {str(path)!r} does not exist")
+
+
+def check_folder(path: Path, what: str) -> None:
+    """A ``ValueError`` unless ``path`` is a folder: saying it is a file, or does not exist."""
+    if path.exists() and not path.is_dir():
+        raise ValueError(f"{what} {str(path)!r} is a file, not a folder")
+    if not path.is_dir():
+        raise ValueError(f"{what} {str(path)!r} does not exist")
+
+
 def _unit(units: Mapping, key: str, table: dict, default: str) -> float:
     u = units.get(key, default)
     if u not in table:
@@ -177,22 +195,32 @@ def text_separator(path: Path):
     return ","
 
 
-def _read_table(path: Path, header) -> tuple[pd.DataFrame, bool]:
+def _read_table(path: Path, header, what: str = "joint log") -> tuple[pd.DataFrame, bool]:
     suffix = path.suffix.lower()
     if suffix in (".parquet", ".pq"):
         return pd.read_parquet(path), True
     if suffix not in (".csv", ".tsv", ".txt"):
-        raise ValueError(f"joint log {str(path)!r}: unknown format {suffix!r}; use .csv, .tsv, .txt or .parquet")
+        raise ValueError(f"{what} {str(path)!r}: unknown format {suffix!r}; use .csv, .tsv, .txt or .parquet")
     sep = text_separator(path)
     raw = pd.read_csv(path, header=None, sep=sep, engine="python", dtype=str, skip_blank_lines=True,
                       comment="#")
     if raw.empty:
-        raise ValueError(f"joint log {str(path)!r}: the file has no rows")
+        raise ValueError(f"{what} {str(path)!r}: the file has no rows")
     if header == "auto":
         first = raw.iloc[0].tolist()
         header = any(_not_number(c) for c in first if isinstance(c, str) and c.strip())
     if header:
-        names = [str(c).strip() for c in raw.iloc[0].tolist()]
+        first = raw.iloc[0].tolist()
+        names = [c.strip() if isinstance(c, str) else "" for c in first]
+        cells = [n for n in names if n]
+        if header is True and cells and not any(_not_number(n) for n in cells):
+            raise ValueError(f"{what} {str(path)!r}: read with a header line (--header yes), but the first line "
+                             f"is all numbers, i.e. data, not column names; read it without one (--header no or "
+                             f"auto)")
+        dup = sorted({n for n in cells if cells.count(n) > 1})
+        if dup:
+            raise ValueError(f"{what} {str(path)!r}: the header line names several columns alike: "
+                             f"{', '.join(map(repr, dup[:5]))}; every column needs its own name")
         df = raw.iloc[1:].reset_index(drop=True)
         df.columns = names
     else:
@@ -221,8 +249,7 @@ def read_joint_log(path, columns: Union[str, Mapping], units: Union[str, Mapping
         header: True, False or "auto" (a first row that is not all numbers is a header).
     """
     path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"joint log {str(path)!r} does not exist")
+    check_file(path, "joint log")
     cols = parse_mapping(columns, "joint log --columns")
     units = parse_mapping(units, "joint log --units")
     unknown = [k for k in cols if k not in ROLES]
@@ -245,23 +272,32 @@ def log_units(units: Mapping, what: str) -> tuple[float, float]:
     return _unit(units, "time", TIME_UNITS, "s"), _unit(units, "position", POSITION_UNITS, "rad")
 
 
-def numeric_column(df: pd.DataFrame, has_header: bool, key, role: str, where: str) -> np.ndarray:
-    """Column ``key`` (a 0-based index, or a header name) of ``df`` as floats:
-    an empty cell is nan (a dropped sample); anything else that is not a
-    number is an error naming the column, its role and the row."""
+def table_column(df: pd.DataFrame, has_header: bool, key, role: str, where: str) -> pd.Series:
+    """Column ``key`` (a 0-based index, or a header name) of ``df``, or an
+    error naming the column and its role: an index past the last column, a
+    name not in the header (or a name where the file has no header)."""
     if isinstance(key, int):
         if not 0 <= key < df.shape[1]:
             raise ValueError(f"{where}: column {key} ({role}) does not exist; the file has {df.shape[1]} "
                              f"columns (0..{df.shape[1] - 1})")
-        s = df.iloc[:, key]
-    else:
-        if not has_header:
-            raise ValueError(f"{where}: has no header line, so columns must be given by 0-based index, "
-                             f"not name ({role}={key!r})")
-        if key not in df.columns:
-            raise ValueError(f"{where}: column {key!r} ({role}) not found; the columns are "
-                             f"{', '.join(map(str, df.columns))}")
-        s = df[key]
+        return df.iloc[:, key]
+    if not has_header:
+        raise ValueError(f"{where}: has no header line, so columns must be given by 0-based index, "
+                         f"not name ({role}={key!r})")
+    if key not in df.columns:
+        raise ValueError(f"{where}: column {key!r} ({role}) not found; the columns are "
+                         f"{', '.join(map(str, df.columns))}")
+    if int((df.columns == key).sum()) > 1:
+        raise ValueError(f"{where}: column {key!r} ({role}) is ambiguous: {int((df.columns == key).sum())} "
+                         f"columns have that name")
+    return df[key]
+
+
+def numeric_column(df: pd.DataFrame, has_header: bool, key, role: str, where: str) -> np.ndarray:
+    """Column ``key`` (a 0-based index, or a header name) of ``df`` as floats:
+    an empty cell is nan (a dropped sample); anything else that is not a
+    number is an error naming the column, its role and the row (``table_column``)."""
+    s = table_column(df, has_header, key, role, where)
     v = pd.to_numeric(s.map(lambda x: x.strip() if isinstance(x, str) else x).replace("", np.nan),
                       errors="coerce")
     bad = v.isna() & ~s.map(lambda x: x is None or (isinstance(x, float) and math.isnan(x))
@@ -269,7 +305,7 @@ def numeric_column(df: pd.DataFrame, has_header: bool, key, role: str, where: st
     if bad.any():
         i = int(np.flatnonzero(bad.to_numpy())[0])
         raise ValueError(f"{where}: column {key!r} ({role}) has a value that is not a number at row {i}: "
-                         f"{s.iloc[i]!r} ({int(bad.sum())} such rows)")
+                         f"{s.iloc[i]!r} ({int(bad.sum())} such rows; {ROWS})")
     return v.to_numpy(dtype=float)
 
 
@@ -285,7 +321,7 @@ def joint_log_from_table(df: pd.DataFrame, has_header: bool, cols: Mapping, ts: 
     if np.isnan(t).any():
         i = int(np.flatnonzero(np.isnan(t))[0])
         raise ValueError(f"{where}: column {cols['time']!r} (time) is empty at row {i} "
-                         f"({int(np.isnan(t).sum())} such rows)")
+                         f"({int(np.isnan(t).sum())} such rows; {ROWS})")
     t = t * ts
     stamp = column("reported_stamp") * ts if "reported_stamp" in cols else t
     cmd, rep = column("commanded") * ps, column("reported") * ps
@@ -312,7 +348,8 @@ def increasing_samples(tt: np.ndarray, x: np.ndarray, where: str, what: str, tim
     if np.any(d <= 0):
         j = int(np.flatnonzero(d <= 0)[0]) + 1
         raise ValueError(f"{where}: {time_label} does not increase for {what}: row {rows[j]} "
-                         f"({float(tt[j] / ts)!r}) follows row {rows[j - 1]} ({float(tt[j - 1] / ts)!r})")
+                         f"({float(tt[j] / ts)!r}) follows row {rows[j - 1]} ({float(tt[j - 1] / ts)!r}) "
+                         f"({ROWS})")
     if tt.size < 3:
         raise ValueError(f"{where}: {column_label} has only {tt.size} samples")
     return tt, x
@@ -336,13 +373,20 @@ def write_joint_log(path, log: JointLog, time_unit: str = "s", position_unit: st
 # ------------------------------------------------------------------- frames
 
 def _read_image(path: Path) -> np.ndarray:
-    if path.suffix.lower() == ".npy":
-        a = np.load(path)
-    else:
-        from PIL import Image
+    try:
+        if path.suffix.lower() == ".npy":
+            a = np.load(path)
+        else:
+            from PIL import Image
 
-        with Image.open(path) as im:
-            a = np.asarray(im)
+            with Image.open(path) as im:
+                a = np.asarray(im)
+    except Exception as e:  # PIL's UnidentifiedImageError, numpy's ValueError/UnpicklingError, OSError
+        detail = " ".join(str(e).split())
+        detail = type(e).__name__ if not detail or str(path) in detail else f"{type(e).__name__}: {detail}"
+        raise ValueError(f"frames: {str(path)!r} is not a readable image ({detail})") from None
+    if a.ndim not in (2, 3) or a.size == 0:
+        raise ValueError(f"frames: {str(path)!r} is not an image: its array has shape {a.shape}")
     if a.ndim == 3 and a.shape[2] == 4:
         a = a[..., :3]
     if a.ndim == 3 and a.shape[2] == 1:
@@ -357,14 +401,19 @@ def _read_image(path: Path) -> np.ndarray:
 def read_frames(folder, stamp_unit: str = "s") -> FrameSet:
     """Read a folder of frames and its ``frames.csv`` (format in the module docstring)."""
     folder = Path(folder)
-    if not folder.is_dir():
-        raise ValueError(f"frames folder {str(folder)!r} does not exist")
+    check_folder(folder, "frames folder")
     index = folder / INDEX_FILE
     if not index.is_file():
         raise ValueError(f"frames folder {str(folder)!r} has no {INDEX_FILE} (columns: file, stamp[, t_available])")
     if stamp_unit not in TIME_UNITS:
         raise ValueError(f"frames: unknown stamp unit {stamp_unit!r}; use one of {', '.join(TIME_UNITS)}")
-    df = pd.read_csv(index)
+    try:
+        df = pd.read_csv(index)
+    except pd.errors.EmptyDataError:
+        raise ValueError(f"{index}: the file is empty (need a header line file,stamp[,t_available] and one row "
+                         f"per frame)") from None
+    except (pd.errors.ParserError, UnicodeDecodeError) as e:
+        raise ValueError(f"{index}: not a readable CSV ({' '.join(str(e).split())})") from None
     df.columns = [str(c).strip() for c in df.columns]
     for c in ("file", "stamp"):
         if c not in df.columns:
@@ -481,10 +530,20 @@ def load_layout(path):
     from pydrake.common.yaml import yaml_load, yaml_load_typed
 
     path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"layout file {str(path)!r} does not exist")
-    text = path.read_text()
-    data = yaml_load(data=text) or {}
+    check_file(path, "layout file")
+    try:
+        text = path.read_text()
+    except UnicodeDecodeError:
+        raise ValueError(f"layout file {str(path)!r} is not a text (YAML) file") from None
+    # (pydrake's yaml_load takes data="" for "no data given" and fails with a TypeError)
+    if not text.strip():
+        raise ValueError(f"layout file {str(path)!r} is empty (expected 'kind: led' or 'kind: sway' and its fields)")
+    try:
+        data = yaml_load(data=text)
+    except Exception as e:  # the YAML parser's message says where
+        raise ValueError(f"layout file {str(path)!r}: not valid YAML ({' '.join(str(e).split())})") from None
+    if data is None:
+        raise ValueError(f"layout file {str(path)!r} is empty (expected 'kind: led' or 'kind: sway' and its fields)")
     kind = data.get("kind") if isinstance(data, dict) else None
     schema = {"led": LedLayoutFile, "sway": SwayLayoutFile}.get(kind)
     if schema is None:

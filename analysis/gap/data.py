@@ -57,8 +57,9 @@ from typing import Mapping, Optional, Union
 
 import numpy as np
 
-from rtvla.analysis.calibration.readers import (_read_table, increasing_samples, joint_log_from_table, log_units,
-                                                numeric_column, parse_mapping, text_separator)
+from rtvla.analysis.calibration.readers import (ROWS, _read_table, check_file, increasing_samples, joint_log_from_table,
+                                                log_units, numeric_column, parse_mapping, table_column,
+                                                text_separator)
 
 
 @dataclass
@@ -116,10 +117,11 @@ def read_arm_log(path, columns: Union[str, Mapping, None] = None, units: Union[s
         num_joints: if given, the log must have this many joints.
     """
     path = Path(path)
-    if not path.is_file():
-        raise ValueError(f"gap log {str(path)!r} does not exist")
-    _reject_nan_cells(path)
-    df, has_header = _read_table(path, header)  # read once: every joint's columns come from it
+    check_file(path, "gap log")
+    cells = _text_cells(path)
+    df, has_header = _read_table(path, header, what="gap log")  # read once: every joint's columns come from it
+    if cells is not None:
+        _reject_nan_cells(cells, has_header, path)
     if columns is None or (isinstance(columns, str) and not columns.strip()):
         ncol = df.shape[1]
         if num_joints is not None and ncol in (2 * num_joints + 1, 3 * num_joints + 2):
@@ -141,7 +143,7 @@ def read_arm_log(path, columns: Union[str, Mapping, None] = None, units: Union[s
             cols["camera"] = list(range(2 + 2 * n, 2 + 3 * n))
         if has_header:
             names = [str(c) for c in df.columns]
-            cols = {k: [names[i] for i in v] for k, v in cols.items()}
+            cols = {k: [names[i] if names[i] else i for i in v] for k, v in cols.items()}  # a blank name: its index
     else:
         cols = parse_columns(columns)
     for role in ("time", "commanded", "reported"):
@@ -151,6 +153,10 @@ def read_arm_log(path, columns: Union[str, Mapping, None] = None, units: Union[s
     unknown = [k for k in cols if k not in ROLES]
     if unknown:
         raise ValueError(f"gap log: unknown column roles {unknown}; the roles are {', '.join(ROLES)}")
+    for role, keys in cols.items():  # every column named exists, before the counts are compared
+        for j, key in enumerate(keys):
+            table_column(df, has_header, key, f"{role} joint {j}" if role in ("commanded", "reported", "camera")
+                         else role, f"gap log {path.name!r}")
     if len(cols["time"]) != 1 or len(cols.get("reported_stamp", [0])) != 1 or len(cols.get("camera_stamp", [0])) != 1:
         raise ValueError("gap log: time, reported_stamp and camera_stamp are one column each")
     if ("camera" in cols) != ("camera_stamp" in cols):
@@ -201,7 +207,7 @@ def _read_camera(df, has_header: bool, cols: dict, ts: float, ps: float, where: 
         if np.any(~np.isnan(x) & np.isnan(stamp)):
             i = int(np.flatnonzero(~np.isnan(x) & np.isnan(stamp))[0])
             raise ValueError(f"{where}: column {key!r} (camera joint {j}) has a value at row {i} but the row has no "
-                             f"camera_stamp")
+                             f"camera_stamp ({ROWS})")
         t, x = increasing_samples(stamp, x, where, f"camera joint {j}", "camera_stamp",
                                   f"column {key!r} (camera joint {j})", ts)
         t_cam.append(t)
@@ -212,26 +218,32 @@ def _read_camera(df, has_header: bool, cols: dict, ts: float, ps: float, where: 
 _NAN_TOKENS = {"nan", "-nan", "inf", "-inf", "+inf", "na", "n/a", "null", "none"}
 
 
-def _reject_nan_cells(path: Path) -> None:
-    """An empty cell is a dropped sample; a cell saying NaN (or inf, null) is
-    an error (``read_joint_log`` alone would take it for an empty cell)."""
+def _text_cells(path: Path):
+    """A text log's cells as written (no NaN conversion), rows as
+    ``_read_table`` reads them (the header, if any, first); None for parquet."""
     import pandas as pd
 
     suffix = path.suffix.lower()
     if suffix not in (".csv", ".tsv", ".txt"):
-        return
+        return None
     sep = text_separator(path)
     try:
-        raw = pd.read_csv(path, header=None, sep=sep, engine="python", dtype=str, keep_default_na=False,
-                          comment="#", skip_blank_lines=True)
+        return pd.read_csv(path, header=None, sep=sep, engine="python", dtype=str, keep_default_na=False,
+                           comment="#", skip_blank_lines=True)
     except Exception as e:  # not a table at all
-        raise ValueError(f"gap log {path.name!r}: not a readable table: {e}") from None
-    bad = raw.apply(lambda col: col.str.strip().str.lower().isin(_NAN_TOKENS))
-    if bad.to_numpy().any():
-        i, c = map(int, np.argwhere(bad.to_numpy())[0])
-        raise ValueError(f"gap log {path.name!r}: a NaN/inf cell ({raw.iat[i, c]!r}) at row {i} (file rows, "
-                         f"header counted), column {c}; leave the cell empty for a dropped sample "
-                         f"({int(bad.to_numpy().sum())} such cells)")
+        raise ValueError(f"gap log {path.name!r}: not a readable table: {' '.join(str(e).split())}") from None
+
+
+def _reject_nan_cells(raw, has_header: bool, path: Path) -> None:
+    """An empty cell is a dropped sample; a cell saying NaN (or inf, null) is
+    an error (``read_joint_log`` alone would take it for an empty cell). The
+    row is counted as the reader counts it (``ROWS``)."""
+    data = raw.iloc[1:] if has_header else raw
+    bad = data.apply(lambda col: col.str.strip().str.lower().isin(_NAN_TOKENS)).to_numpy()
+    if bad.any():
+        i, c = map(int, np.argwhere(bad)[0])
+        raise ValueError(f"gap log {path.name!r}: a NaN/inf cell ({data.iat[i, c]!r}) at row {i}, column {c} "
+                         f"({ROWS}); leave the cell empty for a dropped sample ({int(bad.sum())} such cells)")
 
 
 def write_arm_log(path, log: ArmLog, decimals: int = 7, header: bool = True) -> None:
