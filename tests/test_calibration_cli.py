@@ -39,9 +39,10 @@ def test_led_then_sway_film_build_one_delays_file(tmp_path, capsys):
     assert abs(s.delays.t_readout - TRUTH["led_t_readout"]) < 3e-4
     assert abs(s.delays.t_proprio - TRUTH["t_proprio"]) < 5e-4
     assert abs(s.plant.tau - TRUTH["tau"]) < 6e-4
+    assert s.command.tau == s.plant.tau  # the MPC compensates the lag measured
     entries, _ = parse(text)
     assert set(entries) == {("delays", "t_camera"), ("delays", "t_readout"), ("delays", "t_proprio"),
-                            ("plant", "tau")}
+                            ("plant", "tau"), ("command", "tau")}
 
 
 def test_sway_log(tmp_path, capsys):
@@ -158,4 +159,8 @@ def test_yaml_rejects_non_scenario_fields_and_merges():
     a = delays_yaml([e], "led")
     b = delays_yaml([Estimate("tau", 0.14, 1e-5, 10)], "sway", merge_into=a)
     s = load_scenario("default", b)
-    assert s.delays.t_camera == 0.05 and s.plant.tau == 0.14
+    assert s.delays.t_camera == 0.05 and s.plant.tau == 0.14 and s.command.tau == 0.14
+    # a file written before command.tau was set: a new tau sets both, the rest is kept
+    old = "delays:\n  t_camera: 0.050000\nplant:\n  tau: 0.130000\n"
+    s = load_scenario("default", delays_yaml([Estimate("tau", 0.16, 1e-5, 10)], "sway", merge_into=old))
+    assert s.delays.t_camera == 0.05 and s.plant.tau == 0.16 and s.command.tau == 0.16

@@ -135,3 +135,64 @@ def test_report_never_says_minus_zero_percent():
     result.steps = result.steps[-1:]  # as if nothing had been accepted: "No effect needed"
     best.ratio = 1.0004
     assert f"(the best, {best.name}, does not cut it)." in markdown(result)
+
+
+def _fixture_with(tmp_path, name, change):
+    """The example log with its position columns changed by ``change(frame)``."""
+    import pandas as pd
+
+    df = pd.read_csv(FIXTURE, comment="#")
+    change(df)
+    path = tmp_path / name
+    df.to_csv(path, index=False)
+    return path
+
+
+def test_a_log_in_degrees_read_as_radians_is_an_error(tmp_path, capsys):
+    # Before, 1e9-rad commands (or a log in degrees read as rad) were fitted without a word.
+    def to_degrees(df):
+        for c in df.columns[1:]:
+            df[c] = np.degrees(df[c])
+
+    path = _fixture_with(tmp_path, "deg.csv", to_degrees)
+    out = tmp_path / "gap"
+    assert main(["gap", str(path), "--scenario", "lag", "--out", str(out), "--effects", FEW]) == 2
+    err = capsys.readouterr().err
+    assert re.search(r"commanded joint 1 reaches -39\.\d+ rad at t = [\d.]+ s; beyond 12.6 rad \(two turns\) it is "
+                     r"not a joint angle in rad: are the position units right\? \(--units position=deg", err), err
+    assert not out.exists()
+    # ... and read with its units it is the example again
+    assert main(["gap", str(path), "--scenario", "lag", "--units", "position=deg", "--out", str(out),
+                 "--max-effects", "1", "--effects", FEW]) == 0
+    captured = capsys.readouterr()
+    assert "found: dead_time" in captured.out and "warning" not in captured.err
+
+
+def test_positions_outside_the_arms_limits_are_a_warning(tmp_path, capsys):
+    def offset_joint_1(df):  # joint 1's limits are [-2.9, 0.2] rad
+        for c in ("commanded[1]", "reported[1]"):
+            df[c] = df[c] + 1.0
+
+    path = _fixture_with(tmp_path, "offset.csv", offset_joint_1)
+    out = tmp_path / "gap"
+    assert main(["gap", str(path), "--scenario", "lag", "--out", str(out), "--max-effects", "1",
+                 "--effects", FEW]) == 0
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 2 and all(line.startswith("rtvla gap: warning: ") for line in err)
+    assert "commanded joint 1 spans" in err[0] and "reported joint 1 spans" in err[1]
+    assert "outside the model arm's limits [-2.900, 0.200] rad" in err[0]
+    md = (out / "gap.md").read_text()
+    assert "## Warnings about the log" in md and "- commanded joint 1 spans" in md
+
+
+def test_check_joint_range_alone():
+    from rtvla.analysis.gap.data import ArmLog, check_joint_range
+
+    t = [np.array([0.0, 1.0])]
+    inside = ArmLog(t, [np.array([0.0, 0.5])], t, [np.array([0.0, 0.5])])
+    assert check_joint_range(inside, [-1.0], [1.0]) == []
+    assert check_joint_range(inside, [-1.0], [0.45]) == []  # within the margin
+    assert len(check_joint_range(inside, [-1.0], [0.3])) == 2
+    camera = ArmLog(t, [np.array([0.0, 0.5])], t, [np.array([0.0, 0.5])], t_camera=t, camera=[np.array([0.0, -20.0])])
+    with pytest.raises(ValueError, match=r"camera joint 0 reaches -20 rad at t = 1 s"):
+        check_joint_range(camera, [-1.0], [1.0])

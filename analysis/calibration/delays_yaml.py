@@ -9,11 +9,16 @@ The file holds only scenario fields (``rtvla.diagrams.scenario``)::
       t_proprio: 0.047348  # +- 0.000038 s, n = 958, sway
     plant:
       tau: 0.143641  # +- 0.000045 s, n = 958, sway
+    command:
+      tau: 0.143641  # +- 0.000045 s, n = 958, sway
     # not a scenario field: screen_latency = 0.033830 +- 0.000001 s (sway film)
 
 so that ``rtvla simulate --scenario NAME --set "$(cat delays.yaml)"`` runs
 with them; uncertainties and anything that is not a scenario field are YAML
-comments. ``merge_into`` keeps the entries of an existing file that a new
+comments. A measured lag ``tau`` sets both ``plant.tau`` (the simulated
+arm lags as the measured one does) and ``command.tau`` (the lag the MPC
+compensates: on a real arm the measured one, not the 0.15 s default).
+``merge_into`` keeps the entries of an existing file that a new
 calibration does not replace (a file built up by ``rtvla calibrate led``,
 then ``rtvla calibrate sway``).
 """
@@ -26,10 +31,10 @@ from typing import Iterable, Optional
 
 from rtvla.analysis.calibration.estimate import Estimate
 
-# Estimate name -> (scenario section, field)
-FIELDS = {"t_camera": ("delays", "t_camera"), "t_readout": ("delays", "t_readout"),
-          "t_proprio": ("delays", "t_proprio"), "tau": ("plant", "tau")}
-SECTIONS = ("delays", "plant")
+# Estimate name -> the (scenario section, field)s it sets
+FIELDS = {"t_camera": (("delays", "t_camera"),), "t_readout": (("delays", "t_readout"),),
+          "t_proprio": (("delays", "t_proprio"),), "tau": (("plant", "tau"), ("command", "tau"))}
+SECTIONS = ("delays", "plant", "command")
 _HEADER = "# rtvla calibrate: uncertainties are standard errors (one sigma)"
 _ENTRY = re.compile(r"^\s+(\w+):\s*([^#\s]+)\s*(#.*)?$")
 _SECTION = re.compile(r"^(\w+):\s*(#.*)?$")
@@ -77,13 +82,17 @@ def delays_yaml(estimates: Iterable[Estimate], source: str, extras: Iterable[Est
                 notes: Iterable[str] = (), merge_into: Optional[str] = None) -> str:
     """The YAML text (module docstring) for ``estimates`` (named as in
     ``FIELDS``); ``extras`` (e.g. the screen latency) and ``notes`` become
-    comments. ``merge_into``: the text of an existing file whose other
+    comments. A measured lag ``tau`` sets both ``plant.tau`` (the simulated
+arm lags as the measured one does) and ``command.tau`` (the lag the MPC
+compensates: on a real arm the measured one, not the 0.15 s default).
+``merge_into``: the text of an existing file whose other
     entries are kept."""
     entries, lines = parse(merge_into) if merge_into else ({}, {})
     for e in estimates:
         if e.name not in FIELDS:
             raise ValueError(f"delays_yaml: {e.name!r} is not a scenario field; the fields are {list(FIELDS)}")
-        entries[FIELDS[e.name]] = _entry(e, source)
+        for key in FIELDS[e.name]:
+            entries[key] = _entry(e, source)
     for e in extras:
         lines[e.name] = (f"# not a scenario field: {e.name} = {e.value:.6f} +- {e.uncertainty:.6f} s "
                          f"({source})")

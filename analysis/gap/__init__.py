@@ -18,25 +18,33 @@ effects), ``resimulate`` (Drake re-simulation, the new scenario), ``report``
 
 from __future__ import annotations
 
+from pathlib import Path
+
 
 def run_gap(path, scenario, columns=None, units=None, header="auto", candidates=None,
             min_improvement: float = 0.10, max_effects: int = 3, train_fraction: float = 0.6):
     """Read the log at ``path`` and analyse its gap against ``scenario`` (a ``Scenario``).
 
-    Returns a ``fit.GapResult``. ``min_improvement`` (a fraction in [0, 1))
+    Returns a ``fit.GapResult`` whose ``warnings`` are the log's positions
+    outside the arm's limits (``data.check_joint_range``; a position that is
+    not a joint angle is a ``ValueError``). ``min_improvement`` (a fraction in [0, 1))
     and ``max_effects`` (an integer >= 1): ``fit.check_options``.
     """
-    from rtvla.analysis.gap.data import read_arm_log
+    from rtvla.analysis.gap.data import check_joint_range, read_arm_log
     from rtvla.analysis.gap.fit import analyse_gap, arm_gravity, check_options, prepare
     from rtvla.analysis.gap.resimulate import model_from_scenario
     from rtvla.models import arm as arm_model
 
     check_options(min_improvement, max_effects)  # before the log is read
     log = read_arm_log(path, columns, units, header=header, num_joints=arm_model.NUM_JOINTS)
+    limits = arm_model.joint_limits()
+    warnings = check_joint_range(log, limits.lower, limits.upper, f"gap log {Path(path).name!r}")
     # The scenario's plant path, with the effects a previous run added: a
     # further run looks for what those do not explain.
     nominal = model_from_scenario(scenario)
     data = prepare(log, scenario.servo_period, scenario.delays.t_proprio, train_fraction=train_fraction,
                    gravity_fn=arm_gravity, tau=scenario.plant.tau, t_camera=scenario.delays.t_camera)
-    return analyse_gap(data, nominal, candidates=candidates, min_improvement=min_improvement,
-                       max_effects=max_effects)
+    result = analyse_gap(data, nominal, candidates=candidates, min_improvement=min_improvement,
+                         max_effects=max_effects)
+    result.warnings = warnings
+    return result

@@ -41,6 +41,13 @@ is not a table, a column that is missing, different numbers of commanded and
 reported columns or a joint count other than the scenario's, a cell that is
 not a number (``nan`` included), time that does not increase.
 
+Range (``check_joint_range``, run by ``rtvla gap`` against the model's
+arm): a position beyond ``NOT_AN_ANGLE`` rad (two turns) is an error -- it is
+not a joint angle in rad, most often a log in degrees read without
+``--units position=deg``; a position outside the arm's joint limits by more
+than ``LIMIT_MARGIN`` is a warning (the report lists it): the lag model does
+not care, but the gravity term is evaluated where the model's arm cannot go.
+
 Examples: ``tests/fixtures/gap_example.csv`` (header, s and rad, 6 joints),
 ``tests/fixtures/gap_camera_example.csv`` (the same with camera frames at 30
 fps, documented order, no header)::
@@ -274,3 +281,38 @@ def write_arm_log(path, log: ArmLog, decimals: int = 7, header: bool = True) -> 
             k = np.searchsorted(stamps, log.t_camera[j])
             df.loc[rows[k], f"camera[{j}]"] = log.camera[j]
     df.to_csv(path, index=False, header=header, float_format=f"%.{decimals}f")
+
+
+# Beyond this |position| (rad, two turns) a value is not a joint angle in rad.
+NOT_AN_ANGLE = 4 * np.pi
+# Outside the joint limits by more than this (rad) is a warning.
+LIMIT_MARGIN = 0.1
+
+
+def check_joint_range(log: ArmLog, lower, upper, where: str = "gap log") -> list:
+    """The positions of ``log`` (commanded, reported, camera) against the
+    joint limits ``lower`` / ``upper`` (rad, per joint): a ``ValueError`` for a
+    value beyond ``NOT_AN_ANGLE``, naming the signal, joint, value and time;
+    returns the warnings (text) for values outside the limits by more than
+    ``LIMIT_MARGIN``."""
+    lower, upper = np.asarray(lower, dtype=float), np.asarray(upper, dtype=float)
+    signals = [("commanded", log.t_commanded, log.commanded), ("reported", log.t_reported, log.reported)]
+    if log.camera is not None:
+        signals.append(("camera", log.t_camera, log.camera))
+    warnings = []
+    for role, times, values in signals:
+        for j, (t, x) in enumerate(zip(times, values)):
+            x = np.asarray(x, dtype=float)
+            if x.size == 0:
+                continue
+            i = int(np.argmax(np.abs(x)))
+            if abs(x[i]) > NOT_AN_ANGLE:
+                raise ValueError(f"{where}: {role} joint {j} reaches {float(x[i]):.6g} rad at t = {float(t[i]):.6g} s; "
+                                 f"beyond {NOT_AN_ANGLE:.3g} rad (two turns) it is not a joint angle in rad: are the "
+                                 f"position units right? (--units position=deg|mrad; the default is rad)")
+            lo, hi = float(x.min()), float(x.max())
+            if lo < lower[j] - LIMIT_MARGIN or hi > upper[j] + LIMIT_MARGIN:
+                warnings.append(f"{role} joint {j} spans [{lo:.3f}, {hi:.3f}] rad, outside the model arm's limits "
+                                f"[{lower[j]:.3f}, {upper[j]:.3f}] rad by more than {LIMIT_MARGIN:g} rad: another "
+                                f"arm, a joint offset, or wrong units? (the gravity term is evaluated there)")
+    return warnings

@@ -425,6 +425,7 @@ class GapResult:
     data: GapData
     characterisation: dict = field(default_factory=dict)
     drake: Optional[tuple] = None  # (before, after) Drake re-simulation tables, set by report.write_report
+    warnings: list = field(default_factory=list)  # about the log (text), e.g. data.check_joint_range's
 
     @property
     def found(self) -> list:

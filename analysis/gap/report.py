@@ -134,8 +134,10 @@ def markdown(result: GapResult, source: str = "", scenario_name: str = "", drake
          f"reading delay t_proprio = {result.nominal.t_proprio * 1e3:.1f} ms"
          + (f", camera t_camera = {result.data.camera_delay * 1e3:.1f} ms" if result.data.has_camera else "")
          + f"; effects it already had: {base}.", "",
-         _split_text(result.data), "",
-         "## Verdict", ""]
+         _split_text(result.data), ""]
+    if result.warnings:
+        L += ["## Warnings about the log", ""] + [f"- {w}" for w in result.warnings] + [""]
+    L += ["## Verdict", ""]
     if result.found:
         for i, name in enumerate(result.found):
             L.append(f"{i + 1}. **{name}** -- {EFFECTS[name].describe()} Fitted: "

@@ -160,6 +160,8 @@ def _gap(args) -> int:
     except ValueError as e:
         print(f"rtvla gap: error: {e}", file=sys.stderr)
         return 2
+    for w in result.warnings:
+        print(f"rtvla gap: warning: {w}", file=sys.stderr)
     paths = write_report(result, args.out, source=args.measured, scenario=scenario)
     nom, fin = result.table(result.nominal), result.table(result.final)
     before, after = result.drake
