@@ -164,3 +164,27 @@ def test_yaml_rejects_non_scenario_fields_and_merges():
     old = "delays:\n  t_camera: 0.050000\nplant:\n  tau: 0.130000\n"
     s = load_scenario("default", delays_yaml([Estimate("tau", 0.16, 1e-5, 10)], "sway", merge_into=old))
     assert s.delays.t_camera == 0.05 and s.plant.tau == 0.16 and s.command.tau == 0.16
+
+
+def test_stamps_in_another_unit_are_a_warning_kept_with_the_numbers(tmp_path, capsys):
+    # Before, --stamp-unit ms on stamps in seconds printed t_camera = 3.1 s without a word.
+    out = tmp_path / "d.yaml"
+    assert main(["calibrate", "led", str(FIX / "led_frames"), "--out", str(out)]) == 0
+    assert "warning" not in capsys.readouterr().err and "warning" not in out.read_text()
+    assert main(["calibrate", "led", str(FIX / "led_frames"), "--stamp-unit", "ms", "--out", str(out)]) == 0
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 2 and all(line.startswith("rtvla calibrate: warning: LED film ") for line in err)
+    assert "frame stamps are 3.33e-05 s apart" in err[0] and "is --stamp-unit right (read as 'ms')?" in err[0]
+    assert "t_camera = 3.1" in err[1] and "outside a camera's plausible 0..1 s" in err[1]
+    text = out.read_text()
+    assert text.count("# warning (led): ") == 2
+    assert load_scenario("default", text).delays.t_camera > 3.0  # written, as printed, with the warning beside it
+    # a new calibration of the same rig replaces its warnings with its numbers; another rig's are kept
+    assert main(["calibrate", "sway", str(FIX / "sway_log.csv"), "--columns",
+                 "time=t_ms,commanded=cmd_deg,reported=pos_deg", "--units", "time=ms,position=deg",
+                 "--frequency", "0.5", "--out", str(out), "--merge"]) == 0
+    assert out.read_text().count("# warning (led): ") == 2
+    assert main(["calibrate", "led", str(FIX / "led_frames"), "--out", str(out), "--merge"]) == 0
+    text = out.read_text()
+    assert "warning" not in text and abs(load_scenario("default", text).delays.t_camera - 0.057) < 0.002
+    assert ("plant", "tau") in parse(text)[0]  # the sway's entries are kept

@@ -21,6 +21,8 @@ import math
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from rtvla.analysis.calibration.delays_yaml import write_delays_yaml
 from rtvla.analysis.calibration.estimate import Estimate
 
@@ -41,7 +43,40 @@ def _led_layout(folder: Path, layout_arg):
     return led_layout_from_file(f)
 
 
+# What a camera's timing plausibly is (s): outside, ``timing_warnings`` warns.
+FRAME_INTERVAL_RANGE = (1e-3, 1.0)  # 1000 fps .. 1 fps
+DELAY_RANGE = (0.0, 1.0)  # a camera delay or readout time
+
+
+def timing_warnings(stamps, estimates, what: str, stamp_unit: str) -> list:
+    """Warnings (text) for a film whose frame stamps are not plausibly a
+    camera's (median interval outside ``FRAME_INTERVAL_RANGE``: most often
+    stamps in another unit than ``--stamp-unit``) and for delays estimated
+    outside ``DELAY_RANGE``. Warnings, not errors: a rig may be unusual, and
+    the numbers are still printed and written, with the warning beside them."""
+    out = []
+    d = np.diff(np.asarray(stamps, dtype=float))
+    if d.size:
+        dt = float(np.median(d))
+        lo, hi = FRAME_INTERVAL_RANGE
+        if not lo <= dt <= hi:
+            out.append(f"{what}: the frame stamps are {dt:.3g} s apart ({1 / dt:.3g} frames/s), not a camera's "
+                       f"{lo:g}..{hi:g} s; is --stamp-unit right (read as {stamp_unit!r})?")
+    lo, hi = DELAY_RANGE
+    for e in estimates:
+        if e is not None and not lo <= e.value <= hi:
+            out.append(f"{what}: {e.name} = {e.value:.6g} s is outside a camera's plausible {lo:g}..{hi:g} s; check "
+                       f"the stamps' unit and clock (--stamp-unit {stamp_unit!r}) and the layout")
+    return out
+
+
+def _warn(warnings) -> None:
+    for w in warnings:
+        print(f"rtvla calibrate: warning: {w}", file=sys.stderr)
+
+
 def _led_estimates(folder, layout_arg, stamp_unit):
+    """``(t_camera, t_readout or None, warnings)`` of the LED strip film in ``folder``."""
     from rtvla.analysis.calibration.led import estimate_t_camera
     from rtvla.analysis.calibration.readers import read_frames
     from rtvla.analysis.calibration.readout import estimate_t_readout
@@ -51,7 +86,7 @@ def _led_estimates(folder, layout_arg, stamp_unit):
     layout, boxes = _led_layout(folder, layout_arg)
     cam = estimate_t_camera(frames.images, frames.stamps, layout, boxes)
     ro = estimate_t_readout(frames.stamps, frames.t_available) if frames.t_available is not None else None
-    return cam, ro
+    return cam, ro, timing_warnings(frames.stamps, (cam, ro), f"LED film {str(folder)!r}", stamp_unit)
 
 
 def _print(e: Estimate, note: str = "") -> None:
@@ -60,15 +95,16 @@ def _print(e: Estimate, note: str = "") -> None:
 
 
 def run_led(args) -> int:
-    cam, ro = _led_estimates(args.frames, args.layout, args.stamp_unit)
+    cam, ro, warnings = _led_estimates(args.frames, args.layout, args.stamp_unit)
     print(f"LED strip film {args.frames}:")
     found = [cam] + ([ro] if ro is not None else [])
     for e in found:
         _print(e)
     if ro is None:
         print("  (no t_available column in frames.csv: t_readout not estimated)")
+    _warn(warnings)
     if args.out:
-        write_delays_yaml(args.out, found, "led", merge=args.merge)
+        write_delays_yaml(args.out, found, "led", warnings=warnings, merge=args.merge)
         print(f"wrote {args.out}")
     return 0
 
@@ -121,7 +157,7 @@ def run_sway(args) -> int:
     source = Path(args.source)
     if not source.exists():
         raise ValueError(f"sway: {str(source)!r} does not exist (a folder of frames, or a joint log file)")
-    extras, notes = [], []
+    extras, notes, warnings = [], [], []
     if source.is_dir():
         from rtvla.analysis.calibration.readers import INDEX_FILE, read_frames
 
@@ -146,11 +182,13 @@ def run_sway(args) -> int:
         if args.t_camera is not None:
             cam = Estimate("t_camera", args.t_camera, args.t_camera_se or 0.0, 0, method="given")
         elif args.led_frames:
-            cam, _ = _led_estimates(args.led_frames, None, args.stamp_unit)
+            cam, _, led_warnings = _led_estimates(args.led_frames, None, args.stamp_unit)
+            warnings += led_warnings
         else:
             raise ValueError("sway: the film needs the t_camera of the camera that filmed it: give --t-camera "
                              "SECONDS or --led-frames DIR (LED strip filmed by the same camera)")
         frames = read_frames(source, args.stamp_unit)
+        warnings += timing_warnings(frames.stamps, (), f"sway film {str(source)!r}", args.stamp_unit)
         est = estimate_sway(frames.stamps, extract_tracks(frames.images, tracks), freq, period, cam,
                             time_phase=phase, fit_frequency=args.fit_frequency)
         print(f"sway film {source} ({len(frames)} frames, {est.frequency:g} Hz; this camera's t_camera "
@@ -185,8 +223,9 @@ def run_sway(args) -> int:
         if tp is None:
             notes = ["t_proprio and tau split by the gain of a first-order lag (no camera)"]
         source_name = "sway log"
+    _warn(warnings)
     if args.out:
-        write_delays_yaml(args.out, found, source_name, extras, notes, merge=args.merge)
+        write_delays_yaml(args.out, found, source_name, extras, notes, warnings=warnings, merge=args.merge)
         print(f"wrote {args.out}")
     return 0
 

@@ -15,7 +15,8 @@ The file holds only scenario fields (``rtvla.diagrams.scenario``)::
 
 so that ``rtvla simulate --scenario NAME --set "$(cat delays.yaml)"`` runs
 with them; uncertainties and anything that is not a scenario field are YAML
-comments. A measured lag ``tau`` sets both ``plant.tau`` (the simulated
+comments, and so are the warnings of the calibration that wrote an entry
+(``# warning (led): ...``: they travel with the numbers). A measured lag ``tau`` sets both ``plant.tau`` (the simulated
 arm lags as the measured one does) and ``command.tau`` (the lag the MPC
 compensates: on a real arm the measured one, not the 0.15 s default).
 ``merge_into`` keeps the entries of an existing file that a new
@@ -40,6 +41,7 @@ _ENTRY = re.compile(r"^\s+(\w+):\s*([^#\s]+)\s*(#.*)?$")
 _SECTION = re.compile(r"^(\w+):\s*(#.*)?$")
 _EXTRA = re.compile(r"^# not a scenario field: (\S+) = ")
 _NOTE = "# note: "
+_WARNING = re.compile(r"^# warning \(([^)]*)\): ")
 
 
 def _entry(e: Estimate, source: str) -> tuple[float, str]:
@@ -59,7 +61,7 @@ def parse(text: str) -> tuple[dict, dict]:
             entries[(section, m.group(1))] = (float(m.group(2)), (m.group(3) or "").strip())
         elif _EXTRA.match(line):
             extras[_EXTRA.match(line).group(1)] = line
-        elif line.startswith(_NOTE):
+        elif line.startswith(_NOTE) or _WARNING.match(line):
             extras[line] = line
     return entries, extras
 
@@ -79,10 +81,11 @@ def render(entries: dict, extras: Iterable[str] = ()) -> str:
 
 
 def delays_yaml(estimates: Iterable[Estimate], source: str, extras: Iterable[Estimate] = (),
-                notes: Iterable[str] = (), merge_into: Optional[str] = None) -> str:
+                notes: Iterable[str] = (), merge_into: Optional[str] = None, warnings: Iterable[str] = ()) -> str:
     """The YAML text (module docstring) for ``estimates`` (named as in
-    ``FIELDS``); ``extras`` (e.g. the screen latency) and ``notes`` become
-    comments. A measured lag ``tau`` sets both ``plant.tau`` (the simulated
+    ``FIELDS``); ``extras`` (e.g. the screen latency), ``notes`` and
+    ``warnings`` become comments (a merge drops the earlier warnings of the
+    same ``source``: the new calibration replaces its numbers and theirs). A measured lag ``tau`` sets both ``plant.tau`` (the simulated
 arm lags as the measured one does) and ``command.tau`` (the lag the MPC
 compensates: on a real arm the measured one, not the 0.15 s default).
 ``merge_into``: the text of an existing file whose other
@@ -98,14 +101,19 @@ compensates: on a real arm the measured one, not the 0.15 s default).
                          f"({source})")
     for n in notes:
         lines[_NOTE + n] = _NOTE + n
+    lines = {k: v for k, v in lines.items() if not (_WARNING.match(v) and _WARNING.match(v).group(1) == source)}
+    for w in warnings:
+        line = f"# warning ({source}): {' '.join(str(w).split())}"
+        lines[line] = line
     return render(entries, lines.values())
 
 
-def write_delays_yaml(path, estimates, source: str, extras=(), notes=(), merge: bool = False) -> str:
+def write_delays_yaml(path, estimates, source: str, extras=(), notes=(), merge: bool = False,
+                      warnings=()) -> str:
     """Write (or, with ``merge``, update) the delays file at ``path``; returns its text."""
     path = Path(path)
     old = path.read_text() if merge and path.is_file() else None
-    text = delays_yaml(estimates, source, extras, notes, old)
+    text = delays_yaml(estimates, source, extras, notes, old, warnings)
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(text)
     return text
