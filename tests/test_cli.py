@@ -122,3 +122,40 @@ def test_simulate_says_a_task_outcome_and_a_policy_timeout(tmp_path, capsys):
     assert "policy timeout" not in capsys.readouterr().out
     summary = json.loads((tmp_path / "ok" / "summary.json").read_text())
     assert summary["policy_timeout"] is False and summary["policy_timeout_time"] is None
+
+
+def test_sweep_figures_that_cannot_be_drawn_are_a_warning_on_stderr(tmp_path, monkeypatch, capsys):
+    import pandas as pd
+
+    from rtvla.analysis import sweep as sweep_module
+
+    def fake_sweep(grid, out, **kwargs):  # the sweep's bookkeeping only: its episodes are the sweep tests' business
+        assert kwargs["figures"] is True
+        return sweep_module.SweepResult(table=pd.DataFrame(), summary=pd.DataFrame(), n_total=2, n_skipped=2,
+                                        n_run=0, n_broken=0, missing=0,
+                                        figure_error="several values of delay_scale: 1, 2")
+
+    monkeypatch.setattr(sweep_module, "sweep", fake_sweep)
+    out = tmp_path / "sw"
+    assert main(["sweep", "--task", "latch", "--speeds", "1", "--delay-scale", "1,2", "--modes", "rtc",
+                 "--episodes", "1", "--figures", "--quiet", "--out", str(out)]) == 0
+    captured = capsys.readouterr()
+    assert "no figures" not in captured.out
+    assert captured.err.startswith("rtvla sweep: warning: no figures: several values of delay_scale: 1, 2")
+    assert f"rtvla figures {out} --out DIR --where COLUMN=VALUE" in captured.err
+
+
+def test_a_reader_that_goes_away_ends_without_a_traceback():
+    # `rtvla scenarios default | head -1`: the reader closes the pipe; before, a BrokenPipeError traceback.
+    import os
+    import subprocess
+    import sys
+
+    r, w = os.pipe()
+    os.close(r)  # the reader is gone before the first write
+    try:
+        p = subprocess.run([sys.executable, "-m", "rtvla.cli", "scenarios", "default"], stdout=w,
+                           stderr=subprocess.PIPE, text=True, timeout=120)
+    finally:
+        os.close(w)
+    assert p.returncode == 141 and "Traceback" not in p.stderr and "BrokenPipeError" not in p.stderr, p.stderr

@@ -296,8 +296,9 @@ def _sweep(args) -> int:
         print(shown.to_string(index=False, float_format=lambda v: f"{v:.3g}"))
     for name, path in result.paths.items():
         print(f"  wrote {name:<12} {path}")
-    if result.figure_error:
-        print(f"  no figures: {result.figure_error} (rtvla figures {args.out} --out DIR --where ...)")
+    if result.figure_error:  # the sweep's episodes and tables stand: a warning, not a failure
+        print(f"rtvla sweep: warning: no figures: {result.figure_error} (draw them with: rtvla figures {args.out} "
+              f"--out DIR --where COLUMN=VALUE)", file=sys.stderr)
     return 0
 
 
@@ -481,7 +482,10 @@ def make_parser() -> argparse.ArgumentParser:
                     help="another axis on any scalar scenario field, e.g. policy.latency.mean=0.03,0.1 (repeatable)")
     sw.add_argument("--shard", metavar="I/M", default=None,
                     help="run only the I-th of M disjoint parts of the grid (by key hash), e.g. one per machine")
-    sw.add_argument("--figures", action="store_true", help="also write the figures into DIR/figures/")
+    sw.add_argument("--figures", action="store_true",
+                    help="also write the figures into DIR/figures/; where this grid cannot be drawn as it is "
+                         "(e.g. several values of an axis the figures do not plot) the sweep still succeeds and "
+                         "a warning says why")
     _add_episode_args(sw)
     sw.add_argument("--out", required=True, metavar="DIR", help="the sweep's folder; rerun with it to resume")
     sw.set_defaults(func=_sweep)
