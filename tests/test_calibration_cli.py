@@ -164,6 +164,9 @@ def test_yaml_rejects_non_scenario_fields_and_merges():
     old = "delays:\n  t_camera: 0.050000\nplant:\n  tau: 0.130000\n"
     s = load_scenario("default", delays_yaml([Estimate("tau", 0.16, 1e-5, 10)], "sway", merge_into=old))
     assert s.delays.t_camera == 0.05 and s.plant.tau == 0.16 and s.command.tau == 0.16
+    # ... and a merge that does not measure tau writes the old file's tau as command.tau too
+    s = load_scenario("default", delays_yaml([Estimate("t_readout", 0.03, 1e-5, 10)], "led", merge_into=old))
+    assert s.plant.tau == 0.13 and s.command.tau == 0.13 and s.delays.t_readout == 0.03
 
 
 def test_stamps_in_another_unit_are_a_warning_kept_with_the_numbers(tmp_path, capsys):

@@ -91,6 +91,8 @@ compensates: on a real arm the measured one, not the 0.15 s default).
 ``merge_into``: the text of an existing file whose other
     entries are kept."""
     entries, lines = parse(merge_into) if merge_into else ({}, {})
+    if ("plant", "tau") in entries and ("command", "tau") not in entries:  # a file from before command.tau
+        entries[("command", "tau")] = entries[("plant", "tau")]
     for e in estimates:
         if e.name not in FIELDS:
             raise ValueError(f"delays_yaml: {e.name!r} is not a scenario field; the fields are {list(FIELDS)}")
