@@ -117,8 +117,6 @@ is the hold's sample of ``[target, g]``; see ``rtvla.systems.stage_wiring``.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from pydrake.multibody.plant import DiscreteContactApproximation, MultibodyPlant
 from pydrake.systems.controllers import InverseDynamics
@@ -129,16 +127,7 @@ from rtvla.systems.stage_wiring import concatenate, split, stage_builder
 from rtvla.systems.primitive_diagram import PrimitiveDiagram
 
 from rtvla.models import arm as arm_model
-
-
-def _positive(name: str, value) -> float:
-    try:
-        x = float(value)
-    except (TypeError, ValueError):
-        x = math.nan
-    if not (math.isfinite(x) and x > 0):
-        raise ValueError(f"ArmPlant: {name} must be a finite number > 0, got {value!r}")
-    return x
+from rtvla.models.arguments import positive_finite
 
 
 class ArmPlant(PrimitiveDiagram):
@@ -182,10 +171,10 @@ class ArmPlant(PrimitiveDiagram):
         builder=None,
         name: str = "plant",
     ):
-        tau = _positive("tau", tau)
-        period = _positive("period", period)
-        plant_step = _positive("plant_step", plant_step)
-        fast_pole = _positive("fast_pole", fast_pole)
+        tau = positive_finite(tau, "ArmPlant: tau", unit="")
+        period = positive_finite(period, "ArmPlant: period", unit="")
+        plant_step = positive_finite(plant_step, "ArmPlant: plant_step", unit="")
+        fast_pole = positive_finite(fast_pole, "ArmPlant: fast_pole", unit="")
         if plant_step > period * (1 + 1e-12):
             raise ValueError(f"ArmPlant: plant_step ({plant_step!r} s) must be <= period ({period!r} s)")
         if fast_pole * tau <= 2.0:
