@@ -16,12 +16,12 @@ The file holds only scenario fields (``rtvla.diagrams.scenario``)::
 so that ``rtvla simulate --scenario NAME --set "$(cat delays.yaml)"`` runs
 with them; uncertainties and anything that is not a scenario field are YAML
 comments, and so are the warnings of the calibration that wrote an entry
-(``# warning (led): ...``: they travel with the numbers). A measured lag ``tau`` sets both ``plant.tau`` (the simulated
-arm lags as the measured one does) and ``command.tau`` (the lag the MPC
-compensates: on a real arm the measured one, not the 0.15 s default).
-``merge_into`` keeps the entries of an existing file that a new
-calibration does not replace (a file built up by ``rtvla calibrate led``,
-then ``rtvla calibrate sway``).
+(``# warning (led): ...``: they travel with the numbers). A measured lag
+``tau`` sets both ``plant.tau`` (the simulated arm lags as the measured one
+does) and ``command.tau`` (the lag the MPC compensates: on a real arm the
+measured one, not the 0.15 s default). ``merge_into`` keeps the entries of
+an existing file that a new calibration does not replace (a file built up by
+``rtvla calibrate led``, then ``rtvla calibrate sway``).
 """
 
 from __future__ import annotations
@@ -85,11 +85,10 @@ def delays_yaml(estimates: Iterable[Estimate], source: str, extras: Iterable[Est
     """The YAML text (module docstring) for ``estimates`` (named as in
     ``FIELDS``); ``extras`` (e.g. the screen latency), ``notes`` and
     ``warnings`` become comments (a merge drops the earlier warnings of the
-    same ``source``: the new calibration replaces its numbers and theirs). A measured lag ``tau`` sets both ``plant.tau`` (the simulated
-arm lags as the measured one does) and ``command.tau`` (the lag the MPC
-compensates: on a real arm the measured one, not the 0.15 s default).
-``merge_into``: the text of an existing file whose other
-    entries are kept."""
+    same ``source``: the new calibration replaces its numbers and theirs).
+    ``merge_into``: the text of an existing file whose other entries are
+    kept (its ``plant.tau`` also as ``command.tau`` if it has no such entry,
+    a file from before ``command.tau`` was written)."""
     entries, lines = parse(merge_into) if merge_into else ({}, {})
     if ("plant", "tau") in entries and ("command", "tau") not in entries:  # a file from before command.tau
         entries[("command", "tau")] = entries[("plant", "tau")]
@@ -103,7 +102,7 @@ compensates: on a real arm the measured one, not the 0.15 s default).
                          f"({source})")
     for n in notes:
         lines[_NOTE + n] = _NOTE + n
-    lines = {k: v for k, v in lines.items() if not (_WARNING.match(v) and _WARNING.match(v).group(1) == source)}
+    lines = {k: v for k, v in lines.items() if (m := _WARNING.match(v)) is None or m.group(1) != source}
     for w in warnings:
         line = f"# warning ({source}): {' '.join(str(w).split())}"
         lines[line] = line
