@@ -238,7 +238,8 @@ def _rollout(args) -> int:
         _output_file(out)
     else:
         _output_folder(out)
-    table = rollout(args.task, args.speed, args.mode, episodes=episodes, seeds=seeds, plant=args.plant, overrides=args.set or "", delay_scale=args.delay_scale,
+    table = rollout(args.task, args.speed, args.mode, episodes=episodes, seeds=seeds, plant=args.plant,
+                    overrides=args.set or "", delay_scale=args.delay_scale,
                     jobs=args.jobs if args.jobs is not None else (os.cpu_count() or 1),
                     max_tasks_per_child=args.max_tasks_per_child,
                     progress=not args.quiet)
@@ -247,7 +248,8 @@ def _rollout(args) -> int:
                        overrides=args.set or "")
     scenario_path = (out / "scenario.yaml") if not out.suffix else out.with_suffix(".scenario.yaml")
     _write_scenario(spec, scenario_path)
-    print(f"{spec.task} at {spec.speed:g}x, mode {spec.mode}, plant {spec.plant}: {len(table)} episode{'s' if len(table) != 1 else ''}")
+    print(f"{spec.task} at {spec.speed:g}x, mode {spec.mode}, plant {spec.plant}: "
+          f"{len(table)} episode{'s' if len(table) != 1 else ''}")
     print("  " + describe(table).replace("\n", "\n  "))
     for p in paths + [scenario_path]:
         print(f"  wrote {p}")
@@ -424,7 +426,8 @@ def make_parser() -> argparse.ArgumentParser:
                     "LagPlant-equivalent), rank candidate effects by held-out residual reduction, add them in "
                     "turn, re-simulate in Drake with them, and write gap.md, gap.png, scenario.yaml (the "
                     "scenario with the effects: `rtvla simulate --scenario DIR/scenario.yaml` uses them) and "
-                    "measured_against.yaml into --out. Format: analysis/gap/data.py (rtvla.analysis.gap.data) and the README.")
+                    "measured_against.yaml into --out. Format: analysis/gap/data.py (rtvla.analysis.gap.data) "
+                    "and the README.")
     gap.add_argument("measured", metavar="MEASURED", help="the log: .csv/.tsv/.txt (header optional) or .parquet")
     gap.add_argument("--scenario", default="default", help="a named scenario or a scenario YAML file")
     gap.add_argument("--set", metavar="YAML", default=None, help="scenario overrides as YAML text")
