@@ -71,7 +71,7 @@ from rtvla.models import arm
 def make_lag_mpc(s: Scenario, q0, backend=None, **kw):
     """The ``LagMpc`` that scenario ``s`` asks for (``command.kind: mpc``);
     ``backend`` overrides ``s.command.backend``."""
-    from rtvla.systems.lag_mpc import LagMpc
+    from rtvla.systems.client.lag_mpc import LagMpc
 
     args = s.command.lag_mpc_args()
     if backend is not None:

@@ -137,8 +137,8 @@ def _policy_calls(policy, context, discrete_state) -> None:
 def _loop_with_bodies_us(plant: str, tick, poll, duration: float, repeat: int) -> float:
     """The default loop with ``ChunkExecutor._tick`` and ``AsyncPolicy._poll``
     replaced by ``tick`` and ``poll`` (so no chunk is asked for)."""
-    from rtvla.systems.async_policy import AsyncPolicy
-    from rtvla.systems.chunk_executor import ChunkExecutor
+    from rtvla.systems.server.async_policy import AsyncPolicy
+    from rtvla.systems.client.chunk_executor import ChunkExecutor
 
     saved = ChunkExecutor._tick, AsyncPolicy._poll
     ChunkExecutor._tick, AsyncPolicy._poll = tick, poll
@@ -168,7 +168,7 @@ def _arm_diagram(leaves: int = 0):
     from pydrake.systems.primitives import Gain
 
     from rtvla.models import arm
-    from rtvla.systems.arm_plant import ArmPlant
+    from rtvla.systems.plant.arm_plant import ArmPlant
 
     b = DiagramBuilder()
     q0 = arm.HOME_Q.copy()
@@ -190,8 +190,8 @@ def _chunk_us(duration: float) -> tuple[float, float]:
     """(us per chunk, chunks per simulated second) in the default LagPlant loop."""
     from rtvla.diagrams.closed_loop import build, simulate
     from rtvla.diagrams.scenario import load_scenario
-    from rtvla.systems.async_policy import AsyncPolicy
-    from rtvla.systems.chunk_executor import ChunkExecutor
+    from rtvla.systems.server.async_policy import AsyncPolicy
+    from rtvla.systems.client.chunk_executor import ChunkExecutor
 
     spent = [0.0]
     saved = {}

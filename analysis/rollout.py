@@ -61,7 +61,7 @@ import pandas as pd
 
 from rtvla.diagrams.logs import json_safe
 from rtvla.diagrams.scenario import Scenario, ScenarioError, apply_overrides, load_scenario, scenario_names, validate
-from rtvla.systems.chunk_executor import MODES  # the executor's own list: rtc, naive, sync
+from rtvla.systems.client.chunk_executor import MODES  # the executor's own list: rtc, naive, sync
 
 PLANTS = ("arm", "lag")
 # What "delay" means on the sweep's delay axis: every latency the real stack

@@ -82,7 +82,7 @@ def splice_steps(log: pd.DataFrame, chunks: pd.DataFrame, period: float) -> tupl
 def task_outcome(log: pd.DataFrame, scenario) -> dict:
     """The task monitor's verdict from the log's ``monitor.*`` columns."""
     from rtvla.models.tasks import get_task
-    from rtvla.systems.task_monitor import CAUSES
+    from rtvla.systems.world.task_monitor import CAUSES
 
     task = get_task(scenario.task.name)
     last = log.iloc[-1]

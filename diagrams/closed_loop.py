@@ -36,19 +36,19 @@ from rtvla.models.arm_kinematics import ToolKinematics
 from rtvla.models.scripted_policy import ScriptedPathPolicy
 from rtvla.models.surrogate_vla import SurrogateVla, SurrogateVlaParams
 from rtvla.models.tasks import get_task
-from rtvla.systems.arm_plant import ArmPlant
-from rtvla.systems.async_policy import AsyncPolicy, InferenceLatency
-from rtvla.systems.chunk_executor import ChunkExecutor
-from rtvla.systems.delayed_camera import DelayedCamera
-from rtvla.systems.lag_mpc import LagMpc
-from rtvla.systems.lag_plant import LagPlant
-from rtvla.systems.proprio_sensor import ProprioSensor
-from rtvla.systems.reference_command import ReferenceCommand
-from rtvla.systems.servo_effects import PlantWithEffects
-from rtvla.systems.speed_adapter import SpeedAdapter
+from rtvla.systems.plant.arm_plant import ArmPlant
+from rtvla.systems.server.async_policy import AsyncPolicy, InferenceLatency
+from rtvla.systems.client.chunk_executor import ChunkExecutor
+from rtvla.systems.sensing.delayed_camera import DelayedCamera
+from rtvla.systems.client.lag_mpc import LagMpc
+from rtvla.systems.plant.lag_plant import LagPlant
+from rtvla.systems.sensing.proprio_sensor import ProprioSensor
+from rtvla.systems.client.reference_command import ReferenceCommand
+from rtvla.systems.plant.servo_effects import PlantWithEffects
+from rtvla.systems.server.speed_adapter import SpeedAdapter
 from rtvla.systems.stage_wiring import concatenate, split
-from rtvla.systems.task_monitor import TaskMonitor
-from rtvla.systems.temporal_retimer import TemporalRetimer
+from rtvla.systems.world.task_monitor import TaskMonitor
+from rtvla.systems.server.temporal_retimer import TemporalRetimer
 
 
 @dataclass

@@ -32,10 +32,10 @@ class ScenarioError(ValueError):
 @dataclass
 class EffectConfig:
     """One effect fitted by ``rtvla gap`` (issue 7), added to the plant path
-    (``rtvla.systems.servo_effects.ServoEffects``).
+    (``rtvla.systems.plant.servo_effects.ServoEffects``).
 
     Args:
-        name: an effect of ``rtvla.systems.servo_effects.PARAMS`` (``dead_time``,
+        name: an effect of ``rtvla.systems.plant.servo_effects.PARAMS`` (``dead_time``,
             ``lag_tau``, ``second_order``, ``velocity_saturation``,
             ``acceleration_saturation``, ``coulomb_friction``, ``stiction``,
             ``backlash``, ``gravity_sag``, ``quantisation``).
@@ -232,7 +232,7 @@ class ExecutorConfig:
         predicted_latency: the client's estimate of request-to-chunk time (s).
         capacity: plan buffer in ticks; 0 sizes it from the slowest chunk.
         on_invalid_chunk: ``reject`` (keep the plan, record it) or ``raise``.
-        mode: how chunks are executed (``rtvla.systems.chunk_executor``):
+        mode: how chunks are executed (``rtvla.systems.client.chunk_executor``):
             ``rtc`` -- real-time chunking, the prefix that runs during
             inference is frozen and the chunk continues it (the method);
             ``naive`` -- asynchronous, a chunk replaces the plan when it
@@ -258,7 +258,7 @@ class CommandConfig:
 
     Args:
         kind: ``reference`` -- the baseline, command = reference;
-            ``mpc`` -- the lag-compensating MPC (``rtvla.systems.lag_mpc.LagMpc``).
+            ``mpc`` -- the lag-compensating MPC (``rtvla.systems.client.lag_mpc.LagMpc``).
         backend: the MPC's QP solver (``rtvla.models.mpc_qp.BACKENDS``):
             ``dense`` (default), ``osqp``, or ``acados`` (optional extra).
         horizon: the MPC's horizon M in servo ticks; 0 = the executor's N.
@@ -581,7 +581,7 @@ def validate(s: Scenario, num_joints: typing.Optional[int] = None) -> None:
         if num_joints is not None:
             _require(len(v) in (0, 1, num_joints), p, f"must have 0 (default), 1 or {num_joints} entries", v)
     _one_of(s, "executor.on_invalid_chunk", ("reject", "raise"))
-    from rtvla.systems.chunk_executor import MODES as EXECUTOR_MODES
+    from rtvla.systems.client.chunk_executor import MODES as EXECUTOR_MODES
 
     _one_of(s, "executor.mode", EXECUTOR_MODES)
     _one_of(s, "command.kind", ("reference", "mpc"))
@@ -620,7 +620,7 @@ def validate(s: Scenario, num_joints: typing.Optional[int] = None) -> None:
 
 def _validate_effects(s: Scenario, num_joints: typing.Optional[int]) -> None:
     """plant.effects: known names, their parameters, 1 or n finite values each (issue 7)."""
-    from rtvla.systems.servo_effects import check_effects, reading_shift
+    from rtvla.systems.plant.servo_effects import check_effects, reading_shift
 
     if not s.plant.effects:
         return

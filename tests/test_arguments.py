@@ -13,14 +13,14 @@ from rtvla.models import arm
 from rtvla.models.arguments import positive_finite, whole_number
 from rtvla.models.demo_path import generate_demo_path
 from rtvla.models.scripted_policy import ScriptedPathPolicy
-from rtvla.systems.async_policy import AsyncPolicy, InferenceLatency
-from rtvla.systems.chunk_executor import ChunkExecutor
-from rtvla.systems.delayed_camera import DelayedCamera
-from rtvla.systems.lag_mpc import LagMpc
-from rtvla.systems.lag_plant import LagPlant
-from rtvla.systems.proprio_sensor import ProprioSensor
-from rtvla.systems.reference_command import ReferenceCommand
-from rtvla.systems.servo_effects import ServoEffects
+from rtvla.systems.server.async_policy import AsyncPolicy, InferenceLatency
+from rtvla.systems.client.chunk_executor import ChunkExecutor
+from rtvla.systems.sensing.delayed_camera import DelayedCamera
+from rtvla.systems.client.lag_mpc import LagMpc
+from rtvla.systems.plant.lag_plant import LagPlant
+from rtvla.systems.sensing.proprio_sensor import ProprioSensor
+from rtvla.systems.client.reference_command import ReferenceCommand
+from rtvla.systems.plant.servo_effects import ServoEffects
 
 
 def re_repr(value) -> str:

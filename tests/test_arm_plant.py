@@ -16,7 +16,7 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from rtvla.analysis.step_response import fit_first_order
 from rtvla.models import arm
-from rtvla.systems.arm_plant import ArmPlant
+from rtvla.systems.plant.arm_plant import ArmPlant
 
 TAU = 0.15
 N = arm.NUM_JOINTS

@@ -7,7 +7,7 @@ from pydrake.systems.analysis import Simulator
 
 from rtvla.models.demo_path import generate_demo_path
 from rtvla.models.scripted_policy import ScriptedPathPolicy
-from rtvla.systems.async_policy import AsyncPolicy, InferenceLatency
+from rtvla.systems.server.async_policy import AsyncPolicy, InferenceLatency
 from rtvla.systems.messages import ActionChunk, Frame, RequestLayout
 
 H = 0.004

@@ -7,8 +7,8 @@ import pytest
 
 from rtvla.analysis import bench_sim_parts
 from rtvla.diagrams.scenario import ScenarioError
-from rtvla.systems.async_policy import AsyncPolicy
-from rtvla.systems.chunk_executor import ChunkExecutor
+from rtvla.systems.server.async_policy import AsyncPolicy
+from rtvla.systems.client.chunk_executor import ChunkExecutor
 
 KEYS = ("floor_us", "python_event_us", "executor_tick_us", "policy_poll_us", "arm_plant_us", "arm_leaf_us",
         "lag_loop_us", "lag_loop_idle_us", "lag_loop_calls_us", "arm_loop_us", "arm_loop_idle_us",

@@ -9,10 +9,10 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import VectorLogSink
 
 from rtvla.models.joint_history import JointHistory, aligned_reading, exposure_time, interpolate_reading
-from rtvla.systems.delayed_camera import DelayedCamera
-from rtvla.systems.lag_plant import LagPlant
-from rtvla.systems.proprio_sensor import ProprioSensor
-from rtvla.systems.sampled_sine import SampledSine
+from rtvla.systems.sensing.delayed_camera import DelayedCamera
+from rtvla.systems.plant.lag_plant import LagPlant
+from rtvla.systems.sensing.proprio_sensor import ProprioSensor
+from rtvla.systems.rigs.sampled_sine import SampledSine
 
 
 def test_interpolates_between_stamps_and_handles_the_ends():

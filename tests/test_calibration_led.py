@@ -6,7 +6,7 @@ import pytest
 from rtvla.analysis.calibration.harness import NONE, Imperfections, simulate_led
 from rtvla.analysis.calibration.led import decode_times, estimate_t_camera, led_levels
 from rtvla.analysis.calibration.readout import estimate_t_readout
-from rtvla.systems.led_strip import LedStrip, LedStripLayout, gray_decode
+from rtvla.systems.rigs.led_strip import LedStrip, LedStripLayout, gray_decode
 
 LAYOUT = LedStripLayout()
 

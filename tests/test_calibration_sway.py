@@ -14,8 +14,8 @@ from rtvla.analysis.calibration.lag_model import lag_phase
 from rtvla.analysis.calibration.led import estimate_t_camera
 from rtvla.analysis.calibration.harness import simulate_led
 from rtvla.analysis.calibration.sway import TrackLine, estimate_sway, extract_tracks, tracks_from_layout
-from rtvla.systems.sampled_sine import SampledSine
-from rtvla.systems.sway_rig import TRACKS, SwayRig, SwayRigLayout
+from rtvla.systems.rigs.sampled_sine import SampledSine
+from rtvla.systems.rigs.sway_rig import TRACKS, SwayRig, SwayRigLayout
 
 H = 0.004
 F = 0.5

@@ -8,7 +8,7 @@ import pytest
 from pydrake.common.value import AbstractValue
 from pydrake.systems.analysis import Simulator
 
-from rtvla.systems.chunk_executor import ChunkExecutor, InvalidChunkError
+from rtvla.systems.client.chunk_executor import ChunkExecutor, InvalidChunkError
 from rtvla.systems.messages import ActionChunk, InferenceRequest, TimedChunk
 
 H_SERVO = 0.004

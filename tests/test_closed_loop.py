@@ -9,8 +9,8 @@ import pytest
 from rtvla.diagrams.closed_loop import build, run
 from rtvla.diagrams.logs import save_episode
 from rtvla.diagrams.scenario import load_scenario
-from rtvla.systems.async_policy import AsyncPolicy
-from rtvla.systems.chunk_executor import ChunkExecutor
+from rtvla.systems.server.async_policy import AsyncPolicy
+from rtvla.systems.client.chunk_executor import ChunkExecutor
 
 TAU = 0.15
 

@@ -9,7 +9,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import TrajectorySource, ZeroOrderHold
 from pydrake.trajectories import PiecewisePolynomial
 
-from rtvla.systems.delayed_camera import DelayedCamera
+from rtvla.systems.sensing.delayed_camera import DelayedCamera
 from rtvla.systems.messages import Frame
 
 

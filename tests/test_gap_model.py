@@ -7,7 +7,7 @@ import pytest
 from pydrake.systems.analysis import Simulator
 
 from rtvla.analysis.gap.model import EFFECTS, ServoModel, read_grid, simulate_grid
-from rtvla.systems.lag_plant import LagPlant
+from rtvla.systems.plant.lag_plant import LagPlant
 
 
 def test_replay_equals_lag_plant_exactly():

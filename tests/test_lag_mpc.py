@@ -15,9 +15,9 @@ from rtvla.models import mpc_acados
 from rtvla.models.mpc_qp import (CODE_FALLBACK_FAILED, CODE_HOLD, CODE_OPTIMAL, CODE_PLAN, FAILED,
                                  DenseActiveSetBackend, MpcController, MpcLimits, MpcProblem, MpcWeights,
                                  make_backend)
-from rtvla.systems.lag_mpc import LagMpc
-from rtvla.systems.lag_plant import LagPlant
-from rtvla.systems.proprio_sensor import ProprioSensor
+from rtvla.systems.client.lag_mpc import LagMpc
+from rtvla.systems.plant.lag_plant import LagPlant
+from rtvla.systems.sensing.proprio_sensor import ProprioSensor
 
 H, TAU, N, NJ = 0.004, 0.15, 10, 2
 LIMITS = MpcLimits(lower=[-2.0, -2.0], upper=[2.0, 2.0], velocity=[3.0, 3.0], acceleration=[80.0, 80.0],

@@ -13,7 +13,7 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, Tr
 from pydrake.trajectories import PiecewisePolynomial
 
 from rtvla.analysis.step_response import fit_first_order
-from rtvla.systems.lag_plant import LagPlant
+from rtvla.systems.plant.lag_plant import LagPlant
 
 N, TAU, H = 6, 0.15, 0.004
 

@@ -10,7 +10,7 @@ from pydrake.systems.primitives import VectorLogSink, ZeroOrderHold
 from pydrake.trajectories import PiecewisePolynomial
 from pydrake.systems.primitives import TrajectorySource
 
-from rtvla.systems.proprio_sensor import ProprioSensor
+from rtvla.systems.sensing.proprio_sensor import ProprioSensor
 
 
 def test_ports_and_feedthrough():

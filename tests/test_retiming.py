@@ -26,9 +26,9 @@ from rtvla.models.retiming import (
     make_method,
     path_derivatives,
 )
-from rtvla.systems.chunk_executor import ChunkExecutor, InvalidChunkError, resample
+from rtvla.systems.client.chunk_executor import ChunkExecutor, InvalidChunkError, resample
 from rtvla.systems.messages import ActionChunk, SpeedProfile, TimedChunk
-from rtvla.systems.temporal_retimer import TemporalRetimer, plan_velocity
+from rtvla.systems.server.temporal_retimer import TemporalRetimer, plan_velocity
 
 LIMITS = RetimingLimits()
 
@@ -316,7 +316,7 @@ def test_a_solver_that_gives_no_answer_is_a_clear_error_or_a_feasible_early_stop
     r = AccelSqp(backend=OsqpBackend(max_iter=1)).retime(w, dt)  # every iterate is feasible
     assert r.status == "qp_failed" and "iteration 1" in r.note
     assert r.duration == pytest.approx(dt.sum(), rel=1e-12) and np.all(r.step_durations >= LIMITS.dt_min)
-    with caplog.at_level(logging.WARNING, logger="rtvla.systems.temporal_retimer"):
+    with caplog.at_level(logging.WARNING, logger="rtvla.systems.server.temporal_retimer"):
         tc, _ = eval_retimer(TemporalRetimer("paper_qp", backend=OsqpBackend(max_iter=1)), make_chunk(w),
                              np.full(49, 2.0))
     assert tc.method == "uniform (fallback: solver failed)" and "maximum iter" in caplog.text
@@ -407,7 +407,7 @@ def test_infeasible_limits_fall_back_to_the_squeeze_with_a_warning(caplog):
     r = TemporalRetimer("paper_qp")
     w, _ = abrupt_chunk(H=10)
     w[6:, 1] += 0.1
-    with caplog.at_level(logging.WARNING, logger="rtvla.systems.temporal_retimer"):
+    with caplog.at_level(logging.WARNING, logger="rtvla.systems.server.temporal_retimer"):
         tc, _ = eval_retimer(r, make_chunk(w, cid=7), np.full(9, 2.0))
     assert tc.method == "uniform (fallback: infeasible limits)"
     np.testing.assert_array_equal(tc.step_durations, np.full(9, 0.0125))

@@ -6,9 +6,9 @@ from pydrake.common.value import AbstractValue
 
 from rtvla.models.retiming import uniform_squeeze
 from rtvla.systems.messages import ActionChunk, SpeedProfile, TimedChunk
-from rtvla.systems.reference_command import ReferenceCommand
-from rtvla.systems.speed_adapter import SpeedAdapter
-from rtvla.systems.temporal_retimer import TemporalRetimer
+from rtvla.systems.client.reference_command import ReferenceCommand
+from rtvla.systems.server.speed_adapter import SpeedAdapter
+from rtvla.systems.server.temporal_retimer import TemporalRetimer
 
 
 def chunk(H=6, n=2, cid=4):

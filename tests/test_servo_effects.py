@@ -10,9 +10,9 @@ from pydrake.systems.framework import DiagramBuilder
 from rtvla.analysis.gap.fit import GapData
 from rtvla.analysis.gap.model import ServoModel, predict_readings
 from rtvla.models import arm
-from rtvla.systems.lag_plant import LagPlant
-from rtvla.systems.proprio_sensor import ProprioSensor
-from rtvla.systems.servo_effects import PARAMS, PlantWithEffects, ServoEffects, arm_gravity, check_effects
+from rtvla.systems.plant.lag_plant import LagPlant
+from rtvla.systems.sensing.proprio_sensor import ProprioSensor
+from rtvla.systems.plant.servo_effects import PARAMS, PlantWithEffects, ServoEffects, arm_gravity, check_effects
 
 H, TAU, T_PROPRIO, K = 0.004, 0.15, 0.05, 500
 N = arm.NUM_JOINTS

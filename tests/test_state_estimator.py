@@ -17,8 +17,8 @@ from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from rtvla.models.state_estimator import LagStateEstimator
-from rtvla.systems.lag_plant import LagPlant
-from rtvla.systems.proprio_sensor import ProprioSensor
+from rtvla.systems.plant.lag_plant import LagPlant
+from rtvla.systems.sensing.proprio_sensor import ProprioSensor
 
 H, TAU = 0.004, 0.15
 

@@ -8,7 +8,7 @@ from pydrake.systems.analysis import Simulator
 
 from rtvla.models.arm_kinematics import ToolKinematics
 from rtvla.models.tasks import PRECISE_KINDS, PhaseSpec, Task, TaskObject, get_task, tasks
-from rtvla.systems.task_monitor import CAUSES, TaskMonitor
+from rtvla.systems.world.task_monitor import CAUSES, TaskMonitor
 
 KIN = ToolKinematics()
 

@@ -30,7 +30,7 @@ from rtvla.analysis.calibration.estimate import Estimate
 def _led_layout(folder: Path, layout_arg):
     from rtvla.analysis.calibration.readers import (LAYOUT_FILE, LedLayoutFile, check_file, led_layout_from_file,
                                                     load_layout)
-    from rtvla.systems.led_strip import LedStripLayout
+    from rtvla.systems.rigs.led_strip import LedStripLayout
 
     path = Path(layout_arg) if layout_arg else folder / LAYOUT_FILE
     if layout_arg:

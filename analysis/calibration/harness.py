@@ -49,11 +49,11 @@ from pydrake.systems.primitives import VectorLogSink
 
 from rtvla.analysis.calibration.lag_model import lag_phase
 from rtvla.analysis.calibration.readers import FrameSet, JointLog
-from rtvla.systems.delayed_camera import DelayedCamera
-from rtvla.systems.led_strip import LedStrip, LedStripLayout
-from rtvla.systems.proprio_sensor import ProprioSensor
-from rtvla.systems.sampled_sine import SampledSine
-from rtvla.systems.sway_rig import SwayRig, SwayRigLayout
+from rtvla.systems.sensing.delayed_camera import DelayedCamera
+from rtvla.systems.rigs.led_strip import LedStrip, LedStripLayout
+from rtvla.systems.sensing.proprio_sensor import ProprioSensor
+from rtvla.systems.rigs.sampled_sine import SampledSine
+from rtvla.systems.rigs.sway_rig import SwayRig, SwayRigLayout
 
 
 @dataclass(frozen=True)
@@ -199,13 +199,13 @@ class SwayRecording:
 
 def _sway_plant(cfg: SwayConfig):
     if cfg.plant == "lag":
-        from rtvla.systems.lag_plant import LagPlant
+        from rtvla.systems.plant.lag_plant import LagPlant
 
         step = cfg.plant_step or 1e-4
         return LagPlant(1, cfg.tau, step), 1, step, np.zeros(1)
     if cfg.plant == "arm":
         from rtvla.models import arm
-        from rtvla.systems.arm_plant import ArmPlant
+        from rtvla.systems.plant.arm_plant import ArmPlant
 
         step = cfg.plant_step or 1e-3
         return ArmPlant(tau=cfg.tau, period=cfg.servo_period, plant_step=step), arm.NUM_JOINTS, step, \

@@ -1,4 +1,4 @@
-"""t_camera from frames of the LED strip (``rtvla.systems.led_strip``).
+"""t_camera from frames of the LED strip (``rtvla.systems.rigs.led_strip``).
 
 Each frame shows the system time at its exposure. Decoding it and comparing
 with the frame's stamp gives, per frame, ``stamp - t_shown = t_camera`` (+
@@ -35,7 +35,7 @@ import math
 import numpy as np
 
 from rtvla.analysis.calibration.estimate import Estimate, check_times, wrap
-from rtvla.systems.led_strip import LedStripLayout, gray_decode
+from rtvla.systems.rigs.led_strip import LedStripLayout, gray_decode
 
 MIN_FRAMES = 10
 SATURATED = 254.5  # a pixel at 255 has clipped

@@ -81,7 +81,7 @@ from typing import Mapping, Optional, Union
 import numpy as np
 import pandas as pd
 
-from rtvla.systems.led_strip import LedStripLayout as _LEDSTRIP
+from rtvla.systems.rigs.led_strip import LedStripLayout as _LEDSTRIP
 
 _LED = _LEDSTRIP()
 
@@ -561,7 +561,7 @@ def led_layout_file(layout, boxes=None) -> LedLayoutFile:
 
 def led_layout_from_file(f: LedLayoutFile):
     """(``LedStripLayout``, boxes or None) from a layout file."""
-    from rtvla.systems.led_strip import LedStripLayout
+    from rtvla.systems.rigs.led_strip import LedStripLayout
 
     names = [x.name for x in dataclasses.fields(LedStripLayout)]
     layout = LedStripLayout(**{k: getattr(f, k) for k in names})

@@ -1,6 +1,6 @@
 """t_proprio and the servo lag (tau, t_motion) from a film of the sinusoidal sway.
 
-The rig (``rtvla.systems.sway_rig``, paper section 3.2): the arm sways as
+The rig (``rtvla.systems.rigs.sway_rig``, paper section 3.2): the arm sways as
 ``sin(w t)``; a screen with its own latency ``L`` shows three track bars --
 the phase of the system time, the reported joint position, the commanded
 target -- and a fast camera films the bars and the arm tip. Per frame, one
@@ -58,7 +58,7 @@ import numpy as np
 
 from rtvla.analysis.calibration.estimate import Estimate, SineFit, check_times, combine_se, fit_sine, wrap
 from rtvla.analysis.calibration.lag_model import propagate, ramp_lag, tau_from_phase
-from rtvla.systems.sway_rig import TRACKS, SwayRigLayout
+from rtvla.systems.rigs.sway_rig import TRACKS, SwayRigLayout
 
 SATURATED = 254.5
 MIN_FRAMES = 40

@@ -7,7 +7,7 @@ characterise the residual (``fit.characterise``) -> fit and rank the
 candidate effects (``model.EFFECTS``) on a training split, scored on the
 held-out part (``fit.analyse_gap``), adding the best while it explains a
 significant part -> the scenario with the effects in its Drake plant path
-(``resimulate.scenario_with_effects``, ``rtvla.systems.servo_effects``),
+(``resimulate.scenario_with_effects``, ``rtvla.systems.plant.servo_effects``),
 re-simulated in Drake on the held-out data -> report (``report.write_report``).
 
 Modules: ``model`` (replay model, effects), ``data`` (log format and reader),

@@ -7,15 +7,15 @@ vectorised over joints and run at the servo period ``h``:
   (``t0`` = the first command's time) and holds it: ``y[k]`` is the latest
   command sent at or before ``t_k``;
 - ``q[k+1] = a q[k] + (1 - a) y[k]``, ``a = exp(-h / tau)`` -- the MPC's and
-  ``rtvla.systems.lag_plant.LagPlant``'s model, with LagPlant's convention
+  ``rtvla.systems.plant.lag_plant.LagPlant``'s model, with LagPlant's convention
   that the value computed at ``t_k`` holds on ``(t_k, t_{k+1}]``
   (checked bit for bit against LagPlant in ``tests/test_gap_model.py``);
 - a reading stamped ``t`` holds ``q(t - t_proprio)``, as
-  ``rtvla.systems.proprio_sensor.ProprioSensor``.
+  ``rtvla.systems.sensing.proprio_sensor.ProprioSensor``.
 
 It is *not* the MultibodyPlant ``ArmPlant``: the gap is measured against the
 first-order lag the controller assumes. The same effects run in the Drake
-plant path as ``rtvla.systems.servo_effects.ServoEffects`` (a scenario's
+plant path as ``rtvla.systems.plant.servo_effects.ServoEffects`` (a scenario's
 ``plant.effects``), checked against this replay per effect in
 ``tests/test_servo_effects.py``.
 

@@ -1,7 +1,7 @@
 """Re-simulate a measured log's commands in Drake, through a scenario's plant path.
 
 The gap workflow fits effects in its numpy replay (``model``); item 5 of issue
-7 puts them into the Drake plant path (``rtvla.systems.servo_effects``,
+7 puts them into the Drake plant path (``rtvla.systems.plant.servo_effects``,
 scenario ``plant.effects``). This module closes the loop: it builds a small
 Drake diagram from the *same systems* the closed loop uses for a scenario's
 plant -- the first-order lag ``LagPlant`` (the model the gap is measured
@@ -41,7 +41,7 @@ def scenario_with_effects(scenario, model: ServoModel, num_joints: int, name_suf
     a property of the measurement, is left out), a ``camera_offset`` o
     becomes ``delays.t_camera + o``. Validated."""
     from rtvla.diagrams.scenario import EffectConfig, validate
-    from rtvla.systems.servo_effects import PARAMS
+    from rtvla.systems.plant.servo_effects import PARAMS
 
     s = copy.deepcopy(scenario)
     s.name = scenario.name + name_suffix
@@ -67,8 +67,8 @@ def resimulate(scenario, data) -> list:
     from pydrake.systems.primitives import TrajectorySource
     from pydrake.trajectories import PiecewisePolynomial
 
-    from rtvla.systems.lag_plant import LagPlant
-    from rtvla.systems.servo_effects import PlantWithEffects
+    from rtvla.systems.plant.lag_plant import LagPlant
+    from rtvla.systems.plant.servo_effects import PlantWithEffects
 
     n, h = data.num_joints, scenario.servo_period
     K = data.y_grid.shape[0]

@@ -37,7 +37,7 @@ What the server does with a chunk it cannot retime (it must not stop):
   step too long to run within ``dt_max`` at ``v_max``), or a QP solver that
   gives no answer (``SolverFailedError``): the uniform squeeze's durations,
   ``method`` ``"uniform (fallback: infeasible limits)"`` (``"... solver
-  failed)"``), and a warning on the ``rtvla.systems.temporal_retimer`` logger.
+  failed)"``), and a warning on the ``rtvla.systems.server.temporal_retimer`` logger.
 
 Configuration errors still raise ``ValueError`` at once: an unknown method
 or option, bad limits, speed factors for another chunk, the wrong number of

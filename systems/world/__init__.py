@@ -1,0 +1,1 @@
+"""The task world: the monitor that judges the true world state."""
