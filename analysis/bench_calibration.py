@@ -51,6 +51,8 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
+from rtvla.models.servo.lag import DEFAULT_TAU, lag_phase
+
 KEYS = ("t_readout", "t_camera", "sway_camera_t_camera", "screen_latency", "t_proprio", "t_motion", "tau",
         "log_t_proprio", "log_tau")
 CAMERA_KEYS = KEYS[:7]
@@ -68,7 +70,6 @@ def draw(seed: int) -> dict:
 def run_set(seed: int) -> dict:
     from rtvla.analysis.calibration.harness import Imperfections, SwayConfig, simulate_led, simulate_sway
     from rtvla.analysis.calibration.lag_log import estimate_lag_from_log
-    from rtvla.analysis.calibration.lag_model import lag_phase
     from rtvla.analysis.calibration.led import estimate_t_camera
     from rtvla.analysis.calibration.readout import estimate_t_readout
     from rtvla.analysis.calibration.sway import estimate_sway, extract_tracks
@@ -111,7 +112,7 @@ def run_arm(seed: int = 1000) -> dict:
     cam = estimate_t_camera(fast.frames.images, fast.frames.stamps, fast.layout)
     out = {"t_proprio_ms": d["t_proprio"] * 1e3}
     for f, dur in ((0.5, 8.0), (0.25, 8.0)):
-        cfg = SwayConfig(plant="arm", tau=0.15, t_proprio=d["t_proprio"], t_camera=d["sway_camera_t_camera"],
+        cfg = SwayConfig(plant="arm", tau=DEFAULT_TAU, t_proprio=d["t_proprio"], t_camera=d["sway_camera_t_camera"],
                          t_readout=0.005, display_latency=d["screen_latency"], fps=FAST_FPS, frequency=f,
                          camera_phase=d["fast_phase"], duration=dur, joint=0, amplitude=0.3)
         rec = simulate_sway(cfg, imp, seed=seed + 3)

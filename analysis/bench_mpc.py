@@ -73,7 +73,7 @@ def make_lag_mpc(s: Scenario, q0, backend=None, **kw):
     ``backend`` overrides ``s.command.backend``."""
     from rtvla.systems.client.lag_mpc import LagMpc
 
-    args = s.command.lag_mpc_args()
+    args = s.command.lag_mpc_args(s.plant.tau)
     if backend is not None:
         args["backend"] = backend
     args.update(kw)

@@ -62,7 +62,9 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource, LinearSystem, VectorLogSink
 
-H = 0.004  # the servo period of the default scenario (s)
+from rtvla.models.servo.lag import DEFAULT_SERVO_PERIOD, DEFAULT_TAU, pole
+
+H = DEFAULT_SERVO_PERIOD  # the servo period of the default scenario (s)
 
 
 class _Probe(LeafSystem):
@@ -95,7 +97,7 @@ def _per_tick(diagram, duration, repeat) -> float:
 def _floor_loop(body=None):
     b = DiagramBuilder()
     n = 7
-    a = np.exp(-H / 0.15)
+    a = pole(H, DEFAULT_TAU)
     lag = b.AddSystem(LinearSystem(a * np.eye(n), (1 - a) * np.eye(n), np.eye(n), np.zeros((n, n)), H))
     src = b.AddSystem(ConstantVectorSource(np.ones(n)))
     b.Connect(src.get_output_port(), lag.get_input_port())
@@ -172,7 +174,7 @@ def _arm_diagram(leaves: int = 0):
 
     b = DiagramBuilder()
     q0 = arm.HOME_Q.copy()
-    plant = ArmPlant(tau=0.15, period=H, plant_step=0.001, initial_q=q0, builder=b, name="plant")
+    plant = ArmPlant(tau=DEFAULT_TAU, period=H, plant_step=0.001, initial_q=q0, builder=b, name="plant")
     src = b.AddSystem(ConstantVectorSource(q0 + 0.1))
     b.Connect(src.get_output_port(), plant.GetInputPort("command"))
     for _ in range(leaves):

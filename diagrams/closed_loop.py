@@ -192,7 +192,7 @@ def build(s: Scenario, record_command_inputs: bool = False) -> ClosedLoop:
     if s.command.kind == "mpc":
         command = b.AddNamedSystem("command", LagMpc(n, s.executor.horizon, h, t_proprio=s.delays.t_proprio,
                                                      sample_period=sample_period, initial_q=q0,
-                                                     **s.command.lag_mpc_args()))
+                                                     **s.command.lag_mpc_args(s.plant.tau)))
     else:
         command = ReferenceCommand(n, s.executor.horizon, builder=b, name="command")
 

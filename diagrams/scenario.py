@@ -17,12 +17,15 @@ import copy
 import dataclasses
 import math
 import re
+import sys
 import typing
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
 from pydrake.common.yaml import yaml_dump, yaml_dump_typed, yaml_load, yaml_load_typed
+
+from rtvla.models.servo.lag import DEFAULT_SERVO_PERIOD, DEFAULT_TAU
 
 
 class ScenarioError(ValueError):
@@ -35,7 +38,7 @@ class EffectConfig:
     (``rtvla.systems.plant.servo_effects.ServoEffects``).
 
     Args:
-        name: an effect of ``rtvla.systems.plant.servo_effects.PARAMS`` (``dead_time``,
+        name: an effect of ``rtvla.models.servo.effects.PARAMS`` (``dead_time``,
             ``lag_tau``, ``second_order``, ``velocity_saturation``,
             ``acceleration_saturation``, ``coulomb_friction``, ``stiction``,
             ``backlash``, ``gravity_sag``, ``quantisation``).
@@ -53,7 +56,9 @@ class PlantConfig:
     Args:
         kind: ``arm`` -- the MultibodyPlant arm behind a PD servo (ArmPlant);
             ``lag`` -- the ideal first-order lag (LagPlant), for fast studies.
-        tau: the servo's lag time constant (s); DESIGN §5: 0.15 s.
+        tau: the servo's lag time constant (s), the arm's: the plant lags by
+            it and the MPC (``command.kind: mpc``) compensates it. The only tau
+            of a scenario (``rtvla.models.servo.lag.DEFAULT_TAU``).
         plant_step: MultibodyPlant time step (s), ``arm`` only; the servo
             period must be a multiple of it.
         fast_pole: the ArmPlant servo's second (fast) pole (rad/s).
@@ -65,7 +70,7 @@ class PlantConfig:
     """
 
     kind: str = "arm"
-    tau: float = 0.15
+    tau: float = DEFAULT_TAU
     plant_step: float = 0.001
     fast_pole: float = 150.0
     gravity_compensation: bool = True
@@ -263,7 +268,6 @@ class CommandConfig:
             ``dense`` (default), ``osqp``, or ``acados`` (optional extra).
         horizon: the MPC's horizon M in servo ticks; 0 = the executor's N.
         solve_every: solve the QP every m-th tick (1 = every tick).
-        tau: the lag time constant the MPC assumes (s); DESIGN §5: 0.15 s.
         lambda_cmd: weight of ``y - r`` (command near the reference).
         lambda_lag: weight of ``y - q`` (against pre-amplification).
         lambda_delta: weight of the command's first difference.
@@ -273,7 +277,7 @@ class CommandConfig:
         velocity_limit: v_max per joint (rad/s); empty = the arm's URDF limits.
         acceleration_limit: a_max per joint (rad/s^2); empty =
             ``rtvla.models.mpc_qp.DEFAULT_ACCELERATION``.
-        deviation_limit: d_max per joint (rad); empty = ``tau * v_max``.
+        deviation_limit: d_max per joint (rad); empty = ``plant.tau * v_max``.
         position_margin: the command's range is the joint range shrunk by this (rad).
         on_invalid_input: ``raise`` (stop with a ValueError naming the port)
             or ``hold`` (brake the command to rest) on a non-finite input.
@@ -283,7 +287,6 @@ class CommandConfig:
     backend: str = "dense"
     horizon: int = 0
     solve_every: int = 1
-    tau: float = 0.15
     lambda_cmd: float = 0.02
     lambda_lag: float = 0.0
     lambda_delta: float = 1.0
@@ -295,11 +298,12 @@ class CommandConfig:
     position_margin: float = 0.0
     on_invalid_input: str = "raise"
 
-    def mpc_limits(self):
-        """These fields as ``rtvla.models.mpc_qp.MpcLimits`` (the arm's defaults where empty)."""
+    def mpc_limits(self, tau: float):
+        """These fields as ``rtvla.models.mpc_qp.MpcLimits`` (the arm's defaults
+        where empty) for an arm of lag ``tau`` (s, the scenario's ``plant.tau``)."""
         from rtvla.models.mpc_qp import MpcLimits
 
-        return MpcLimits.for_arm(tau=self.tau, velocity=self.velocity_limit or None,
+        return MpcLimits.for_arm(tau=tau, velocity=self.velocity_limit or None,
                                  acceleration=self.acceleration_limit or None,
                                  deviation=self.deviation_limit or None, margin=self.position_margin)
 
@@ -310,10 +314,12 @@ class CommandConfig:
         return MpcWeights(cmd=self.lambda_cmd, lag=self.lambda_lag, delta=self.lambda_delta,
                           delta2=self.lambda_delta2, terminal=self.lambda_terminal)
 
-    def lag_mpc_args(self) -> dict:
-        """Keyword arguments of ``LagMpc`` from these fields; the caller adds
-        ``num_joints, horizon, period, t_proprio, sample_period, initial_q``."""
-        return dict(tau=self.tau, limits=self.mpc_limits(), weights=self.mpc_weights(), backend=self.backend,
+    def lag_mpc_args(self, tau: float) -> dict:
+        """Keyword arguments of ``LagMpc`` from these fields, for an arm of lag
+        ``tau`` (s, the scenario's ``plant.tau``: the MPC's model is the arm's);
+        the caller adds ``num_joints, horizon, period, t_proprio,
+        sample_period, initial_q``."""
+        return dict(tau=tau, limits=self.mpc_limits(tau), weights=self.mpc_weights(), backend=self.backend,
                     solver_horizon=self.horizon or None, solve_every=self.solve_every,
                     on_invalid_input=self.on_invalid_input)
 
@@ -342,14 +348,14 @@ class Scenario:
         name: a label, written into the results.
         duration: simulated time (s).
         seed: seeds everything random (demonstration path, latencies).
-        servo_period: h, the client's clock (s); DESIGN §5: 4 ms (250 Hz).
+        servo_period: h, the client's clock (s); ``rtvla.models.servo.lag.DEFAULT_SERVO_PERIOD``.
         initial_q: the arm's rest pose at t = 0 (rad); empty = the arm's home pose.
     """
 
     name: str = "default"
     duration: float = 10.0
     seed: int = 0
-    servo_period: float = 0.004
+    servo_period: float = DEFAULT_SERVO_PERIOD
     initial_q: list[float] = field(default_factory=list)
     plant: PlantConfig = field(default_factory=PlantConfig)
     delays: DelaysConfig = field(default_factory=DelaysConfig)
@@ -408,12 +414,42 @@ def apply_overrides(scenario: Scenario, text: str, source: str = "override") -> 
         return copy.deepcopy(scenario)
     if not isinstance(data, dict):
         raise ScenarioError(f"{source}: expected a YAML mapping of scenario fields, got {type(data).__name__}")
-    if _check_keys(Scenario, data, "", source):  # numbers written as 1e-3: load them as numbers
+    renamed = _retired_command_tau(scenario, data, source)
+    if renamed and not data:
+        return copy.deepcopy(scenario)
+    if _check_keys(Scenario, data, "", source) or renamed:  # numbers written as 1e-3: load them as numbers
         text = yaml_dump(data)
     try:
         return yaml_load_typed(schema=Scenario, data=text, defaults=scenario)
     except Exception as e:
         raise ScenarioError(f"{source}: {e}") from None
+
+
+def _retired_command_tau(scenario: Scenario, data: dict, source: str) -> bool:
+    """``command.tau`` was the lag the MPC assumed, kept equal to ``plant.tau``
+    by whoever wrote the file (a delays YAML of ``rtvla calibrate`` wrote
+    both). The MPC now assumes the arm's ``plant.tau``; so an old file whose
+    ``command.tau`` equals the ``plant.tau`` it ends up with means exactly
+    what it meant before: the key is dropped with a note on stderr. Any
+    other value asked for an MPC whose model differs from the arm, which is
+    no longer a scenario: a ``ScenarioError`` says what to write instead.
+    Returns whether ``data`` was changed."""
+    command = data.get("command")
+    if not isinstance(command, dict) or "tau" not in command:
+        return False
+    value = command["tau"]
+    plant = data.get("plant")
+    tau = plant.get("tau", scenario.plant.tau) if isinstance(plant, dict) else scenario.plant.tau
+    if _as_number(value) != _as_number(tau):
+        raise ScenarioError(f"{source}: command.tau is no longer a scenario field: the MPC compensates the arm's "
+                            f"lag, plant.tau ({tau!r} here), not {value!r}; write plant: {{tau: {value}}} to set "
+                            f"the arm's lag and the MPC's model together, or delete command.tau")
+    del command["tau"]
+    if not command:
+        del data["command"]
+    print(f"note: {source}: command.tau ({value}) is no longer a scenario field; the MPC uses plant.tau, which "
+          f"is the same here: ignored (delete the line)", file=sys.stderr)
+    return True
 
 
 # YAML 1.1, which Drake's YAML reader follows, reads a number in exponent
@@ -592,7 +628,6 @@ def validate(s: Scenario, num_joints: typing.Optional[int] = None) -> None:
         if not mpc_acados.installed():  # before the run, not as an ImportError inside it
             raise ScenarioError(f"scenario.command.backend is 'acados', but {mpc_acados.install_hint()}")
     _one_of(s, "command.on_invalid_input", ("raise", "hold"))
-    _positive(s, "command.tau")
     for p in ("command.lambda_cmd", "command.lambda_lag", "command.lambda_delta", "command.lambda_delta2",
               "command.lambda_terminal", "command.position_margin"):
         _nonnegative(s, p)
@@ -620,7 +655,7 @@ def validate(s: Scenario, num_joints: typing.Optional[int] = None) -> None:
 
 def _validate_effects(s: Scenario, num_joints: typing.Optional[int]) -> None:
     """plant.effects: known names, their parameters, 1 or n finite values each (issue 7)."""
-    from rtvla.systems.plant.servo_effects import check_effects, reading_shift
+    from rtvla.models.servo.effects import check_effects, reading_shift
 
     if not s.plant.effects:
         return

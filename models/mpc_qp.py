@@ -78,6 +78,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rtvla.models.arguments import whole_number
+from rtvla.models.servo.lag import DEFAULT_TAU, pole, prediction
 
 RANGE, DEV, VEL, ACC = range(4)
 BLOCKS = ("range", "deviation", "velocity", "acceleration")
@@ -185,7 +186,7 @@ class MpcLimits:
         return int(self.lower.size)
 
     @classmethod
-    def for_arm(cls, tau: float = 0.15, velocity=None, acceleration=None, deviation=None,
+    def for_arm(cls, tau: float = DEFAULT_TAU, velocity=None, acceleration=None, deviation=None,
                 margin: float = 0.0) -> "MpcLimits":
         """The rtvla arm's limits (``rtvla.models.arm.joint_limits``).
 
@@ -229,15 +230,12 @@ class MpcProblem:
         self.period = float(period)
         self.tau = float(tau)
         self.weights = weights
-        self.a = a = math.exp(-period / tau)
+        self.a = a = pole(period, tau)
         P = self.num_params = N + 4
         eye = np.eye(N)
         # Each signal as a map (y-part, p-part).
         Yy, Yp = eye, np.zeros((N, P))
-        phi = a ** np.arange(N + 1)
-        G = np.zeros((N + 1, N))
-        for j in range(1, N + 1):
-            G[j, :j] = (1 - a) * a ** np.arange(j - 1, -1, -1)
+        phi, G = prediction(N, a)
         Qy, Qp = G, np.zeros((N + 1, P))
         Qp[:, 0] = phi
         Rp = np.zeros((N + 1, P))

@@ -36,6 +36,8 @@ import math
 
 import numpy as np
 
+from rtvla.models.servo.lag import decay, rise
+
 _EPS = 1e-9
 
 
@@ -92,11 +94,11 @@ class LagStateEstimator:
         # Row -1-i is held on (T - (i+1) h, T - i h]; the part of it after t_meas:
         ages = self._ages
         length = np.clip(e - ages, 0.0, h)
-        w = np.exp(-ages / tau) * -np.expm1(-length / tau)
-        w_meas = math.exp(-e / tau)
+        w = decay(ages, tau) * rise(length, tau)
+        w_meas = decay(e, tau)
         older = e - self.history * h
         if older > 0:  # reading older than the history: the oldest command held before too
-            w[0] += math.exp(-self.history * h / tau) * -math.expm1(-older / tau)
+            w[0] += decay(self.history * h, tau) * rise(older, tau)
         self._key, self._w, self._w_meas = None, w, w_meas
         return w_meas, w
 

@@ -39,10 +39,10 @@ def test_led_then_sway_film_build_one_delays_file(tmp_path, capsys):
     assert abs(s.delays.t_readout - TRUTH["led_t_readout"]) < 3e-4
     assert abs(s.delays.t_proprio - TRUTH["t_proprio"]) < 5e-4
     assert abs(s.plant.tau - TRUTH["tau"]) < 6e-4
-    assert s.command.tau == s.plant.tau  # the MPC compensates the lag measured
+    assert s.command.lag_mpc_args(s.plant.tau)["tau"] == s.plant.tau  # the MPC compensates the lag measured
     entries, _ = parse(text)
     assert set(entries) == {("delays", "t_camera"), ("delays", "t_readout"), ("delays", "t_proprio"),
-                            ("plant", "tau"), ("command", "tau")}
+                            ("plant", "tau")}  # one tau: the arm's
 
 
 def test_sway_log(tmp_path, capsys):
@@ -159,14 +159,22 @@ def test_yaml_rejects_non_scenario_fields_and_merges():
     a = delays_yaml([e], "led")
     b = delays_yaml([Estimate("tau", 0.14, 1e-5, 10)], "sway", merge_into=a)
     s = load_scenario("default", b)
-    assert s.delays.t_camera == 0.05 and s.plant.tau == 0.14 and s.command.tau == 0.14
-    # a file written before command.tau was set: a new tau sets both, the rest is kept
-    old = "delays:\n  t_camera: 0.050000\nplant:\n  tau: 0.130000\n"
-    s = load_scenario("default", delays_yaml([Estimate("tau", 0.16, 1e-5, 10)], "sway", merge_into=old))
-    assert s.delays.t_camera == 0.05 and s.plant.tau == 0.16 and s.command.tau == 0.16
-    # ... and a merge that does not measure tau writes the old file's tau as command.tau too
-    s = load_scenario("default", delays_yaml([Estimate("t_readout", 0.03, 1e-5, 10)], "led", merge_into=old))
-    assert s.plant.tau == 0.13 and s.command.tau == 0.13 and s.delays.t_readout == 0.03
+    assert s.delays.t_camera == 0.05 and s.plant.tau == 0.14 and ("command", "tau") not in parse(b)[0]
+    # a file written when the MPC's tau was a field of its own (always equal to plant.tau): a new tau
+    # replaces plant.tau, the old command.tau is dropped, the rest is kept
+    old = "delays:\n  t_camera: 0.050000\nplant:\n  tau: 0.130000\ncommand:\n  tau: 0.130000\n"
+    new = delays_yaml([Estimate("tau", 0.16, 1e-5, 10)], "sway", merge_into=old)
+    assert set(parse(new)[0]) == {("delays", "t_camera"), ("plant", "tau")}
+    s = load_scenario("default", new)
+    assert s.delays.t_camera == 0.05 and s.plant.tau == 0.16
+    # ... and so does a merge that does not measure tau
+    new = delays_yaml([Estimate("t_readout", 0.03, 1e-5, 10)], "led", merge_into=old)
+    assert set(parse(new)[0]) == {("delays", "t_camera"), ("delays", "t_readout"), ("plant", "tau")}
+    s = load_scenario("default", new)
+    assert s.plant.tau == 0.13 and s.delays.t_readout == 0.03
+    # a command.tau that differs from plant.tau (an MPC with another model than the arm) is refused
+    with pytest.raises(ValueError, match="command.tau = 0.12.*plant: {tau: ...}"):
+        delays_yaml([e], "led", merge_into="plant:\n  tau: 0.130000\ncommand:\n  tau: 0.120000\n")
 
 
 def test_stamps_in_another_unit_are_a_warning_kept_with_the_numbers(tmp_path, capsys):

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 
 from rtvla.analysis.calibration.estimate import Estimate, fit_sine, wrap
-from rtvla.analysis.calibration.lag_model import (lag_gain, lag_phase, ramp_lag, tau_from_gain,
-                                                  tau_from_phase)
+from rtvla.analysis.calibration.lag_model import tau_from_gain, tau_from_phase
+from rtvla.models.servo.lag import lag_gain, lag_phase, ramp_lag
 
 
 def test_known_delay_on_irregular_noisy_samples():

@@ -10,9 +10,9 @@ from pydrake.systems.primitives import ConstantVectorSource
 
 from rtvla.analysis.calibration.estimate import Estimate
 from rtvla.analysis.calibration.harness import NONE, Imperfections, SwayConfig, simulate_sway
-from rtvla.analysis.calibration.lag_model import lag_phase
 from rtvla.analysis.calibration.led import estimate_t_camera
 from rtvla.analysis.calibration.harness import simulate_led
+from rtvla.models.servo.lag import lag_phase
 from rtvla.analysis.calibration.sway import TrackLine, estimate_sway, extract_tracks, tracks_from_layout
 from rtvla.systems.rigs.sampled_sine import SampledSine
 from rtvla.systems.rigs.sway_rig import TRACKS, SwayRig, SwayRigLayout

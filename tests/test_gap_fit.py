@@ -59,7 +59,7 @@ def test_camera_offset_found_and_fitted():
 
 
 def test_quantiser_predicts_the_expected_reading():
-    from rtvla.analysis.gap.model import quantise
+    from rtvla.models.servo.effects import quantise
 
     rng = np.random.default_rng(0)
     x = np.linspace(0, 0.02, 41)

@@ -373,10 +373,10 @@ def test_the_scenario_closed_loop_with_the_mpc_runs_and_beats_the_baseline():
 
 
 def test_the_scenario_defaults_are_the_models_defaults():
-    from rtvla.diagrams.scenario import CommandConfig
+    from rtvla.diagrams.scenario import CommandConfig, PlantConfig
 
     c = CommandConfig()
     assert c.mpc_weights() == MpcWeights()
-    lim, ref = c.mpc_limits(), MpcLimits.for_arm(c.tau)
+    lim, ref = c.mpc_limits(PlantConfig().tau), MpcLimits.for_arm()
     for name in ("lower", "upper", "velocity", "acceleration", "deviation"):
         np.testing.assert_array_equal(getattr(lim, name), getattr(ref, name))

@@ -143,3 +143,30 @@ def test_the_acados_back_end_without_its_package_is_refused_before_the_run(monke
         load_scenario("mpc3x", "{command: {backend: acados}}")
     load_scenario("mpc3x", "{command: {backend: osqp}}")  # the others need nothing
     load_scenario("default", "{command: {backend: acados}}")  # command = reference: no MPC, no solver
+
+
+def test_the_mpc_compensates_the_arms_tau(capsys):
+    s = load_scenario("default", "{plant: {tau: 0.12}, command: {kind: mpc}}")
+    assert s.command.lag_mpc_args(s.plant.tau)["tau"] == 0.12
+    assert not hasattr(s.command, "tau")  # one tau per scenario: the arm's
+    assert "command:\n  tau" not in dump_scenario(s)
+
+
+def test_the_old_command_tau_field_equal_to_the_arms_is_dropped_with_a_note(capsys):
+    # A delays YAML of an older `rtvla calibrate` wrote the measured tau twice.
+    old = "{delays: {t_proprio: 0.047}, plant: {tau: 0.1436}, command: {tau: 0.1436}}"
+    s = load_scenario("default", old)
+    assert s.plant.tau == 0.1436 and s.delays.t_proprio == 0.047
+    err = capsys.readouterr().err
+    assert "note: override: command.tau (0.1436) is no longer a scenario field" in err and "plant.tau" in err
+    # equal to the plant.tau the scenario already has; the only key given: nothing else changes
+    s = load_scenario("default", "{command: {tau: 0.15}}")
+    assert s == load_scenario("default")
+    assert "command.tau" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("override", ["{command: {tau: 0.2}}", "{plant: {tau: 0.1}, command: {kind: mpc, tau: 0.15}}"])
+def test_an_old_command_tau_that_differs_from_the_arms_is_refused(override):
+    with pytest.raises(ScenarioError, match=r"command.tau is no longer a scenario field: the MPC compensates "
+                                            r"the arm's lag, plant.tau .*write plant: \{tau: 0.\d+\}"):
+        load_scenario("default", override)

@@ -12,7 +12,8 @@ from rtvla.analysis.gap.model import ServoModel, predict_readings
 from rtvla.models import arm
 from rtvla.systems.plant.lag_plant import LagPlant
 from rtvla.systems.sensing.proprio_sensor import ProprioSensor
-from rtvla.systems.plant.servo_effects import PARAMS, PlantWithEffects, ServoEffects, arm_gravity, check_effects
+from rtvla.models.servo.effects import PARAMS, check_effects
+from rtvla.systems.plant.servo_effects import PlantWithEffects, ServoEffects, arm_gravity
 
 H, TAU, T_PROPRIO, K = 0.004, 0.15, 0.05, 500
 N = arm.NUM_JOINTS

@@ -25,6 +25,7 @@ import numpy as np
 
 from rtvla.analysis.calibration.delays_yaml import write_delays_yaml
 from rtvla.analysis.calibration.estimate import Estimate
+from rtvla.models.servo.lag import DEFAULT_SERVO_PERIOD
 
 
 def _led_layout(folder: Path, layout_arg):
@@ -168,7 +169,7 @@ def run_sway(args) -> int:
 
         lf, tracks = _sway_layout(source, args.layout)
         freq = args.frequency if args.frequency is not None else (lf.frequency if lf else None)
-        period = args.servo_period if args.servo_period is not None else (lf.servo_period if lf else 0.004)
+        period = args.servo_period if args.servo_period is not None else (lf.servo_period if lf else DEFAULT_SERVO_PERIOD)
         phase = args.time_phase if args.time_phase is not None else (lf.time_phase if lf else 0.0)
         if freq is None:
             raise ValueError("sway: give --frequency (Hz), or a layout.yaml with 'frequency'")
@@ -211,7 +212,7 @@ def run_sway(args) -> int:
         header = {"auto": "auto", "yes": True, "no": False}[args.header]
         log = read_joint_log(source, args.columns, args.units, header)
         tp = None if args.t_proprio is None else Estimate("t_proprio", args.t_proprio, args.t_proprio_se or 0.0, 0)
-        est = estimate_lag_from_log(log, args.frequency, 0.004 if args.servo_period is None else args.servo_period,
+        est = estimate_lag_from_log(log, args.frequency, DEFAULT_SERVO_PERIOD if args.servo_period is None else args.servo_period,
                                     tp)
         print(f"sway log {source} ({log.t_commanded.size} commands, {log.t_reported.size} readings, "
               f"{args.frequency:g} Hz; split: {est.split}):")

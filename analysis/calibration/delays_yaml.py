@@ -9,19 +9,18 @@ The file holds only scenario fields (``rtvla.diagrams.scenario``)::
       t_proprio: 0.047348  # +- 0.000038 s, n = 958, sway
     plant:
       tau: 0.143641  # +- 0.000045 s, n = 958, sway
-    command:
-      tau: 0.143641  # +- 0.000045 s, n = 958, sway
     # not a scenario field: screen_latency = 0.033830 +- 0.000001 s (sway film)
 
 so that ``rtvla simulate --scenario NAME --set "$(cat delays.yaml)"`` runs
 with them; uncertainties and anything that is not a scenario field are YAML
 comments, and so are the warnings of the calibration that wrote an entry
 (``# warning (led): ...``: they travel with the numbers). A measured lag
-``tau`` sets both ``plant.tau`` (the simulated arm lags as the measured one
-does) and ``command.tau`` (the lag the MPC compensates: on a real arm the
-measured one, not the 0.15 s default). ``merge_into`` keeps the entries of
-an existing file that a new calibration does not replace (a file built up by
-``rtvla calibrate led``, then ``rtvla calibrate sway``).
+``tau`` sets ``plant.tau``: the simulated arm lags as the measured one does,
+and the MPC compensates that lag (a scenario has one tau). ``merge_into``
+keeps the entries of an existing file that a new calibration does not
+replace (a file built up by ``rtvla calibrate led``, then ``rtvla calibrate
+sway``); an older file's ``command.tau`` (once written beside ``plant.tau``,
+equal to it) is dropped (a different one is an error).
 """
 
 from __future__ import annotations
@@ -34,7 +33,7 @@ from rtvla.analysis.calibration.estimate import Estimate
 
 # Estimate name -> the (scenario section, field)s it sets
 FIELDS = {"t_camera": (("delays", "t_camera"),), "t_readout": (("delays", "t_readout"),),
-          "t_proprio": (("delays", "t_proprio"),), "tau": (("plant", "tau"), ("command", "tau"))}
+          "t_proprio": (("delays", "t_proprio"),), "tau": (("plant", "tau"),)}
 SECTIONS = ("delays", "plant", "command")
 _HEADER = "# rtvla calibrate: uncertainties are standard errors (one sigma)"
 _ENTRY = re.compile(r"^\s+(\w+):\s*([^#\s]+)\s*(#.*)?$")
@@ -87,11 +86,13 @@ def delays_yaml(estimates: Iterable[Estimate], source: str, extras: Iterable[Est
     ``warnings`` become comments (a merge drops the earlier warnings of the
     same ``source``: the new calibration replaces its numbers and theirs).
     ``merge_into``: the text of an existing file whose other entries are
-    kept (its ``plant.tau`` also as ``command.tau`` if it has no such entry,
-    a file from before ``command.tau`` was written)."""
+    kept (but not its ``command.tau``: see the module docstring)."""
     entries, lines = parse(merge_into) if merge_into else ({}, {})
-    if ("plant", "tau") in entries and ("command", "tau") not in entries:  # a file from before command.tau
-        entries[("command", "tau")] = entries[("plant", "tau")]
+    retired = entries.pop(("command", "tau"), None)  # no longer a scenario field
+    if retired is not None and retired[0] != entries.get(("plant", "tau"), (None,))[0]:
+        raise ValueError(f"delays_yaml: the file to merge into has command.tau = {retired[0]!r}, which is no "
+                         f"longer a scenario field, and no plant.tau equal to it; the MPC compensates plant.tau: "
+                         f"write the measured lag as plant: {{tau: ...}} and delete command.tau")
     for e in estimates:
         if e.name not in FIELDS:
             raise ValueError(f"delays_yaml: {e.name!r} is not a scenario field; the fields are {list(FIELDS)}")

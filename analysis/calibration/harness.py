@@ -47,8 +47,8 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import VectorLogSink
 
-from rtvla.analysis.calibration.lag_model import lag_phase
 from rtvla.analysis.calibration.readers import FrameSet, JointLog
+from rtvla.models.servo.lag import DEFAULT_SERVO_PERIOD, DEFAULT_TAU, lag_phase
 from rtvla.systems.sensing.delayed_camera import DelayedCamera
 from rtvla.systems.rigs.led_strip import LedStrip, LedStripLayout
 from rtvla.systems.sensing.proprio_sensor import ProprioSensor
@@ -171,7 +171,7 @@ class SwayConfig:
     """
 
     plant: str = "lag"
-    tau: float = 0.15
+    tau: float = DEFAULT_TAU
     t_proprio: float = 0.05
     t_camera: float = 0.02
     t_readout: float = 0.01
@@ -179,7 +179,7 @@ class SwayConfig:
     frequency: float = 0.5
     amplitude: float = 0.3
     joint: int = 0
-    servo_period: float = 0.004
+    servo_period: float = DEFAULT_SERVO_PERIOD
     plant_step: float = 0.0
     fps: float = 120000.0 / 1001.0
     camera_phase: float = 0.0

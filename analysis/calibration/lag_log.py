@@ -30,9 +30,9 @@ from dataclasses import dataclass, field
 from typing import Union
 
 from rtvla.analysis.calibration.estimate import Estimate, combine_se, fit_sine, wrap
-from rtvla.analysis.calibration.lag_model import (lag_phase, propagate, ramp_lag, tau_from_gain,
-                                                  tau_from_phase)
+from rtvla.analysis.calibration.lag_model import propagate, tau_from_gain, tau_from_phase
 from rtvla.analysis.calibration.readers import JointLog
+from rtvla.models.servo.lag import lag_phase, ramp_lag
 
 MIN_SAMPLES = 50
 

@@ -1,16 +1,9 @@
-"""The servo's lag model and its frequency response, for identifying tau.
+"""Identifying tau: the servo lag's frequency response, inverted.
 
-The MPC and ``LagPlant`` model the position servo as the discrete first-order
-lag ``q[k+1] = a q[k] + (1 - a) y[k]``, ``a = exp(-h / tau)``, with ``y[k]``
-the command sent at the tick ``t_k`` and ``q[k]`` the position at ``t_k``. A
-continuous first-order lag behind a command held for one period (a real
-servo) has exactly this response at the ticks. At ``z = exp(j w h)``::
-
-    H = (1 - a) / (z - a)
-
-so a sinusoidal command ``sin(w t_k)`` gives positions ``|H| sin(w t_k - psi)``
-with ``psi = w h + atan2(a sin(w h), 1 - a cos(w h))``. The phase ``psi`` (or
-the gain ``|H|``) measured at one frequency gives ``a`` and so ``tau``.
+The lag model and its response (``lag_phase``, ``lag_gain``, ``ramp_lag``)
+are ``rtvla.models.servo.lag``'s: a sinusoidal command ``sin(w t_k)`` gives
+positions ``|H| sin(w t_k - psi)``. The phase ``psi`` (or the gain ``|H|``)
+measured at one frequency gives ``a`` and so ``tau``.
 
 ``t_motion`` (the paper's constant delay on linear motion, the ramp lag) of
 this model is ``h / (1 - a) = tau + h/2 + O(h^2 / tau)``; at a sway frequency
@@ -24,25 +17,7 @@ import math
 
 from scipy.optimize import brentq
 
-
-def lag_phase(tau: float, omega: float, h: float) -> float:
-    """psi (rad): phase lag of the positions behind the commands at w."""
-    a = math.exp(-h / tau)
-    th = omega * h
-    return th + math.atan2(a * math.sin(th), 1 - a * math.cos(th))
-
-
-def lag_gain(tau: float, omega: float, h: float) -> float:
-    """|H| at w."""
-    a = math.exp(-h / tau)
-    th = omega * h
-    return (1 - a) / math.sqrt(1 - 2 * a * math.cos(th) + a * a)
-
-
-def ramp_lag(tau: float, h: float) -> float:
-    """The model's steady delay on a ramp, ``h / (1 - a)`` (s)."""
-    return h / (1 - math.exp(-h / tau))
-
+from rtvla.models.servo.lag import lag_gain, lag_phase
 
 _TAU_MIN, _TAU_MAX = 1e-6, 1e3
 

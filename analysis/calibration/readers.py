@@ -81,6 +81,7 @@ from typing import Mapping, Optional, Union
 import numpy as np
 import pandas as pd
 
+from rtvla.models.servo.lag import DEFAULT_SERVO_PERIOD
 from rtvla.systems.rigs.led_strip import LedStripLayout as _LEDSTRIP
 
 _LED = _LEDSTRIP()
@@ -511,7 +512,7 @@ class SwayLayoutFile:
 
     kind: str = "sway"
     frequency: float = 0.5
-    servo_period: float = 0.004
+    servo_period: float = DEFAULT_SERVO_PERIOD
     time_phase: float = 0.0
     time: SwayTrackFile = dataclasses.field(default_factory=SwayTrackFile)
     command: SwayTrackFile = dataclasses.field(default_factory=SwayTrackFile)

@@ -57,7 +57,8 @@ from typing import Mapping, Optional, Union
 import numpy as np
 
 from rtvla.analysis.calibration.estimate import Estimate, SineFit, check_times, combine_se, fit_sine, wrap
-from rtvla.analysis.calibration.lag_model import propagate, ramp_lag, tau_from_phase
+from rtvla.analysis.calibration.lag_model import propagate, tau_from_phase
+from rtvla.models.servo.lag import ramp_lag
 from rtvla.systems.rigs.sway_rig import TRACKS, SwayRigLayout
 
 SATURATED = 254.5

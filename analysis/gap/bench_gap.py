@@ -57,6 +57,8 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
+from rtvla.models.servo.lag import DEFAULT_SERVO_PERIOD, DEFAULT_TAU
+
 PAIRS = [("dead_time", "backlash"), ("lag_tau", "coulomb_friction"), ("gravity_sag", "dead_time"),
          ("stiction", "camera_offset")]
 
@@ -70,8 +72,8 @@ def one_case(case):
     hidden = [(n, MAGNITUDES[n][level]) for n in hidden_names]
     s = make_log(hidden, seed=1000 * seed + 17 * level + len(hidden_names), duration=duration)
     t = time.perf_counter()
-    data = prepare(s.log, 0.004, 0.05, gravity_fn=arm_gravity)
-    nominal = ServoModel(0.15, 0.004, 0.05)
+    data = prepare(s.log, DEFAULT_SERVO_PERIOD, 0.05, gravity_fn=arm_gravity)
+    nominal = ServoModel(DEFAULT_TAU, DEFAULT_SERVO_PERIOD, 0.05)
     r = analyse_gap(data, nominal)
     n = data.num_joints
     test = data.mask("test")

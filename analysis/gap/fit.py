@@ -44,6 +44,7 @@ from scipy.sparse import lil_matrix
 
 from rtvla.analysis.gap.model import (EFFECTS, ServoModel, command_grid, link_grid, predict_camera,
                                      predict_readings, simulate_grid)
+from rtvla.models.servo.lag import DEFAULT_TAU
 
 
 @dataclass
@@ -100,7 +101,7 @@ SPLIT_CYCLE = 5
 
 
 def prepare(log, period: float, t_proprio: float, train_fraction: float = 0.6, gravity_fn=None,
-            tau: float = 0.15, t_camera: float = 0.055, block: float = 0.8) -> GapData:
+            tau: float = DEFAULT_TAU, t_camera: float = 0.055, block: float = 0.8) -> GapData:
     """A ``GapData`` from an ``ArmLog``: the servo grid starts at the first
     command, the arm rests at its first reading before that. ``t_camera``:
     the scenario's exposure-to-stamp delay, for the log's camera frames.

@@ -17,7 +17,9 @@ It is *not* the MultibodyPlant ``ArmPlant``: the gap is measured against the
 first-order lag the controller assumes. The same effects run in the Drake
 plant path as ``rtvla.systems.plant.servo_effects.ServoEffects`` (a scenario's
 ``plant.effects``), checked against this replay per effect in
-``tests/test_servo_effects.py``.
+``tests/test_servo_effects.py``; both take the effects' arithmetic from
+``rtvla.models.servo.effects`` (this module adds what fitting needs: bounds,
+initial guesses, search grids, the per-log replay).
 
 Effects
 -------
@@ -35,7 +37,6 @@ differ only when a dynamics effect is present too (second order in both).
 
 from __future__ import annotations
 
-import math
 import os
 import sys
 from dataclasses import dataclass, field
@@ -73,6 +74,10 @@ if "numba" not in sys.modules and "NUMBA_CACHE_DIR" not in os.environ:
         os.environ["NUMBA_CACHE_DIR"] = _cache_dir
 
 from numba import njit  # noqa: E402  (after the cache folder is chosen)
+from scipy.signal import lfilter, ss2tf  # noqa: E402
+
+from rtvla.models.servo.effects import Dynamics, per_joint, quantise, split_delay  # noqa: E402
+from rtvla.models.servo.lag import DEFAULT_TAU, pole  # noqa: E402
 
 
 @dataclass(frozen=True)
@@ -147,7 +152,7 @@ class LagTau(Effect):
 
     name = "lag_tau"
     stage = "dynamics"
-    params = (Param("tau", "s", 0.02, 0.6, 0.15, 1e3, "ms"),)
+    params = (Param("tau", "s", 0.02, 0.6, DEFAULT_TAU, 1e3, "ms"),)
     grid = {"tau": np.geomspace(0.03, 0.5, 12)}
 
 
@@ -263,23 +268,6 @@ class Quantisation(Effect):
         return {"delta": deltas, "dither": dither}
 
 
-def quantise(x, delta: float, dither: float = 0.0):
-    """The reading of position ``x`` by an encoder of step ``delta``: rounded
-    (``dither = 0``), else its expected value when the position jitters by
-    ``dither`` (Gaussian) before the rounding (the two steps nearest to x
-    and the one beyond; dither < delta)."""
-    if delta <= 0:
-        return x
-    m = np.round(x / delta)
-    if dither <= 0:
-        return delta * m
-    from scipy.special import ndtr
-
-    up = ndtr((x - (m + 0.5) * delta) / dither)  # P(reading >= m + 1)
-    down = ndtr(((m - 0.5) * delta - x) / dither)  # P(reading <= m - 1)
-    return delta * (m + up - down)
-
-
 def lattice_step(x, tol: float = 0.02) -> float:
     """The step ``delta`` of a lattice that ``x`` lies on (>= 85 % of samples
     within ``tol * delta`` of a multiple), or 0 if there is none."""
@@ -351,34 +339,14 @@ def command_grid(t_cmd, y_cmd, t0: float, period: float, num_steps: int) -> np.n
     return np.asarray(y_cmd)[np.clip(i, 0, None)]
 
 
-def _second_order_matrices(wn, zeta, h):
-    from scipy.linalg import expm
-
-    n = wn.size
-    # The zero-order-hold discretisation of every joint in one batched expm
-    # (bit-equal to one call per joint, which cost ~100x more: the fits call
-    # this thousands of times).
-    M = np.zeros((n, 3, 3))
-    M[:, 0, 1] = h
-    M[:, 1, 0] = -wn ** 2 * h
-    M[:, 1, 1] = -2 * zeta * wn * h
-    M[:, 1, 2] = wn ** 2 * h
-    E = expm(M)
-    return E[:, :2, :2], E[:, :2, 2]
-
-
 # The per-step loops of ``simulate_grid``, compiled with numba: the fits
 # replay a log ~1000 times, and as numpy loops over ~2000 steps these were
 # ~90 % of the workflow's time (each np.clip of a 6-vector costs ~6 us). The
 # arithmetic is the numpy version's, element by element and in the same
 # order (numba contracts nothing into FMAs without fastmath), so results are
-# bit-equal; ``tests/test_gap_model.py`` checks LagPlant bit for bit.
-def _per_joint(v, n: int) -> np.ndarray:
-    """A parameter as the (n,) contiguous float array the kernels index per
-    joint (a value shared by the joints may be given as a scalar)."""
-    return np.ascontiguousarray(np.broadcast_to(np.asarray(v, dtype=float), (n,)))
-
-
+# bit-equal; ``tests/test_gap_model.py`` checks LagPlant bit for bit. Their
+# numbers come from ``rtvla.models.servo.effects.Dynamics``, their arithmetic
+# is ``dynamics_step``'s (the Drake plant path's), one joint at a time.
 @njit(cache=True)
 def _lag_steps(y, q0, a, b, out):  # q[k+1] = a q[k] + b y[k]
     K, n = y.shape
@@ -456,44 +424,28 @@ def simulate_grid(model: ServoModel, y: np.ndarray, q0: np.ndarray, skip=()) -> 
     q = np.array(q0, dtype=float)
     out = np.empty((K + 1, n))
     out[0] = q
-    tau = eff["lag_tau"]["tau"] if "lag_tau" in eff else np.full(n, model.tau)
-    a = np.exp(-h / tau)
-    b = 1.0 - a
-    vs = eff.get("velocity_saturation")
-    acs = eff.get("acceleration_saturation")
-    cf = eff.get("coulomb_friction")
-    st = eff.get("stiction")
-    so = eff.get("second_order")
-    if so is not None:
-        Ad, Bd = _second_order_matrices(_per_joint(so["wn"], n), _per_joint(so["zeta"], n), h)
-        a00, a01, a10, a11 = (np.ascontiguousarray(Ad[:, r, c]) for r, c in ((0, 0), (0, 1), (1, 0), (1, 1)))
-        b0, b1 = np.ascontiguousarray(Bd[:, 0]), np.ascontiguousarray(Bd[:, 1])
-    if so is not None and vs is None and acs is None:
+    d = Dynamics.of(eff, n, model.tau, h)
+    if d.second_order is not None and not d.saturated:
         # Linear second order: a filter per joint on the deviation from the rest pose.
-        from scipy.signal import lfilter, ss2tf
-
         for j in range(n):
-            num, den = ss2tf(Ad[j], Bd[j][:, None], np.array([[1.0, 0.0]]), np.zeros((1, 1)))
+            num, den = ss2tf(d.Ad[j], d.Bd[j][:, None], np.array([[1.0, 0.0]]), np.zeros((1, 1)))
             u = np.append(y[:, j], y[-1, j]) - q[j] if K else np.zeros(1)
             out[:, j] = q[j] + lfilter(num[0], den, u)  # output k = q[k]: no feedthrough
-    elif vs is None and acs is None and cf is None and st is None and so is None:
-        # The nominal lag, in LagPlant's own arithmetic (bit-equal).
-        if "lag_tau" not in eff and n and np.all(tau == model.tau):
-            a = np.full(n, math.exp(-h / model.tau))
+    elif d.linear:
+        a, b = d.a, d.b
+        if "lag_tau" not in eff:  # the nominal lag, in LagPlant's own (scalar) arithmetic: bit-equal
+            a = np.full(n, pole(h, model.tau))
             b = 1.0 - a
-        _lag_steps(y, q, _per_joint(a, n), _per_joint(b, n), out)
+        _lag_steps(y, q, per_joint(a, n), per_joint(b, n), out)
     else:
         zero = np.zeros(n)
-        _servo_steps(y, q, _per_joint(b, n), h,
-                     so is not None, *((a00, a01, a10, a11, b0, b1) if so is not None else (zero,) * 6),
-                     st is not None, _per_joint(st["e_s"], n) if st is not None else zero,
-                     _per_joint(np.minimum(st["e_c"], st["e_s"]), n) if st is not None else zero,
-                     cf is not None, _per_joint(cf["e_c"], n) if cf is not None else zero,
-                     vs is not None, _per_joint(vs["vmax"] * h, n) if vs is not None else zero,
-                     acs is not None, _per_joint(acs["amax"] * h * h, n) if acs is not None else zero, out)
+        opt = lambda x: zero if x is None else x  # noqa: E731  (numba wants an array for an absent effect)
+        _servo_steps(y, q, d.b, h, d.second_order is not None, *(d.second_order or (zero,) * 6),
+                     d.e_s is not None, opt(d.e_s), opt(d.e_c_stiction), d.e_c is not None, opt(d.e_c),
+                     d.dq_max is not None, opt(d.dq_max), d.ddq_max is not None, opt(d.ddq_max), out)
     bl = eff.get("backlash")
     if bl is not None:
-        _backlash(out, _per_joint(0.5 * bl["b"], n))
+        _backlash(out, per_joint(0.5 * bl["b"], n))
     return out
 
 
@@ -505,15 +457,15 @@ def read_grid(grid: np.ndarray, t0: float, period: float, stamps, delay, extra: 
     linearly (a fractional delay, smooth in ``extra``); ``extra = 0`` is exact."""
     stamps = np.asarray(stamps, dtype=float)
     K = grid.shape[0] - 1
-    m = math.floor(extra / period + 1e-9)
-    f = extra / period - m
+    m, f = split_delay(extra, period)
+    m, f = int(m), float(f)
 
     def at(shift_steps):
         s = (stamps - delay - t0) / period - shift_steps
         i = np.ceil(s - 1e-9).astype(int)
         return grid[np.clip(i, 0, K)]
 
-    if f < 1e-9:
+    if f == 0.0:
         return at(m)
     return (1 - f) * at(m) + f * at(m + 1)
 

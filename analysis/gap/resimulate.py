@@ -41,7 +41,7 @@ def scenario_with_effects(scenario, model: ServoModel, num_joints: int, name_suf
     a property of the measurement, is left out), a ``camera_offset`` o
     becomes ``delays.t_camera + o``. Validated."""
     from rtvla.diagrams.scenario import EffectConfig, validate
-    from rtvla.systems.plant.servo_effects import PARAMS
+    from rtvla.models.servo.effects import PARAMS
 
     s = copy.deepcopy(scenario)
     s.name = scenario.name + name_suffix

@@ -28,6 +28,7 @@ from rtvla.analysis.gap.data import ArmLog
 from rtvla.analysis.gap.fit import GapData, arm_gravity
 from rtvla.analysis.gap.model import (ServoModel, command_grid, link_grid, predict_camera, predict_readings,
                                      simulate_grid)
+from rtvla.models.servo.lag import DEFAULT_SERVO_PERIOD, DEFAULT_TAU
 
 # Hidden-effect magnitudes (three each): name -> list of {param: value}.
 MAGNITUDES = {
@@ -95,7 +96,7 @@ def command_path(rng, t, home, amplitude=0.4):
     return q
 
 
-def make_log(hidden=(), seed: int = 0, duration: float = 12.0, tau: float = 0.15, period: float = 0.004,
+def make_log(hidden=(), seed: int = 0, duration: float = 12.0, tau: float = DEFAULT_TAU, period: float = DEFAULT_SERVO_PERIOD,
              t_proprio: float = 0.05, noise: float = 0.0003, quantum: float = 0.0001, sample: float = 0.005,
              jitter: float = 0.0008, drop_reading: float = 0.01, drop_row: float = 0.005,
              num_joints: int = 6, camera: bool = True, fps: float = 30.0, t_camera: float = 0.055,

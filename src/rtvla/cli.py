@@ -28,6 +28,7 @@ import os
 import sys
 
 from rtvla.diagrams.scenario import ScenarioError, dump_scenario, load_scenario, scenario_names
+from rtvla.models.servo.lag import DEFAULT_SERVO_PERIOD
 
 
 class OutputPathError(ValueError):
@@ -405,7 +406,7 @@ def make_parser() -> argparse.ArgumentParser:
                       help="joint log: does the CSV have a header line (default: auto)")
     sway.add_argument("--frequency", type=float, metavar="HZ",
                       help="the sway's frequency (film: default from layout.yaml)")
-    sway.add_argument("--servo-period", type=float, metavar="S", help="servo period h (default 0.004)")
+    sway.add_argument("--servo-period", type=float, metavar="S", help=f"servo period h (default {DEFAULT_SERVO_PERIOD:g})")
     sway.add_argument("--t-camera", type=float, metavar="S", help="film: this camera's t_camera (s)")
     sway.add_argument("--t-camera-se", type=float, metavar="S", help="film: its standard error (s)")
     sway.add_argument("--led-frames", metavar="DIR", help="film: LED-strip frames from the same camera, for t_camera")

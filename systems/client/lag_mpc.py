@@ -93,13 +93,14 @@ from pydrake.systems.framework import LeafSystem
 from rtvla.models.arguments import whole_number
 from rtvla.models.mpc_qp import (CODE_HOLD, CODE_OPTIMAL, CODE_PLAN, CODE_RELAXED, MpcController, MpcLimits,
                                  MpcProblem, MpcWeights, priority_interval, safe_step)
+from rtvla.models.servo.lag import DEFAULT_TAU
 from rtvla.models.state_estimator import LagStateEstimator
 
 
 class LagMpc(LeafSystem):
     STATUS_FIELDS = ("code", "iterations", "n_optimal", "n_relaxed", "n_fallback", "n_hold")
 
-    def __init__(self, num_joints: int, horizon: int, period: float, tau: float = 0.15, t_proprio: float = 0.05,
+    def __init__(self, num_joints: int, horizon: int, period: float, tau: float = DEFAULT_TAU, t_proprio: float = 0.05,
                  limits: MpcLimits | None = None, weights: MpcWeights = MpcWeights(), backend="dense",
                  solver_horizon: int | None = None, solve_every: int = 1, sample_period: float | None = None,
                  initial_q=None, on_invalid_input: str = "raise", time_budget: float | None = None,

@@ -128,6 +128,7 @@ from rtvla.systems.primitive_diagram import PrimitiveDiagram
 
 from rtvla.models import arm as arm_model
 from rtvla.models.arguments import positive_finite
+from rtvla.models.servo.lag import DEFAULT_SERVO_PERIOD, DEFAULT_TAU
 
 
 class ArmPlant(PrimitiveDiagram):
@@ -161,8 +162,8 @@ class ArmPlant(PrimitiveDiagram):
 
     def __init__(
         self,
-        tau: float = 0.15,
-        period: float = 0.004,
+        tau: float = DEFAULT_TAU,
+        period: float = DEFAULT_SERVO_PERIOD,
         plant_step: float = 0.001,
         initial_q=None,
         fast_pole: float = 150.0,

@@ -26,6 +26,7 @@ import numpy as np
 from pydrake.systems.primitives import LinearSystem
 
 from rtvla.models.arguments import whole_number
+from rtvla.models.servo.lag import pole
 from rtvla.systems.stage_wiring import split, stage_builder
 from rtvla.systems.primitive_diagram import PrimitiveDiagram
 
@@ -56,7 +57,7 @@ class LagPlant(PrimitiveDiagram):
         self.num_joints = n
         self.tau = float(tau)
         self.period = float(period)
-        self.a = math.exp(-period / tau)
+        self.a = pole(period, tau)
         self.initial_q = q0.copy()
 
         a = self.a

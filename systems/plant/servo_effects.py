@@ -10,27 +10,24 @@ the plant::
     ServoEffects --q_link--> camera (world), task monitor      (the link side)
     ServoEffects --q_read--> ProprioSensor                     (what the encoder reads)
 
-Each effect acts where its cause is (the stages of
-``rtvla.analysis.gap.model``, whose replay this system reproduces; checked
-per effect in ``tests/test_servo_effects.py``):
+Each effect acts where its cause is, in the stages and with the arithmetic
+of ``rtvla.models.servo.effects`` (which the gap replay,
+``rtvla.analysis.gap.model``, runs too; checked per effect in
+``tests/test_servo_effects.py``):
 
-- *dynamics* (``lag_tau``, ``second_order``, ``velocity_saturation``,
-  ``acceleration_saturation``, ``coulomb_friction``, ``stiction``): the
-  servo's response. Every servo period h the system takes one step ``dq`` of
-  the effect servo from the plant's ``q`` and sends the target that makes the
-  nominal first-order lag (``a = exp(-h / tau)``) take that step,
-  ``y' = q + dq / (1 - a)``. LagPlant then follows the effect servo to
-  rounding; ArmPlant, whose servo approximates that lag, approximately.
-- *output* (``backlash``, ``gravity_sag``): the link side, ``q_link``:
-  backlash of width b (the link stays put until the motor crosses the play),
-  then ``+ c g(q)`` with the gravity torques ``g`` at the plant's ``q``.
-- *reading* (``dead_time``, ``quantisation``): only what the sensor reads,
-  ``q_read``: ``q_link`` delayed by ``d`` per joint (a fractional delay
-  blends the two neighbouring whole sample delays linearly, as the replay
-  does) and rounded to multiples of ``delta``. A negative ``d`` (the
-  scenario's t_proprio was too long) cannot be a causal delay here: the
-  caller shortens the sensor's t_proprio by ``reading_shift`` (whole servo
-  periods) and this system delays by ``d + reading_shift`` >= 0.
+- *dynamics*: every servo period h the system takes one step ``dq`` of the
+  effect servo from the plant's ``q`` (``dynamics_step``) and sends the
+  target that makes the nominal first-order lag (``a = exp(-h / tau)``) take
+  that step, ``y' = q + dq / (1 - a)``. LagPlant then follows the effect
+  servo to rounding; ArmPlant, whose servo approximates that lag,
+  approximately.
+- *output*: the link side, ``q_link`` (backlash, then gravity sag at the
+  plant's ``q``).
+- *reading*: only what the sensor reads, ``q_read``: ``q_link`` delayed by
+  ``d`` per joint and quantised. A negative ``d`` (the scenario's t_proprio
+  was too long) cannot be a causal delay here: the caller shortens the
+  sensor's t_proprio by ``reading_shift`` (whole servo periods) and this
+  system delays by ``d + reading_shift`` >= 0.
 
 Ports:
 
@@ -51,7 +48,7 @@ the history of ``q_link`` for the delay; the dynamics part is updated every
 Args:
     num_joints: n.
     effects: ``{name: {param: values}}`` (names and parameters of
-        ``rtvla.analysis.gap.model.EFFECTS``, SI units; see ``PARAMS``).
+        ``rtvla.models.servo.effects.PARAMS``, SI units).
     tau: the nominal lag time constant of the plant (s).
     period: the servo period h (s).
     sample_period: the plant's output step (h for LagPlant, plant_step for
@@ -69,87 +66,9 @@ import numpy as np
 from pydrake.systems.framework import BasicVector, LeafSystem
 
 from rtvla.models.arguments import positive_finite, whole_number
-
-# Each effect's parameters, in order; its stage. (The replay's EFFECTS hold the
-# bounds, units and docs; this is what the system needs to run them.)
-PARAMS = {
-    "dead_time": ("reading", ("d",)),
-    "lag_tau": ("dynamics", ("tau",)),
-    "second_order": ("dynamics", ("wn", "zeta")),
-    "velocity_saturation": ("dynamics", ("vmax",)),
-    "acceleration_saturation": ("dynamics", ("amax",)),
-    "coulomb_friction": ("dynamics", ("e_c",)),
-    "stiction": ("dynamics", ("e_s", "e_c")),
-    "backlash": ("output", ("b",)),
-    "gravity_sag": ("output", ("c",)),
-    "quantisation": ("reading", ("delta",)),
-}
-EXCLUSIVE = [("lag_tau", "second_order"), ("coulomb_friction", "stiction")]
-
-
-def check_effects(effects: dict, num_joints: int, where: str = "ServoEffects") -> dict:
-    """``effects`` as ``{name: {param: (n,) array}}``; a ``ValueError`` naming
-    the effect or parameter that cannot be used."""
-    out = {}
-    for name, values in effects.items():
-        if name not in PARAMS:
-            raise ValueError(f"{where}: unknown effect {name!r}; the effects are {', '.join(PARAMS)}")
-        names = PARAMS[name][1]
-        extra = [k for k in values if k not in names]
-        missing = [k for k in names if k not in values]
-        if extra or missing:
-            raise ValueError(f"{where}: effect {name!r} takes the parameters {', '.join(names)}"
-                             f"{'; unknown ' + ', '.join(extra) if extra else ''}"
-                             f"{'; missing ' + ', '.join(missing) if missing else ''}")
-        p = {}
-        for k in names:
-            v = np.atleast_1d(np.asarray(values[k], dtype=float))
-            if v.size == 1:
-                v = np.full(num_joints, float(v[0]))
-            if v.shape != (num_joints,) or not np.all(np.isfinite(v)):
-                raise ValueError(f"{where}: {name}.{k} must be 1 or {num_joints} finite numbers, got {values[k]!r}")
-            p[k] = v
-        bad = {"lag_tau": ("tau", lambda v: v > 0), "second_order": ("wn", lambda v: v > 0),
-               "velocity_saturation": ("vmax", lambda v: v > 0), "acceleration_saturation": ("amax", lambda v: v > 0),
-               "coulomb_friction": ("e_c", lambda v: v >= 0), "backlash": ("b", lambda v: v >= 0),
-               "quantisation": ("delta", lambda v: v >= 0)}.get(name)
-        if bad and not np.all(bad[1](p[bad[0]])):
-            raise ValueError(f"{where}: {name}.{bad[0]} out of range (must be {'>= 0' if name in ('coulomb_friction', 'backlash', 'quantisation') else '> 0'}), got {p[bad[0]].tolist()}")
-        if name == "second_order" and not np.all(p["zeta"] > 0):
-            raise ValueError(f"{where}: second_order.zeta must be > 0, got {p['zeta'].tolist()}")
-        if name == "stiction" and not (np.all(p["e_s"] >= 0) and np.all(p["e_c"] >= 0)):
-            raise ValueError(f"{where}: stiction.e_s and e_c must be >= 0, got {p['e_s'].tolist()}, {p['e_c'].tolist()}")
-        out[name] = p
-    for a, b in EXCLUSIVE:
-        if a in out and b in out:
-            raise ValueError(f"{where}: {a} and {b} are alternatives; give one of them")
-    return out
-
-
-def reading_shift(effects: dict, period: float) -> float:
-    """Whole servo periods (s) to take off the sensor's t_proprio so that every
-    joint's dead time is a causal delay (0 without a negative dead time)."""
-    d = effects.get("dead_time", {}).get("d")
-    if d is None:
-        return 0.0
-    worst = -float(np.min(np.asarray(d, dtype=float)))
-    return period * math.ceil(worst / period - 1e-9) if worst > 0 else 0.0
-
-
-def _second_order_matrices(wn, zeta, h):
-    # The same zero-order-hold discretisation as the replay (one expm per joint).
-    from scipy.linalg import expm
-
-    n = wn.size
-    Ad = np.empty((n, 2, 2))
-    Bd = np.empty((n, 2))
-    for j in range(n):
-        M = np.zeros((3, 3))
-        M[:2, :2] = np.array([[0.0, 1.0], [-wn[j] ** 2, -2 * zeta[j] * wn[j]]]) * h
-        M[:2, 2] = np.array([0.0, wn[j] ** 2]) * h
-        E = expm(M)
-        Ad[j], Bd[j] = E[:2, :2], E[:2, 2]
-    return Ad, Bd
+from rtvla.models.servo.effects import (Dynamics, backlash, check_effects, dynamics_step, has_dynamics, quantise,
+                                        reading_shift, split_delay)
+from rtvla.models.servo.lag import pole
 
 
 class ServoEffects(LeafSystem):
@@ -170,25 +89,19 @@ class ServoEffects(LeafSystem):
             raise ValueError("ServoEffects: gravity_sag needs the gravity torques g(q) (gravity=)")
         self.period, self.sample_period, self.ratio = float(period), sp, int(round(ratio))
         self.tau = float(tau)
-        self.a_nominal = math.exp(-period / tau)
+        self.a_nominal = pole(period, tau)
         self.gravity = gravity
         self.initial_q = np.zeros(n) if initial_q is None else np.asarray(initial_q, dtype=float).copy()
         if self.initial_q.shape != (n,):
             raise ValueError(f"ServoEffects: initial_q must have {n} entries, got {initial_q!r}")
-        self.has_dynamics = any(PARAMS[k][0] == "dynamics" for k in eff)
-        tau_eff = eff["lag_tau"]["tau"] if "lag_tau" in eff else np.full(n, tau)
-        self._b = 1.0 - np.exp(-period / tau_eff)
-        if "second_order" in eff:
-            Ad, Bd = _second_order_matrices(eff["second_order"]["wn"], eff["second_order"]["zeta"], period)
-            self._so = (Ad[:, 0, 0], Ad[:, 0, 1], Ad[:, 1, 0], Ad[:, 1, 1], Bd[:, 0], Bd[:, 1])
+        self.has_dynamics = has_dynamics(eff)
+        self._dynamics = Dynamics.of(eff, n, tau, period)
         # The reading delay in sample steps: whole part m, fraction f.
         d = eff["dead_time"]["d"] + reading_shift if "dead_time" in eff else np.zeros(n)
         if np.any(d < -1e-12):
             raise ValueError(f"ServoEffects: dead_time.d + reading_shift must be >= 0 (a causal delay), got "
                              f"{d.tolist()}; use reading_shift()")
-        steps = np.maximum(d, 0.0) / sp
-        self._m = np.floor(steps + 1e-9).astype(int)
-        self._f = np.where(steps - self._m < 1e-9, 0.0, steps - self._m)
+        self._m, self._f = split_delay(np.maximum(d, 0.0), sp)
         self._hist = int(self._m.max() + 1) if "dead_time" in eff else 0
         # State layout: [tick, v, dq_prev, stuck, x_backlash, hist (hist * n)].
         self._size = 1 + 4 * n + self._hist * n
@@ -221,8 +134,7 @@ class ServoEffects(LeafSystem):
         """``q_read`` of an arm resting at ``q`` (the sensor's history before t = 0)."""
         r = self._link_from(np.asarray(q, dtype=float), np.asarray(q, dtype=float))
         if "quantisation" in self.effects:
-            delta = self.effects["quantisation"]["delta"]
-            r = np.where(delta > 0, delta * np.round(r / np.where(delta > 0, delta, 1.0)), r)
+            r = quantise(r, self.effects["quantisation"]["delta"])
         return r
 
     def _parts(self, x):
@@ -231,46 +143,6 @@ class ServoEffects(LeafSystem):
                 x[1 + 4 * n:].reshape(self._hist, n) if self._hist else None)
 
     # ------------------------------------------------------------ dynamics
-
-    def _step(self, q, y, v, dq_prev, stuck):
-        """One servo step of the effect servo from ``q`` (the replay's
-        ``simulate_grid`` loop, one tick): returns dq, v, stuck."""
-        eff = self.effects
-        so = eff.get("second_order")
-        if so is not None:
-            a00, a01, a10, a11, b0, b1 = self._so
-            if not ("velocity_saturation" in eff or "acceleration_saturation" in eff):
-                qn = a00 * q + a01 * v + b0 * y
-                return qn - q, a10 * q + a11 * v + b1 * y, stuck
-            qn = a00 * q + a01 * v + b0 * y
-            v = a10 * q + a11 * v + b1 * y
-            dq = qn - q
-        else:
-            e = y - q
-            if "stiction" in eff:
-                st = eff["stiction"]
-                ae = np.abs(e)
-                es = st["e_s"]
-                ec = np.minimum(st["e_c"], es)
-                stuck = stuck & ~(stuck & (ae > es))
-                eff_e = np.sign(e) * np.maximum(ae - ec, 0.0)
-                eff_e = np.where(stuck, 0.0, eff_e)
-                stuck = stuck | (eff_e == 0.0)
-                e = eff_e
-            elif "coulomb_friction" in eff:
-                e = np.sign(e) * np.maximum(np.abs(e) - eff["coulomb_friction"]["e_c"], 0.0)
-            dq = self._b * e
-        raw = dq
-        h = self.period
-        if "acceleration_saturation" in eff:
-            m = eff["acceleration_saturation"]["amax"] * h * h
-            dq = np.clip(dq, dq_prev - m, dq_prev + m)
-        if "velocity_saturation" in eff:
-            m = eff["velocity_saturation"]["vmax"] * h
-            dq = np.clip(dq, -m, m)
-        if so is not None:
-            v = np.where(dq != raw, dq / h, v)  # a clipped step leaves at its mean velocity
-        return dq, v, stuck
 
     def _is_servo_tick(self, x) -> bool:
         return int(round(x[0])) % self.ratio == 0
@@ -283,18 +155,14 @@ class ServoEffects(LeafSystem):
         q = self._q.Eval(context)
         x = context.get_discrete_state_vector().value()
         v, dq_prev, stuck, _, _ = self._parts(x)
-        dq, _, _ = self._step(q, y, v, dq_prev, stuck)
+        dq, _, _ = dynamics_step(self._dynamics, q, y, v, dq_prev, stuck)
         output.SetFromVector(q + dq / (1.0 - self.a_nominal))
 
     # ------------------------------------------------------------ link and reading
 
     def _link_from(self, q, x_bl):
         eff = self.effects
-        if "backlash" in eff:
-            half = 0.5 * eff["backlash"]["b"]
-            x_bl = np.clip(x_bl, q - half, q + half)
-        else:
-            x_bl = q
+        x_bl = self._backlash(q, x_bl)
         if "gravity_sag" in eff:
             return x_bl + eff["gravity_sag"]["c"] * np.asarray(self.gravity(q), dtype=float)
         return x_bl
@@ -302,8 +170,7 @@ class ServoEffects(LeafSystem):
     def _backlash(self, q, x_bl):
         if "backlash" not in self.effects:
             return q
-        half = 0.5 * self.effects["backlash"]["b"]
-        return np.clip(x_bl, q - half, q + half)
+        return backlash(q, x_bl, self.effects["backlash"]["b"])
 
     def _link(self, context):
         q = self._q.Eval(context)
@@ -322,8 +189,7 @@ class ServoEffects(LeafSystem):
             r = (1.0 - self._f) * stack[self._m, j] + self._f * stack[np.minimum(self._m + 1, self._hist), j]
             r = np.where(self._f == 0.0, stack[self._m, j], r)
         if "quantisation" in self.effects:
-            delta = self.effects["quantisation"]["delta"]
-            r = np.where(delta > 0, delta * np.round(r / np.where(delta > 0, delta, 1.0)), r)
+            r = quantise(r, self.effects["quantisation"]["delta"])
         output.SetFromVector(r)
 
     def _update(self, context, discrete_state) -> None:
@@ -332,7 +198,7 @@ class ServoEffects(LeafSystem):
         q = self._q.Eval(context)
         v, dq_prev, stuck, x_bl, hist = self._parts(x)
         if self.has_dynamics and self._is_servo_tick(x):
-            dq, v, stuck = self._step(q, self._command.Eval(context), v, dq_prev, stuck)
+            dq, v, stuck = dynamics_step(self._dynamics, q, self._command.Eval(context), v, dq_prev, stuck)
             x[1:1 + n], x[1 + n:1 + 2 * n], x[1 + 2 * n:1 + 3 * n] = v, dq, stuck
         link = self._link_from(q, x_bl)
         x[1 + 3 * n:1 + 4 * n] = self._backlash(q, x_bl)
