@@ -32,7 +32,7 @@ Prints a table, then one line of JSON with the headline figures:
 
 - ``median_us_<b>_N<N>``, ``p99_us_<b>_N<N>``, ``max_us_<b>_N<N>``:
   microseconds per tick, for every back-end ``<b>`` measured (``dense`` -- the
-  C kernel when it could be compiled, see ``rtvla.models.gi_kernel``;
+  C kernel when it could be compiled, see ``rtvla.models.mpc.c_kernel``;
   ``dense_numpy`` -- the same algorithm in numpy; ``osqp``; ``acados``) and
   N = 15, 20;
 - ``dy0_max_<b>_N<N>``: largest ``|y_0 - y_0(dense)|`` (rad) on the same tick
@@ -182,7 +182,7 @@ def _stats(dt) -> dict:
 def timing(horizons=(15, 20), duration: float = 10.0, skip_acados: bool = False, repeat: int = 2,
            ticks: int | None = None) -> tuple[dict, list[str]]:
     """Part 1: time per tick of every back-end on the same recorded inputs."""
-    from rtvla.models import mpc_acados
+    from rtvla.models.mpc import acados_backend as mpc_acados
 
     backends = [("dense", {}), ("dense-numpy", {"kernel": "numpy"}), ("osqp", {})]
     notes = []

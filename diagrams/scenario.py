@@ -264,7 +264,7 @@ class CommandConfig:
     Args:
         kind: ``reference`` -- the baseline, command = reference;
             ``mpc`` -- the lag-compensating MPC (``rtvla.systems.client.lag_mpc.LagMpc``).
-        backend: the MPC's QP solver (``rtvla.models.mpc_qp.BACKENDS``):
+        backend: the MPC's QP solver (``rtvla.models.mpc.controller.BACKENDS``):
             ``dense`` (default), ``osqp``, or ``acados`` (optional extra).
         horizon: the MPC's horizon M in servo ticks; 0 = the executor's N.
         solve_every: solve the QP every m-th tick (1 = every tick).
@@ -273,10 +273,10 @@ class CommandConfig:
         lambda_delta: weight of the command's first difference.
         lambda_delta2: weight of its second difference.
         lambda_terminal: weight of ``q_N - r_N``. (The defaults, and how
-            they were chosen: ``rtvla.models.mpc_qp.MpcWeights``.)
+            they were chosen: ``rtvla.models.mpc.problem.MpcWeights``.)
         velocity_limit: v_max per joint (rad/s); empty = the arm's URDF limits.
         acceleration_limit: a_max per joint (rad/s^2); empty =
-            ``rtvla.models.mpc_qp.DEFAULT_ACCELERATION``.
+            ``rtvla.models.mpc.problem.DEFAULT_ACCELERATION``.
         deviation_limit: d_max per joint (rad); empty = ``plant.tau * v_max``.
         position_margin: the command's range is the joint range shrunk by this (rad).
         on_invalid_input: ``raise`` (stop with a ValueError naming the port)
@@ -299,17 +299,17 @@ class CommandConfig:
     on_invalid_input: str = "raise"
 
     def mpc_limits(self, tau: float):
-        """These fields as ``rtvla.models.mpc_qp.MpcLimits`` (the arm's defaults
+        """These fields as ``rtvla.models.mpc.problem.MpcLimits`` (the arm's defaults
         where empty) for an arm of lag ``tau`` (s, the scenario's ``plant.tau``)."""
-        from rtvla.models.mpc_qp import MpcLimits
+        from rtvla.models.mpc.problem import MpcLimits
 
         return MpcLimits.for_arm(tau=tau, velocity=self.velocity_limit or None,
                                  acceleration=self.acceleration_limit or None,
                                  deviation=self.deviation_limit or None, margin=self.position_margin)
 
     def mpc_weights(self):
-        """These fields as ``rtvla.models.mpc_qp.MpcWeights``."""
-        from rtvla.models.mpc_qp import MpcWeights
+        """These fields as ``rtvla.models.mpc.problem.MpcWeights``."""
+        from rtvla.models.mpc.problem import MpcWeights
 
         return MpcWeights(cmd=self.lambda_cmd, lag=self.lambda_lag, delta=self.lambda_delta,
                           delta2=self.lambda_delta2, terminal=self.lambda_terminal)
@@ -623,10 +623,10 @@ def validate(s: Scenario, num_joints: typing.Optional[int] = None) -> None:
     _one_of(s, "command.kind", ("reference", "mpc"))
     _one_of(s, "command.backend", ("dense", "osqp", "acados"))
     if s.command.kind == "mpc" and s.command.backend == "acados":
-        from rtvla.models import mpc_acados
+        from rtvla.models.mpc import acados_backend
 
-        if not mpc_acados.installed():  # before the run, not as an ImportError inside it
-            raise ScenarioError(f"scenario.command.backend is 'acados', but {mpc_acados.install_hint()}")
+        if not acados_backend.installed():  # before the run, not as an ImportError inside it
+            raise ScenarioError(f"scenario.command.backend is 'acados', but {acados_backend.install_hint()}")
     _one_of(s, "command.on_invalid_input", ("raise", "hold"))
     for p in ("command.lambda_cmd", "command.lambda_lag", "command.lambda_delta", "command.lambda_delta2",
               "command.lambda_terminal", "command.position_margin"):

@@ -4,7 +4,7 @@ Written straight from the paper's formula, *uncondensed*: the decision
 variables are ``y_0..y_{N-1}`` and ``q_0..q_N`` with the lag dynamics as
 equality constraints, solved by Drake's Clarabel (an interior-point solver)
 through a ``MathematicalProgram`` that is built once per ``(N, a, weights)``
-and updated per problem. Shares no code with ``rtvla.models.mpc_qp``.
+and updated per problem. Shares no code with ``rtvla.models.mpc``.
 
 An interior-point answer is only as accurate as its tolerances: on a flat
 objective (small weights) a command 1e-5 off an active bound costs 1e-11. So

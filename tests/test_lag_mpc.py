@@ -11,10 +11,11 @@ from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from rtvla.diagrams.scenario import ScenarioError, load_scenario
-from rtvla.models import mpc_acados
-from rtvla.models.mpc_qp import (CODE_FALLBACK_FAILED, CODE_HOLD, CODE_OPTIMAL, CODE_PLAN, FAILED,
-                                 DenseActiveSetBackend, MpcController, MpcLimits, MpcProblem, MpcWeights,
-                                 make_backend)
+from rtvla.models.mpc import acados_backend as mpc_acados
+from rtvla.models.mpc.controller import (CODE_FALLBACK_FAILED, CODE_HOLD, CODE_OPTIMAL, CODE_PLAN, MpcController,
+                                         make_backend)
+from rtvla.models.mpc.dense import DenseActiveSetBackend
+from rtvla.models.mpc.problem import FAILED, MpcLimits, MpcProblem, MpcWeights
 from rtvla.systems.client.lag_mpc import LagMpc
 from rtvla.systems.plant.lag_plant import LagPlant
 from rtvla.systems.sensing.proprio_sensor import ProprioSensor

@@ -27,8 +27,9 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from _mpc_reference import ReferenceQp
-from rtvla.models.mpc_qp import (CODE_FALLBACK_FAILED, CODE_FALLBACK_INFEASIBLE, CODE_OPTIMAL, CODE_RELAXED,
-                                 MpcController, MpcLimits, MpcProblem, MpcWeights, safe_step)
+from rtvla.models.mpc.controller import (CODE_FALLBACK_FAILED, CODE_FALLBACK_INFEASIBLE, CODE_OPTIMAL,
+                                         CODE_RELAXED, MpcController, safe_step)
+from rtvla.models.mpc.problem import MpcLimits, MpcProblem, MpcWeights
 
 H = 0.004
 WEIGHTS = (MpcWeights(), MpcWeights(cmd=0.5, lag=0.5, delta=1.0, delta2=0.0, terminal=0.0),
@@ -204,11 +205,11 @@ def test_weights_that_leave_the_last_command_free_are_rejected():
 
 
 def test_the_c_kernel_and_the_numpy_implementation_agree():
-    # The same algorithm twice (rtvla.models.gi_kernel and DenseActiveSetBackend._gi):
+    # The same algorithm twice (rtvla.models.mpc.c_kernel and DenseActiveSetBackend._gi):
     # the same codes and commands to round-off, through warm-started sequences.
-    from rtvla.models import gi_kernel
+    from rtvla.models.mpc import c_kernel
 
-    if gi_kernel.load() is None:
+    if c_kernel.load() is None:
         pytest.skip("no C compiler: only the numpy implementation is available")
     rng = np.random.default_rng(11)
     worst, compared = 0.0, 0

@@ -136,7 +136,7 @@ def test_a_path_that_is_no_scenario_file_and_an_empty_file_are_clear_errors(tmp_
 
 
 def test_the_acados_back_end_without_its_package_is_refused_before_the_run(monkeypatch):
-    from rtvla.models import mpc_acados
+    from rtvla.models.mpc import acados_backend as mpc_acados
 
     monkeypatch.setattr(mpc_acados, "installed", lambda: False)
     with pytest.raises(ScenarioError, match="scenario.command.backend is 'acados', but the acados back-end needs"):

@@ -8,7 +8,7 @@ it
    the delayed joint reading and the commands sent since
    (``rtvla.models.state_estimator.LagStateEstimator``);
 2. solves the paper's QP for the commands ``y_0 .. y_{M-1}`` of every joint
-   (``rtvla.models.mpc_qp``: condensed per joint, one of several back-ends)
+   (``rtvla.models.mpc``: condensed per joint, one of several back-ends)
    so that the *realised* path ``q`` tracks the reference despite the servo
    lag ``q_{k+1} = a q_k + (1 - a) y_k``;
 3. sends ``y_0``: within the position range, the velocity and acceleration
@@ -91,8 +91,9 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from rtvla.models.arguments import whole_number
-from rtvla.models.mpc_qp import (CODE_HOLD, CODE_OPTIMAL, CODE_PLAN, CODE_RELAXED, MpcController, MpcLimits,
-                                 MpcProblem, MpcWeights, priority_interval, safe_step)
+from rtvla.models.mpc.controller import (CODE_HOLD, CODE_OPTIMAL, CODE_PLAN, CODE_RELAXED, MpcController,
+                                         priority_interval, safe_step)
+from rtvla.models.mpc.problem import MpcLimits, MpcProblem, MpcWeights
 from rtvla.models.servo.lag import DEFAULT_TAU
 from rtvla.models.state_estimator import LagStateEstimator
 

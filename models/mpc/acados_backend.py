@@ -10,7 +10,7 @@ generated solver, loaded in this process, finds them preloaded). Without the
 package ``AcadosBackend`` raises ``ImportError`` with that instruction.
 
 The OCP (all joints stacked; the joints do not interact, so this is the QP of
-``rtvla.models.mpc_qp`` exactly, in its uncondensed stage-wise form): state
+``rtvla.models.mpc.problem`` exactly, in its uncondensed stage-wise form): state
 ``x = [q, y_{-1}, y_{-2}]`` (3n), input ``u = y`` (n), discrete dynamics
 ``x+ = [a q + (1 - a) u, u, y_{-1}]``; a linear least-squares cost with the
 residuals ``[q - r_k, u - r_k, u - q, u - y_{-1}, u - 2 y_{-1} + y_{-2}]`` per
@@ -32,12 +32,13 @@ from __future__ import annotations
 
 import ctypes
 import hashlib
+import importlib.util
 import os
 from pathlib import Path
 
 import numpy as np
 
-from rtvla.models.mpc_qp import INFEASIBLE, MpcLimits, MpcProblem
+from rtvla.models.mpc.problem import INFEASIBLE, MpcLimits, MpcProblem
 
 _INSTALL_HINT = ("the acados back-end needs the optional package comma-deps-acados "
                  "(pip install 'rtvla[acados]' or pip install comma-deps-acados)")
@@ -48,7 +49,7 @@ _FORMAT = 4  # bump when the generated OCP changes
 def configure_environment() -> Path:
     """Point acados' environment variables into the installed package; return its root."""
     try:
-        import acados
+        import acados  # the optional extra: imported only when the back-end is used
     except ImportError as e:  # pragma: no cover - exercised when the package is absent
         raise ImportError(_INSTALL_HINT) from e
     root = Path(acados.DIR)
@@ -69,8 +70,6 @@ def configure_environment() -> Path:
 def installed() -> bool:
     """True if the acados package is installed (found without importing it:
     cheap enough for a scenario check before a run)."""
-    import importlib.util
-
     return importlib.util.find_spec("acados") is not None
 
 
@@ -93,6 +92,7 @@ def _cache_dir() -> Path:
 
 
 def _build_solver(problem: MpcProblem, lt, n: int, tag: str):
+    # The optional extra (acados and its slim casadi): imported only when the back-end is used.
     from acados.acados_template import AcadosModel, AcadosOcp, AcadosOcpSolver
     import casadi as ca
 
@@ -167,7 +167,7 @@ def _build_solver(problem: MpcProblem, lt, n: int, tag: str):
 
 class AcadosBackend:
     """The acados/HPIPM back-end; see the module docstring. Same interface as
-    ``rtvla.models.mpc_qp.DenseActiveSetBackend``.
+    ``rtvla.models.mpc.dense.DenseActiveSetBackend``.
 
     Each tick costs 2 + (N + 1) ``set`` calls (x0 and every stage's reference;
     this acados version has no bulk setter) and the ``get`` calls of the plan,

@@ -1,27 +1,7 @@
-r"""The dense active-set solver's inner loop in C, compiled on first use (optional).
-
-``DenseActiveSetBackend`` runs the same algorithm in numpy; on these machines
-a numpy call costs 1-3 us whatever its size, and one active-set iteration
-takes ~25 of them, so the C version (the identical algorithm: the same
-tolerances, warm start, merged ``y_0`` row and refinement) makes a constrained
-tick ~20x cheaper. The source is below as a string (so it ships with the
-package); ``load()`` compiles it once with the system C compiler (``$CC`` or
-``cc``, ``FLAGS``) into ``$RTVLA_CACHE`` (default ``~/.cache/rtvla``), keyed by a
-hash of the source, and loads it with ``ctypes``. Without a compiler
-``load()`` returns None and the back-end uses numpy (``kernel="auto"``).
-"""
-
-from __future__ import annotations
-
-import ctypes
-import hashlib
-import os
-import subprocess
-import tempfile
-import warnings
-from pathlib import Path
-
-SOURCE = r"""
+/* The dense MPC back-end's active-set loop (rtvla.models.mpc.dense), in C.
+   The same algorithm as DenseActiveSetBackend's numpy version: the same
+   tolerances, warm start, merged y_0 row and refinement. Compiled on first
+   use by rtvla.models.mpc.c_kernel.load(), loaded with ctypes. */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -369,46 +349,3 @@ int rtvla_solve(void *h, const double *P, const unsigned char *relax, const unsi
   }
   return worst + 16 * total;  /* the worst status, and the iterations of all joints */
 }
-"""
-
-FLAGS = ["-O3", "-std=c99", "-shared", "-fPIC"]
-_LIB = None
-_TRIED = False
-
-
-def _cache_dir() -> Path:
-    return Path(os.environ.get("RTVLA_CACHE", Path.home() / ".cache" / "rtvla"))
-
-
-def load():
-    """The compiled kernel (a ``ctypes.CDLL``), or None if it cannot be built."""
-    global _LIB, _TRIED
-    if _TRIED:
-        return _LIB
-    _TRIED = True
-    key = hashlib.sha1((SOURCE + " ".join(FLAGS)).encode()).hexdigest()[:12]
-    out = _cache_dir() / f"rtvla_gi_{key}.so"
-    try:
-        if not out.exists():
-            out.parent.mkdir(parents=True, exist_ok=True)
-            with tempfile.TemporaryDirectory() as tmp:
-                src = Path(tmp) / "gi.c"
-                src.write_text(SOURCE)
-                obj = Path(tmp) / "gi.so"
-                cc = os.environ.get("CC", "cc")
-                subprocess.run([cc, *FLAGS, "-o", str(obj), str(src), "-lm"],
-                               check=True, capture_output=True, timeout=120)
-                os.replace(obj, out)  # atomic: concurrent builders race harmlessly
-        lib = ctypes.CDLL(str(out))
-    except (OSError, subprocess.SubprocessError) as e:
-        warnings.warn(f"rtvla: the C active-set kernel could not be built ({e}); using numpy", RuntimeWarning)
-        return None
-    vp, dp, ip = ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p
-    lib.rtvla_create.restype = vp
-    lib.rtvla_create.argtypes = [ip, ctypes.c_double] + [dp] * 11 + [ip]
-    lib.rtvla_destroy.argtypes = [vp]
-    lib.rtvla_reset.argtypes = [vp]
-    lib.rtvla_solve.restype = ctypes.c_int
-    lib.rtvla_solve.argtypes = [vp, dp, vp, vp, dp, ip, ip]
-    _LIB = lib
-    return lib
