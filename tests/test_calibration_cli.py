@@ -152,7 +152,7 @@ def test_a_log_without_motion(tmp_path, capsys):
     assert "commanded: no motion at 0.5 Hz" in capsys.readouterr().err
 
 
-def test_yaml_rejects_non_scenario_fields_and_merges():
+def test_yaml_rejects_non_scenario_fields_and_merges(capsys):
     e = Estimate("t_camera", 0.05, 1e-5, 10)
     with pytest.raises(ValueError, match="not a scenario field"):
         delays_yaml([Estimate("screen_latency", 0.03, 1e-5, 10)], "x")
@@ -165,6 +165,7 @@ def test_yaml_rejects_non_scenario_fields_and_merges():
     old = "delays:\n  t_camera: 0.050000\nplant:\n  tau: 0.130000\ncommand:\n  tau: 0.130000\n"
     new = delays_yaml([Estimate("tau", 0.16, 1e-5, 10)], "sway", merge_into=old)
     assert set(parse(new)[0]) == {("delays", "t_camera"), ("plant", "tau")}
+    assert "note: delays_yaml: the file merged into has command.tau (0.13)" in capsys.readouterr().err
     s = load_scenario("default", new)
     assert s.delays.t_camera == 0.05 and s.plant.tau == 0.16
     # ... and so does a merge that does not measure tau

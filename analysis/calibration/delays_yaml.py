@@ -20,12 +20,13 @@ and the MPC compensates that lag (a scenario has one tau). ``merge_into``
 keeps the entries of an existing file that a new calibration does not
 replace (a file built up by ``rtvla calibrate led``, then ``rtvla calibrate
 sway``); an older file's ``command.tau`` (once written beside ``plant.tau``,
-equal to it) is dropped (a different one is an error).
+equal to it) is dropped with a note on stderr (a different one is an error).
 """
 
 from __future__ import annotations
 
 import re
+import sys
 from pathlib import Path
 from typing import Iterable, Optional
 
@@ -93,6 +94,9 @@ def delays_yaml(estimates: Iterable[Estimate], source: str, extras: Iterable[Est
         raise ValueError(f"delays_yaml: the file to merge into has command.tau = {retired[0]!r}, which is no "
                          f"longer a scenario field, and no plant.tau equal to it; the MPC compensates plant.tau: "
                          f"write the measured lag as plant: {{tau: ...}} and delete command.tau")
+    if retired is not None:
+        print(f"note: delays_yaml: the file merged into has command.tau ({retired[0]}), no longer a scenario "
+              f"field (the MPC uses plant.tau, equal to it): dropped", file=sys.stderr)
     for e in estimates:
         if e.name not in FIELDS:
             raise ValueError(f"delays_yaml: {e.name!r} is not a scenario field; the fields are {list(FIELDS)}")
