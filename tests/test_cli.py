@@ -89,6 +89,29 @@ def test_an_unusable_out_is_a_clear_error_before_any_work(argv, work, tmp_path, 
     assert file.read_text() == "not a folder"
 
 
+@pytest.mark.parametrize("out", ["/proc/rtvla-nope", "/sys/rtvla-foo/bar"])
+def test_an_out_the_system_refuses_is_refused_before_the_run(out, monkeypatch, capsys):
+    # As root, permission bits say /proc and /sys are writable; the run then
+    # ended in a traceback when it wrote its logs. A probe write refuses them.
+    import rtvla.diagrams.closed_loop as closed_loop
+
+    monkeypatch.setattr(closed_loop, "run", _must_not_run)
+    assert main(["simulate", "--scenario", "lag", "--out", out]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"rtvla: error: --out {out!r} cannot be written"), err
+
+
+def test_the_out_probe_leaves_nothing_behind(tmp_path):
+    from rtvla.cli import _output_folder
+
+    target = tmp_path / "a" / "b"
+    assert _output_folder(target) == target
+    assert list(tmp_path.iterdir()) == []
+    (tmp_path / "c").mkdir()
+    _output_folder(tmp_path / "c")
+    assert list((tmp_path / "c").iterdir()) == []
+
+
 def test_summary_json_is_strict_json_with_null_where_a_figure_is_not_defined(tmp_path, capsys):
     # 0.1 s: the arm has not moved yet, so the lag that aligns the paths is not defined.
     out = tmp_path / "run"

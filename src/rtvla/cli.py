@@ -49,7 +49,30 @@ def _output_folder(path, flag: str = "--out"):
         raise OutputPathError(f"{flag} {str(path)!r}: {str(existing)!r} is a file, not a folder")
     if not os.access(existing, os.W_OK | os.X_OK):
         raise OutputPathError(f"{flag} {str(path)!r}: {str(existing)!r} is not writable")
+    _probe_write(folder, path, flag)
     return folder
+
+
+def _probe_write(folder, path, flag: str) -> None:
+    """Create ``folder`` and a file in it, then remove both: the only test
+    that holds everywhere. Permission bits say yes to root on /proc and /sys,
+    and to anyone on a read-only mount, where the write would fail after the
+    run."""
+    import tempfile
+
+    made = [p for p in (folder, *folder.absolute().parents) if not p.exists()]
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".rtvla-probe-"):
+            pass
+    except OSError as e:
+        raise OutputPathError(f"{flag} {str(path)!r} cannot be written: {e.strerror or e}") from None
+    finally:
+        for p in made:  # deepest first: leave no folder behind
+            try:
+                p.rmdir()
+            except OSError:
+                pass
 
 
 def _output_file(path, flag: str = "--out"):
