@@ -107,6 +107,22 @@ def test_missing_or_unknown_files(tmp_path):
         load_layout(tmp_path)
 
 
+@pytest.mark.parametrize("name, data, parser_says", [
+    ("ragged.csv", b"t_ms,cmd_deg,pos_deg\n1,2,3\n4,5,6,7,8\n", "Expected 3 fields in line 3, saw 5"),
+    ("empty.csv", b"", "No columns to parse from file"),
+    ("latin1.csv", b"t_ms,cmd_deg,pos_deg\n1,2,\xff\xfe3\n", "can't decode byte 0xff"),
+    ("junk.parquet", b"junk", "Parquet"),
+])
+def test_a_file_the_parser_cannot_read_is_named_with_the_parsers_words(tmp_path, name, data, parser_says):
+    # Before, the parser's raw message reached the user without the file's name.
+    path = tmp_path / name
+    path.write_bytes(data)
+    with pytest.raises(ValueError) as e:
+        read_joint_log(path, COLS, UNITS)
+    assert str(e.value).startswith(f"joint log {str(path)!r}: not a readable table: "), e.value
+    assert parser_says in str(e.value)
+
+
 def test_frames_folder_fixture():
     fs = read_frames(FIX / "led_frames")
     assert fs.images.dtype == np.uint8 and fs.images.ndim == 3 and len(fs) == 60

@@ -197,13 +197,19 @@ def text_separator(path: Path):
 
 def _read_table(path: Path, header, what: str = "joint log") -> tuple[pd.DataFrame, bool]:
     suffix = path.suffix.lower()
-    if suffix in (".parquet", ".pq"):
-        return pd.read_parquet(path), True
-    if suffix not in (".csv", ".tsv", ".txt"):
+    if suffix not in (".parquet", ".pq", ".csv", ".tsv", ".txt"):
         raise ValueError(f"{what} {str(path)!r}: unknown format {suffix!r}; use .csv, .tsv, .txt or .parquet")
-    sep = text_separator(path)
-    raw = pd.read_csv(path, header=None, sep=sep, engine="python", dtype=str, skip_blank_lines=True,
-                      comment="#")
+    # The parser's own message ("Expected 3 fields in line 3, saw 4", "No
+    # columns to parse from file", a UTF-8 decode error) does not say which
+    # file it means: say it, as for every other problem with the file.
+    try:
+        if suffix in (".parquet", ".pq"):
+            return pd.read_parquet(path), True
+        sep = text_separator(path)
+        raw = pd.read_csv(path, header=None, sep=sep, engine="python", dtype=str, skip_blank_lines=True,
+                          comment="#")
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError, ValueError, OSError) as e:
+        raise ValueError(f"{what} {str(path)!r}: not a readable table: {' '.join(str(e).split())}") from None
     if raw.empty:
         raise ValueError(f"{what} {str(path)!r}: the file has no rows")
     if header == "auto":
