@@ -98,7 +98,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
 from rtvla.models.arguments import whole_number
-from rtvla.models.retiming import linear_resample as resample  # the retimer's own interpolation
+from rtvla.models.retiming.resample import linear_resample as resample  # the retimer's own interpolation
 from rtvla.systems.messages import RequestLayout, TimedChunk
 
 _EPS = 1e-9
