@@ -12,7 +12,6 @@ from pydrake.common.value import AbstractValue
 from scipy.optimize import Bounds, LinearConstraint, minimize
 
 from rtvla.analysis import bench_retimer
-from rtvla.models.retiming import linear_resample
 from rtvla.models.retiming import (
     METHODS,
     AccelSqp,
@@ -23,6 +22,7 @@ from rtvla.models.retiming import (
     RetimingError,
     RetimingLimits,
     SolverFailedError,
+    linear_resample,
     make_method,
     path_derivatives,
 )
@@ -87,14 +87,17 @@ def test_limits_must_fit_the_chunk_and_a_max_is_required_where_used():
 # --------------------------------------------------------------- paper's QP
 
 def paper_cost_terms(w, dt_ref, L=LIMITS):
-    """Independent of the implementation: the paper's cost in z = 1/dt."""
+    """Independent of the implementation: the paper's cost in z = 1/dt, and its gradient."""
     zr = 1 / dt_ref
     d2 = w[2:] + w[:-2] - 2 * w[1:-1]
     c = np.concatenate([[0.0], np.sum(d2 * d2, axis=1)])
 
+    def cost(z):
+        return L.lambda_time * np.sum((z - zr) ** 2) + L.lambda_acc * np.sum(c * z * z)
+
     def grad(z):
         return 2 * L.lambda_time * (z - zr) + 2 * L.lambda_acc * c * z
-    return zr, c, grad
+    return zr, c, cost, grad
 
 
 @pytest.mark.parametrize("lambda_acc", [10.0, 1e5])  # DESIGN's weight; one that makes bounds active
@@ -106,7 +109,7 @@ def test_paper_qp_meets_its_optimality_conditions_and_matches_two_other_solvers(
         r = osqp_qp.retime(w, dt_ref)
         # 1. KKT of min f(z) s.t. lo <= z <= hi (velocity limit folded into hi).
         z = 1 / r.step_durations
-        zr, c, grad = paper_cost_terms(w, dt_ref, L)
+        zr, c, cost, grad = paper_cost_terms(w, dt_ref, L)
         lo = np.full(z.size, 1 / L.dt_max)
         hi = np.minimum(1 / L.dt_min, np.min(L.v_max_for(6) / np.maximum(np.abs(np.diff(w, axis=0)), 1e-300), axis=1))
         g = grad(z) / np.max(np.abs(2 * L.lambda_time * zr))  # relative to the gradient's scale
@@ -119,7 +122,7 @@ def test_paper_qp_meets_its_optimality_conditions_and_matches_two_other_solvers(
         # 2. The separable closed form, and Clarabel (interior point), agree to 1e-6.
         np.testing.assert_allclose(r.step_durations, osqp_qp.closed_form(w, dt_ref), rtol=1e-6)
         np.testing.assert_allclose(r.step_durations, clarabel_qp.retime(w, dt_ref).step_durations, rtol=1e-6)
-        assert r.objective == pytest.approx(osqp_qp.objective(w, dt_ref, r.step_durations))
+        assert r.objective == pytest.approx(cost(z), rel=1e-12)  # the reported cost is the paper's
     if lambda_acc > 1e3:
         assert n_active > 0  # the bounds were exercised
 
@@ -128,7 +131,7 @@ def test_paper_qp_sets_osqp_up_once_per_chunk_shape_and_reports_its_solve(fixtur
     qp = PaperQp()
     for w, dt_ref in chunks(fixture):
         r = qp.retime(w, dt_ref)
-        assert r.status == "solved" and r.iterations > 0 and 0 < r.solve_time < 0.1
+        assert r.status == "solved" and r.iterations > 0 and r.solve_time > 0  # reported; timed by the bench
     assert qp.backend.setups == 1
     w, dt_ref = chunks(fixture)[0]
     qp.retime(w[:20], dt_ref[:19])
@@ -138,6 +141,23 @@ def test_paper_qp_sets_osqp_up_once_per_chunk_shape_and_reports_its_solve(fixtur
 
 
 # ---------------------------------------------------------------- accel_sqp
+
+def accel_sqp_cost(w, dt_ref, dt, L=LIMITS):
+    """Independent of the implementation: accel_sqp's cost with boundary="reference" (entered at the
+    first step's and left at the last step's reference velocity, each through a virtual step as long
+    as the step next to it), term by term."""
+    m = dt.size
+    v = [(w[i + 1] - w[i]) / dt[i] for i in range(m)]
+    v_in, v_out = (w[1] - w[0]) / dt_ref[0], (w[-1] - w[-2]) / dt_ref[-1]
+    acc = [(v[0] - v_in) / dt[0]]
+    acc += [2 * (v[k] - v[k - 1]) / (dt[k - 1] + dt[k]) for k in range(1, m)]
+    acc += [(v_out - v[-1]) / dt[-1]]
+    jerk = [(acc[p + 1] - acc[p]) / dt[p] for p in range(m)]
+    a_max = L.a_max_for(w.shape[1])
+    return (L.lambda_time * sum((dt_ref[i] / dt[i] - 1) ** 2 for i in range(m))
+            + L.lambda_acc * sum(np.sum((a / a_max) ** 2) for a in acc)
+            + L.lambda_jerk * sum(np.sum((j * L.dt_max / a_max) ** 2) for j in jerk))
+
 
 def sqp_problem(m: AccelSqp, w, dt_ref):
     c = m._setup(w, dt_ref)
@@ -154,6 +174,7 @@ def test_accel_sqp_is_a_kkt_point_and_matches_slsqp(fixture, k):
     m = AccelSqp(ftol=1e-13, xtol=1e-10, max_iterations=1000)
     r = m.retime(w, dt_ref)
     assert r.status == "solved"
+    assert r.objective == pytest.approx(accel_sqp_cost(w, dt_ref, r.step_durations), rel=1e-9)
     f, grad, lo, hi = sqp_problem(m, w, dt_ref)
     x = r.step_durations / dt_ref
     # The gradient is the cost's (central differences).
