@@ -67,6 +67,7 @@ from pathlib import Path
 
 import numpy as np
 
+from rtvla.analysis.retiming_figure import before_after_figure
 from rtvla.models import arm
 from rtvla.models.demo_path import generate_demo_path
 from rtvla.models.retiming import RetimingLimits, make_method, path_derivatives
@@ -247,8 +248,6 @@ def main(argv=None) -> dict:
     res = run(data, a.repeat)
     print_tables(data, res)
     if a.figure is not None:
-        from rtvla.analysis.retiming_figure import before_after_figure
-
         print(f"figure: {before_after_figure(a.figure)}")
     js = summarize(data, res, a.repeat)
     print(json.dumps(js))

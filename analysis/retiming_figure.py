@@ -23,6 +23,8 @@ from pathlib import Path
 import numpy as np
 
 from rtvla.analysis.plotting import save_figure
+from rtvla.diagrams.closed_loop import run
+from rtvla.diagrams.scenario import apply_overrides, load_scenario
 
 DEFAULT_OVERRIDES = "{plant: {kind: lag}, duration: 6.0, speed: {factor: 2.0}, demo: {kind: ramps}}"
 
@@ -40,9 +42,6 @@ def servo_derivatives(x: np.ndarray, h: float) -> dict[str, np.ndarray]:
 
 def run_methods(methods=("uniform", "accel_sqp"), overrides: str = DEFAULT_OVERRIDES, scenario: str = "default"):
     """One closed-loop episode per method (same scenario and seed): {method: EpisodeResult}."""
-    from rtvla.diagrams.closed_loop import run
-    from rtvla.diagrams.scenario import apply_overrides, load_scenario
-
     base = load_scenario(scenario, overrides)
     out = {}
     for m in methods:

@@ -24,6 +24,9 @@ from pathlib import Path
 
 from pydrake.common.yaml import yaml_dump, yaml_dump_typed, yaml_load, yaml_load_typed
 
+from rtvla.models.retiming import DEFAULT_A_MAX, DEFAULT_V_MAX, RetimingLimits
+from rtvla.models.retiming import METHODS as RETIMING_METHODS
+
 
 class ScenarioError(ValueError):
     """A scenario value, key or name that cannot be used."""
@@ -204,8 +207,6 @@ class RetimerConfig:
 
     def limits(self):
         """These fields as a ``rtvla.models.retiming.RetimingLimits``."""
-        from rtvla.models.retiming import DEFAULT_A_MAX, DEFAULT_V_MAX, RetimingLimits
-
         return RetimingLimits(dt_min=self.dt_min, dt_max=self.dt_max,
                               v_max=tuple(self.v_max) if self.v_max else DEFAULT_V_MAX,
                               a_max=tuple(self.a_max) if self.a_max else DEFAULT_A_MAX,
@@ -534,7 +535,6 @@ def _get(s, path: str):
 def validate(s: Scenario, num_joints: typing.Optional[int] = None) -> None:
     """Raise ``ScenarioError`` naming the first field that cannot be used."""
     from rtvla.models.demo_path import KINDS as DEMO_KINDS
-    from rtvla.models.retiming import METHODS
 
     for p in ("duration", "servo_period", "plant.tau", "plant.plant_step", "plant.fast_pole",
               "camera.fps", "policy.dt_demo", "speed.factor", "demo.amplitude", "demo.move_time"):
@@ -565,7 +565,7 @@ def validate(s: Scenario, num_joints: typing.Optional[int] = None) -> None:
     _require(0 <= s.policy.memory < 1, "policy.memory", "must be in [0, 1)", s.policy.memory)
     _one_of(s, "policy.latency.kind", ("constant", "uniform", "normal"))
     _one_of(s, "demo.kind", DEMO_KINDS)
-    _one_of(s, "retimer.method", sorted(METHODS))
+    _one_of(s, "retimer.method", sorted(RETIMING_METHODS))
     _positive(s, "retimer.dt_min")
     _positive(s, "retimer.dt_max")
     _require(s.retimer.dt_min <= s.retimer.dt_max, "retimer.dt_min",

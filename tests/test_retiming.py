@@ -12,6 +12,9 @@ from pydrake.common.value import AbstractValue
 from scipy.optimize import Bounds, LinearConstraint, minimize
 
 from rtvla.analysis import bench_retimer
+from rtvla.analysis.retiming_figure import before_after_figure
+from rtvla.diagrams.closed_loop import run
+from rtvla.diagrams.scenario import ScenarioError, load_scenario, validate
 from rtvla.models.retiming import (
     METHODS,
     AccelSqp,
@@ -456,9 +459,6 @@ def test_a_chunk_is_entered_at_the_velocity_of_the_chunk_it_continues():
 
 @pytest.mark.parametrize("method", ["paper_qp", "accel_sqp"])
 def test_closed_loop_with_the_retimer_never_holds_and_rejects_nothing(method):
-    from rtvla.diagrams.closed_loop import run
-    from rtvla.diagrams.scenario import load_scenario
-
     ep = run(load_scenario("default", f"{{plant: {{kind: lag}}, duration: 3.0, speed: {{factor: 2.0}}, "
                                       f"retimer: {{method: {method}}}}}"))
     s = ep.summary
@@ -475,8 +475,6 @@ def test_closed_loop_with_the_retimer_never_holds_and_rejects_nothing(method):
 # ---------------------------------------------------------- scenario, fixture
 
 def test_retimer_config_gives_the_limits_and_validates_its_fields():
-    from rtvla.diagrams.scenario import ScenarioError, load_scenario, validate
-
     s = load_scenario("default", "{retimer: {method: accel_sqp, keep_duration: false, a_max: [20.0]}}")
     assert s.retimer.limits() == dataclasses.replace(RetimingLimits(), a_max=(20.0,))
     assert s.retimer.options() == {"splice_aware": True, "keep_duration": False}
@@ -520,8 +518,6 @@ def test_bench_reports_its_headline_figures(fixture, capsys):
 
 
 def test_the_figure_is_written(tmp_path):
-    from rtvla.analysis.retiming_figure import before_after_figure
-
     path = before_after_figure(tmp_path / "fig.png", overrides="{plant: {kind: lag}, duration: 1.5, "
                                                                "speed: {factor: 2.0}}")
     assert path.stat().st_size > 10_000 and path.read_bytes()[:4] == b"\x89PNG"

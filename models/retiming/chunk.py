@@ -31,6 +31,8 @@ def reference_durations(dt_demo: float, speed_factors) -> np.ndarray:
 
 
 def check_waypoints(waypoints) -> np.ndarray:
+    """``waypoints`` as an (H, n) float array, H >= 2, every entry finite, or a
+    ``RetimingError`` naming the first entry that is not."""
     w = np.asarray(waypoints, dtype=float)
     if w.ndim != 2 or w.shape[0] < 2 or w.shape[1] < 1:
         raise RetimingError(f"waypoints must be an (H, n) array with H >= 2 and n >= 1, got shape {w.shape}"

@@ -106,7 +106,6 @@ class RetimingLimits:
         return self._vector("a_max", n, required=True)
 
 
-
 def step_bounds(d: np.ndarray, limits: RetimingLimits) -> tuple[np.ndarray, np.ndarray]:
     """(m,) lower and upper bounds on each step's duration: ``[max(dt_min,
     max_j |d_ij| / v_max_j), dt_max]``; ``InfeasibleRetimingError`` if empty."""

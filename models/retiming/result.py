@@ -14,6 +14,7 @@ from rtvla.models.retiming.resample import linear_resample
 
 
 def frozen(x) -> np.ndarray:
+    """A read-only float copy of ``x``."""
     a = np.array(x, dtype=float, copy=True)
     a.setflags(write=False)
     return a

@@ -39,6 +39,7 @@ def _identity_row_pattern(m: int) -> sp.csc_matrix:
 
 
 def identity_row_data(row: np.ndarray) -> np.ndarray:
+    """The data of ``[I_m; row]`` in ``_identity_row_pattern``'s storage order."""
     data = np.ones(2 * row.size)
     data[1::2] = row
     return data
