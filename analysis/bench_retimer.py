@@ -9,10 +9,11 @@ velocity steps at the corners), ``smooth`` (shape-preserving cubics), and
 ``abrupt`` (a smooth window in which one joint makes a quick extra move of
 0.03-0.08 rad over 2-4 steps: the paper's "short segments where some joint
 rotates abruptly"). Speed factors are 1.4-2.5 (reference steps 10-18 ms,
-DESIGN §5), constant over a chunk or a linear ramp.
+the reference configuration's, docs/design.md), constant over a chunk or a
+linear ramp.
 
 For each method (``uniform``, ``paper_qp``, ``accel_sqp`` with
-``keep_duration``, ``toppra``), limits = DESIGN §5 (``RetimingLimits()``),
+``keep_duration``, ``toppra``), the default limits (``RetimingLimits()``),
 plus ``paper_qp@deg``: the paper's QP with ``lambda_acc`` x (180/pi)^2, i.e.
 as if the waypoints were in degrees (the paper does not give its units, and
 in radians its acceleration term is too small to matter):
@@ -20,8 +21,9 @@ in radians its acceleration term is too small to matter):
 - solve time: wall time of one ``method.retime(waypoints, dt_ref)`` call
   (validation and result included), with the method's solvers already set
   up (one untimed call first); ``--repeat`` calls per chunk (toppra: 1, it
-  takes ~70 ms); median and p99 over all calls. One process, one core; the
-  machine is shared, so p99 moves with other load.
+  is two orders of magnitude slower than the QPs); median and p99 over all
+  calls. One process, one core; on a shared machine p99 moves with other
+  load.
 - duration: the total the method chooses, relative to the reference
   ``sum(dt_ref)`` (= the uniform squeeze's).
 - smoothness at equal total duration: every method's durations are scaled by
@@ -36,7 +38,7 @@ in radians its acceleration term is too small to matter):
   dt_max]``; the table counts the chunks where it does (``out of bounds``).
 - ratios: per chunk, the method's peak |acc| (|jerk|) over the uniform
   squeeze's on the same chunk; reported as median and worst over the abrupt
-  chunks (the issue's goal: <= 0.5).
+  chunks (the goal: <= 0.5).
 
 Prints two tables, then one line of JSON with the headline figures:
 
@@ -75,7 +77,7 @@ from rtvla.models.retiming import RetimingLimits, make_method, path_derivatives
 # Shipped as package data, so the bench runs from an installed package too.
 FIXTURE = Path(__file__).resolve().parent / "data" / "retimer_chunks.npz"
 H, DT_DEMO = 50, 0.025
-# (label, method, changes to the DESIGN §5 limits)
+# (label, method, changes to the default limits)
 VARIANTS = (
     ("uniform", "uniform", {}),
     ("paper_qp", "paper_qp", {}),
@@ -159,7 +161,7 @@ def run(data: dict, repeat: int = 20, variants=VARIANTS) -> dict:
     for label, name, changes in variants:
         limits = dataclasses.replace(RetimingLimits(), **changes)
         method = make_method(name, limits)
-        reps = 1 if name == "toppra" else repeat  # toppra: ~70 ms a call
+        reps = 1 if name == "toppra" else repeat  # toppra: far slower than the QPs
         times, rows = [], []
         for w, f in zip(W, F):
             dt_ref = dt_demo / f
@@ -208,7 +210,7 @@ def summarize(data: dict, res: dict, repeat: int) -> dict:
 def print_tables(data: dict, res: dict) -> None:
     kinds = data["kind"]
     print(f"{len(kinds)} chunks of {data['waypoints'].shape[1]} x {data['waypoints'].shape[2]} "
-          f"({', '.join(f'{(kinds == k).sum()} {k}' for k in KINDS)}); limits: DESIGN §5")
+          f"({', '.join(f'{(kinds == k).sum()} {k}' for k in KINDS)}); limits: RetimingLimits()")
     print()
     print(f"{'method':<12} {'median ms':>10} {'p99 ms':>8} {'iters':>6} {'T/T_ref':>8} "
           f"{'v>v_max':>8} {'out of bounds':>14}  status")

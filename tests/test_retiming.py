@@ -56,7 +56,7 @@ def abrupt_chunk(H=50, n=6, j=2, at=22, amp=0.06, width=3, dt=0.0125):
 
 # ------------------------------------------------------------------- limits
 
-def test_limits_default_to_design_section_5():
+def test_limits_default_to_the_reference_configuration():
     L = RetimingLimits()
     assert (L.dt_min, L.dt_max, L.lambda_acc, L.lambda_time) == (0.008, 0.025, 10.0, 1.0)
     np.testing.assert_array_equal(L.v_max_for(6), [3.14, 3.14, 3.14, 6.28, 6.28, 6.28])
@@ -103,7 +103,7 @@ def paper_cost_terms(w, dt_ref, L=LIMITS):
     return zr, c, cost, grad
 
 
-@pytest.mark.parametrize("lambda_acc", [10.0, 1e5])  # DESIGN's weight; one that makes bounds active
+@pytest.mark.parametrize("lambda_acc", [10.0, 1e5])  # the default weight; one that makes bounds active
 def test_paper_qp_meets_its_optimality_conditions_and_matches_two_other_solvers(fixture, lambda_acc):
     L = RetimingLimits(lambda_acc=lambda_acc)
     osqp_qp, clarabel_qp = PaperQp(L), PaperQp(L, backend=DrakeBackend("clarabel"))
@@ -230,7 +230,7 @@ def test_accel_sqp_enters_at_v_start():
 
 
 def test_accel_sqp_halves_peak_acceleration_and_jerk_on_abrupt_chunks(fixture):
-    """The issue's goal, at equal total duration (keep_duration)."""
+    """The bench's goal (goal_accel_sqp_half), at equal total duration (keep_duration)."""
     m = AccelSqp()
     for w, dt_ref in chunks(fixture, ("abrupt",)):
         u = bench_retimer.smoothness(w, dt_ref)
@@ -500,7 +500,7 @@ def test_the_fixture_is_small_and_is_what_generate_chunks_makes(fixture):
     np.testing.assert_array_equal(fixture["kind"], fresh["kind"])
     assert fixture["waypoints"].shape == (24, 50, 6)
     dt_ref = float(fixture["dt_demo"]) / fixture["speed_factors"]
-    assert dt_ref.min() >= 0.010 - 1e-12 and dt_ref.max() <= 0.018 + 1e-12  # DESIGN §5 dt_ref 10-18 ms
+    assert dt_ref.min() >= 0.010 - 1e-12 and dt_ref.max() <= 0.018 + 1e-12  # dt_ref 10-18 ms (docs/design.md)
 
 
 def test_bench_reports_its_headline_figures(fixture, capsys):

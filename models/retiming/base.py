@@ -17,7 +17,7 @@ class RetimingMethod:
     """A retiming method: ``retime(waypoints, dt_ref) -> Retiming``.
 
     Args:
-        limits: ``RetimingLimits`` (default: DESIGN §5's).
+        limits: ``RetimingLimits`` (default: ``RetimingLimits()``).
     """
 
     name = "base"

@@ -10,9 +10,9 @@ import numpy as np
 
 from rtvla.models.retiming.errors import InfeasibleRetimingError, RetimingError
 
-# DESIGN §5: the arm's public joint velocity limits.
+# The arm's public joint velocity limits (docs/design.md, "Reference figures").
 DEFAULT_V_MAX = (3.14, 3.14, 3.14, 6.28, 6.28, 6.28)
-# Not in DESIGN §5 (our choice; used by ``toppra`` as its limit and by
+# Not in the arm's specification (our choice; used by ``toppra`` as its limit and by
 # ``accel_sqp`` as the unit of its acceleration term): full speed within about
 # 0.1 s, and about half of what the effort limit gives joint 2 at HOME_Q
 # ((18 N m - gravity) / M_22 ~ 59 rad/s^2).
@@ -36,19 +36,21 @@ def _per_joint(value, name: str):
 @dataclass(frozen=True)
 class RetimingLimits:
     """Bounds and weights for the retiming methods, validated at construction.
+    The defaults are the reference configuration (docs/design.md, "Reference
+    figures").
 
     Args:
-        dt_min: shortest step (s); DESIGN §5: 8 ms.
-        dt_max: longest step (s); DESIGN §5: 25 ms.
+        dt_min: shortest step (s); 8 ms.
+        dt_max: longest step (s); 25 ms.
         v_max: joint speed limits (rad/s), one per joint or one for all;
-            ``None`` = no velocity limit. Default DESIGN §5 (the arm's 6 joints).
+            ``None`` = no velocity limit. Default: the arm's 6 joints' limits.
         a_max: joint acceleration limits (rad/s^2), one per joint or one for
             all; ``toppra``'s limit and ``accel_sqp``'s unit. ``None`` is
             allowed except for those two. Default: ``DEFAULT_A_MAX``.
-        lambda_acc: weight of the acceleration term; DESIGN §5: 10.
-        lambda_time: weight of the reference-speed term; DESIGN §5: 1.
+        lambda_acc: weight of the acceleration term; 10.
+        lambda_time: weight of the reference-speed term; 1.
         lambda_jerk: weight of ``accel_sqp``'s jerk term (not in the paper
-            or DESIGN §5: our addition, see the module docstring).
+            or the reference configuration: our addition, see ``accel_sqp``).
 
     Raises ``RetimingError`` (a ``ValueError``) naming the field.
     """

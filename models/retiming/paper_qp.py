@@ -16,7 +16,7 @@ part of the chunk to another. Solved with OSQP (``OsqpBackend``): set up
 once per chunk shape, then ``update`` + warm start per chunk. The
 velocity limit is folded into the upper bound of ``z_i`` (the same linear
 constraint, one row per step instead of one per joint). Scale matters:
-with positions in rad and DESIGN §5's weights, ``lambda_acc ||D2_i||^2``
+with positions in rad and the default weights (``RetimingLimits``), ``lambda_acc ||D2_i||^2``
 is ~1e-2 even at an abrupt move, so the durations change by under 1 %;
 the paper does not say its units (``analysis/bench_retimer.py`` also runs
 it as if in degrees).

@@ -51,7 +51,7 @@ Ports:
 
 Args:
     method: a key of ``rtvla.models.retiming.METHODS``.
-    limits: ``RetimingLimits`` (default DESIGN §5's); the uniform squeeze
+    limits: ``RetimingLimits`` (default ``RetimingLimits()``); the uniform squeeze
         ignores them.
     splice_aware: enter each chunk at the previous chunk's velocity (above).
     **options: the method's own options (e.g. ``keep_duration`` for
