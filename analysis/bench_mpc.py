@@ -21,7 +21,7 @@ Three parts, in one run:
 2. **Closed-loop tracking** on ArmPlant at 1x, 2x and 3x, with the baseline
    (command = reference) and with the MPC: the RMS and max of the realised
    ``plant.q`` against the executor's reference, exactly as
-   ``rtvla.analysis.summary.summarize`` computes them. Both loops come from
+   ``rtvla.diagrams.summary.summarize`` computes them. Both loops come from
    ``rtvla.diagrams.closed_loop.build``, the command stage chosen by
    ``scenario.command.kind``.
 3. **The pre-amplification figure** (paper §4.2): reference, MPC command and
@@ -84,7 +84,7 @@ def make_lag_mpc(s: Scenario, q0, backend=None, **kw):
 
 def run_loop(s: Scenario):
     """Simulate ``closed_loop.build(s)``; returns ``(log, summary, loop, simulator)``."""
-    from rtvla.analysis.summary import summarize
+    from rtvla.diagrams.summary import summarize
     from rtvla.diagrams.closed_loop import build, simulate
     from rtvla.diagrams.logs import chunk_table, log_frame
 
@@ -313,7 +313,7 @@ def main(argv=None) -> dict:
 
     rows, logs = tracking(duration=a.duration)
     print()
-    print("Closed-loop tracking on ArmPlant, realised q vs the executor's reference (rtvla.analysis.summary):")
+    print("Closed-loop tracking on ArmPlant, realised q vs the executor's reference (rtvla.diagrams.summary):")
     print(f"{'speed':>5} {'command':<18} {'RMS (rad)':>10} {'max (rad)':>10} {'ratio':>6} {'fallbacks':>9}")
     for f in (1.0, 2.0, 3.0):
         b = rows[(f, "baseline")]

@@ -62,6 +62,9 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource, LinearSystem, VectorLogSink
 
+from rtvla.diagrams.plant_path import build_arm_alone
+from rtvla.models import arm
+
 H = 0.004  # the servo period of the default scenario (s)
 
 
@@ -165,20 +168,7 @@ def _bodies_us(number: int = 20000) -> tuple[float, float]:
 
 def _arm_diagram(leaves: int = 0):
     """ArmPlant alone on a constant command, plus ``leaves`` C++ Gains on q."""
-    from pydrake.systems.primitives import Gain
-
-    from rtvla.models import arm
-    from rtvla.systems.plant.arm_plant import ArmPlant
-
-    b = DiagramBuilder()
-    q0 = arm.HOME_Q.copy()
-    plant = ArmPlant(tau=0.15, period=H, plant_step=0.001, initial_q=q0, builder=b, name="plant")
-    src = b.AddSystem(ConstantVectorSource(q0 + 0.1))
-    b.Connect(src.get_output_port(), plant.GetInputPort("command"))
-    for _ in range(leaves):
-        g = b.AddSystem(Gain(1.0, q0.size))
-        b.Connect(plant.GetOutputPort("q"), g.get_input_port())
-    return b.Build()
+    return build_arm_alone(H, arm.HOME_Q + 0.1, leaves)
 
 
 def _arm_leaf_us(duration: float, repeat: int, arm_plant_us: float, leaves: int = 8) -> float:

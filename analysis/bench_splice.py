@@ -3,7 +3,7 @@
 For each executor mode, on the same seeded task episodes, the largest
 step-to-step change of the reference at a chunk splice (``splice_step_max``)
 against the largest change inside chunks (``chunk_step_max``), both measured on
-the logged reference (``rtvla.analysis.summary.splice_steps``). An episode
+the logged reference (``rtvla.diagrams.summary.splice_steps``). An episode
 "has a jump" when its splice step exceeds its in-chunk step (ratio > 1).
 
 Runs the episodes (``rtvla.analysis.rollout.run_specs``, worker processes), or

@@ -32,7 +32,7 @@ The row (``EpisodeSpec`` fields first, then the outcome):
   failed, comparable across speeds; nan without a failure);
 - ``cycle_time`` (s, when it succeeded), ``progress`` (fraction of phases
   passed), ``n_chunks``, ``n_inferences``, ``wall_time`` (s of computer
-  time), and every other scalar of the summary (``rtvla.analysis.summary``):
+  time), and every other scalar of the summary (``rtvla.diagrams.summary``):
   tracking error, peaks, latencies, ``splice_step_max`` and
   ``chunk_step_max`` when the executor reports them, ...
 """

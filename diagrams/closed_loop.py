@@ -29,26 +29,27 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, VectorLogSink
 
+from rtvla.diagrams.logs import chunk_table, frame_table, log_frame
+from rtvla.diagrams.plant_path import add_plant_path
 from rtvla.diagrams.scenario import Scenario, ScenarioError, validate
+from rtvla.diagrams.summary import summarize
 from rtvla.models import arm
-from rtvla.models.demo_path import generate_demo_path
 from rtvla.models.arm_kinematics import ToolKinematics
+from rtvla.models.demo_path import generate_demo_path
 from rtvla.models.scripted_policy import ScriptedPathPolicy
 from rtvla.models.surrogate_vla import SurrogateVla, SurrogateVlaParams
 from rtvla.models.tasks import get_task
-from rtvla.systems.plant.arm_plant import ArmPlant
-from rtvla.systems.server.async_policy import AsyncPolicy, InferenceLatency
 from rtvla.systems.client.chunk_executor import ChunkExecutor
-from rtvla.systems.sensing.delayed_camera import DelayedCamera
 from rtvla.systems.client.lag_mpc import LagMpc
-from rtvla.systems.plant.lag_plant import LagPlant
-from rtvla.systems.sensing.proprio_sensor import ProprioSensor
-from rtvla.systems.client.reference_command import ReferenceCommand
-from rtvla.systems.plant.servo_effects import PlantWithEffects
+from rtvla.systems.client.reference_command import CommandPorts, add_reference_command
+from rtvla.systems.plant.ports import PlantPorts
+from rtvla.systems.plumbing import concatenate, split
+from rtvla.systems.sensing.delayed_camera import DelayedCamera
+from rtvla.systems.sensing.proprio_sensor import SensorPorts, add_proprio_sensor
+from rtvla.systems.server.async_policy import AsyncPolicy, InferenceLatency
 from rtvla.systems.server.speed_adapter import SpeedAdapter
-from rtvla.systems.stage_wiring import concatenate, split
-from rtvla.systems.world.task_monitor import TaskMonitor
 from rtvla.systems.server.temporal_retimer import TemporalRetimer
+from rtvla.systems.world.task_monitor import TaskMonitor
 
 
 @dataclass
@@ -58,15 +59,17 @@ class ClosedLoop:
     Attributes:
         scenario: the scenario it was built from.
         diagram: the Drake diagram.
-        plant, sensor, camera, policy, adapter, retimer, executor, command: the stages.
+        plant, sensor, command: the ports of the stages made of Drake's
+            primitives (``PlantPorts``, ``SensorPorts``, ``CommandPorts``);
+            their leaves are the loop's own (``"plant/..."``,
+            ``"proprio/..."``, ``"command/..."``), so a port is evaluated in
+            the context of the leaf that owns it,
+            ``port.Eval(port.get_system().GetMyContextFromRoot(root))``.
+        camera, policy, adapter, retimer, executor: the stages (leaves).
+        mpc: the ``LagMpc`` command stage (None with the baseline command).
         monitor: the ``TaskMonitor`` (None without a task).
         objects: the episode's true object positions (empty without a task).
         recorders: the command-input loggers of ``build(record_command_inputs=True)``.
-            The primitive ones (plant, sensor, command) are built into the
-            loop's diagram (their ``.diagram`` is a stand-in, see
-            ``rtvla.systems.stage_wiring``): evaluate one of their ports with
-            the context of the leaf that owns it,
-            ``port.Eval(port.get_system().GetMyContextFromRoot(root))``.
         logger: the one ``VectorLogSink`` that records every vector signal.
         columns: the logger's column names, in order.
         initial_q: the arm's rest pose at t = 0.
@@ -74,18 +77,19 @@ class ClosedLoop:
 
     scenario: Scenario
     diagram: Diagram
-    plant: object
-    sensor: ProprioSensor
+    plant: PlantPorts
+    sensor: SensorPorts
     camera: DelayedCamera
     policy: AsyncPolicy
     adapter: SpeedAdapter
     retimer: TemporalRetimer
     executor: ChunkExecutor
-    command: ReferenceCommand
+    command: CommandPorts
     logger: VectorLogSink
     columns: list[str]
     initial_q: np.ndarray
-    monitor: object = None
+    mpc: LagMpc = None
+    monitor: TaskMonitor = None
     objects: dict = None
     recorders: list = None
 
@@ -94,14 +98,31 @@ class ClosedLoop:
         scenario's initial pose). Call on every new or reset context: Drake's
         primitives inside the plant and sensor start at zero otherwise."""
         q = self.initial_q if q is None else np.asarray(q, dtype=float)
-        for system in (self.plant, self.sensor, self.executor, self.command):
-            if hasattr(system, "set_initial_q"):  # the baseline command stage has no state
-                q_system = q
-                if system is self.sensor and hasattr(self.plant, "effects"):
-                    # The sensor has read the arm through the fitted effects
-                    # (quantisation, sag, ...) since before t = 0.
-                    q_system = self.plant.effects.rest_reading(q)
-                system.set_initial_q(system.GetMyMutableContextFromRoot(root_context), q_system)
+        self.plant.set_initial_q(root_context, q)
+        # The sensor has read the arm through the fitted effects (quantisation,
+        # sag, ...) since before t = 0.
+        self.sensor.set_initial_q(root_context, self.plant.reading_at_rest(q))
+        for leaf in (self.executor, self.mpc):
+            if leaf is not None:
+                leaf.set_initial_q(leaf.GetMyMutableContextFromRoot(root_context), q)
+
+
+@dataclass(frozen=True)
+class _World:
+    """What the camera films and the policy acts on: the task (None: a
+    scripted path), its objects' true positions, the tool kinematics."""
+
+    task: object
+    objects: dict
+    object_vector: np.ndarray
+    kinematics: ToolKinematics
+
+
+@dataclass(frozen=True)
+class _Server:
+    policy: AsyncPolicy
+    adapter: SpeedAdapter
+    retimer: TemporalRetimer
 
 
 def _indexed(prefix: str, n: int) -> list[str]:
@@ -119,64 +140,48 @@ def plan_capacity(s: Scenario) -> int:
     return int(math.ceil(seconds / s.servo_period)) + 8
 
 
-def build(s: Scenario, record_command_inputs: bool = False) -> ClosedLoop:
-    """Wire the closed loop for scenario ``s`` (validated first).
-
-    ``record_command_inputs``: also log the command stage's two inputs (the
-    executor's whole reference horizon and the joint reading) every tick, as
-    the stage sees them, into ``ClosedLoop.recorders`` (for replaying them,
-    e.g. to time MPC back-ends on the same problems)."""
-    n = arm.NUM_JOINTS
-    validate(s, num_joints=n)
-    h = s.servo_period
+def initial_pose(s: Scenario) -> np.ndarray:
+    """The arm's rest pose at t = 0: ``s.initial_q`` or the home pose; a
+    ``ScenarioError`` if it is outside the joint limits."""
     q0 = np.asarray(s.initial_q, dtype=float) if s.initial_q else arm.HOME_Q.copy()
     limits = arm.joint_limits()
     if np.any(q0 < limits.lower) or np.any(q0 > limits.upper):
         raise ScenarioError(f"scenario.initial_q {q0.tolist()} is outside the arm's joint limits "
                             f"(lower {limits.lower.tolist()}, upper {limits.upper.tolist()})")
+    return q0
 
-    b = DiagramBuilder()
-    # The primitive stages (plant, sensor, command) are built straight into
-    # this builder (``builder=b``): their leaves join the loop's diagram as
-    # "plant/...", "proprio/...", "command/..." rather than as nested
-    # diagrams, each of which costs ~2 us per simulator step (see
-    # rtvla.systems.stage_wiring) -- four steps per servo tick with ArmPlant.
-    if s.plant.kind == "arm":
-        plant = ArmPlant(tau=s.plant.tau, period=h, plant_step=s.plant.plant_step, initial_q=q0,
-                         fast_pole=s.plant.fast_pole, gravity_compensation=s.plant.gravity_compensation,
-                         effort_saturation=s.plant.effort_saturation, builder=b, name="plant")
-        sample_period = s.plant.plant_step
-    else:
-        plant = LagPlant(n, tau=s.plant.tau, period=h, initial_q=q0, builder=b, name="plant")
-        sample_period = h
-    t_proprio = s.delays.t_proprio
-    if s.plant.effects:  # effects fitted by `rtvla gap` (issue 7): around the plant, same ports
-        plant = PlantWithEffects(b, plant, {e.name: e.params for e in s.plant.effects}, s.plant.tau, h,
-                                 sample_period, q0)
-        t_proprio -= plant.reading_shift
-    sensor = ProprioSensor(n, sample_period, h, t_proprio, q0, builder=b, name="proprio")
+
+def _world(s: Scenario) -> _World:
     task = get_task(s.task.name) if s.task.name else None
     objects = task.sample_objects(s.seed) if task else {}
     # The world the camera films: the arm's joints, then the task's objects.
     object_vector = np.concatenate([objects[o] for o in task.object_names]) if task else np.zeros(0)
-    camera = b.AddNamedSystem("camera", DelayedCamera(n + object_vector.size, s.camera.fps, s.delays.t_camera,
-                                                       s.delays.t_readout, s.camera.phase))
-    if task:
-        kin = ToolKinematics()
-        model = SurrogateVla(task, q0, s.policy.horizon, s.policy.dt_demo,
-                             SurrogateVlaParams(s.policy.perception_noise, s.policy.memory, s.policy.tail_drift),
-                             seed=s.seed, kinematics=kin)
-    else:
-        path = generate_demo_path(s.seed, q0, duration=s.duration * s.speed.factor + s.policy.horizon * s.policy.dt_demo,
-                                  amplitude=s.demo.amplitude, move_time=s.demo.move_time,
-                                  dwell_time=s.demo.dwell_time, kind=s.demo.kind,
-                                  lower=limits.lower, upper=limits.upper)
-        model = ScriptedPathPolicy(path, s.policy.horizon, s.policy.dt_demo)
+    return _World(task, objects, object_vector, ToolKinematics() if task else None)
+
+
+def _policy_model(s: Scenario, q0, world: _World):
+    """The chunk source: the surrogate VLA on the task, or a scripted demonstration path."""
+    if world.task:
+        return SurrogateVla(world.task, q0, s.policy.horizon, s.policy.dt_demo,
+                            SurrogateVlaParams(s.policy.perception_noise, s.policy.memory, s.policy.tail_drift),
+                            seed=s.seed, kinematics=world.kinematics)
+    limits = arm.joint_limits()
+    path = generate_demo_path(s.seed, q0, duration=s.duration * s.speed.factor + s.policy.horizon * s.policy.dt_demo,
+                              amplitude=s.demo.amplitude, move_time=s.demo.move_time,
+                              dwell_time=s.demo.dwell_time, kind=s.demo.kind,
+                              lower=limits.lower, upper=limits.upper)
+    return ScriptedPathPolicy(path, s.policy.horizon, s.policy.dt_demo)
+
+
+def add_server(b: DiagramBuilder, s: Scenario, model, task) -> _Server:
+    """The server side: the policy, the speed adapter and the retimer, wired
+    policy -> adapter -> retimer (the frame, the joint reading and the
+    request are the caller's to connect)."""
     lat = s.policy.latency
     align = (dict(t_camera=s.delays.t_camera, t_readout=s.delays.t_readout, t_proprio=s.delays.t_proprio,
                   fps=s.camera.fps) if s.policy.compensate_delays else None)
     policy = b.AddNamedSystem("policy", AsyncPolicy(
-        model, h, InferenceLatency(lat.kind, lat.mean, lat.spread, lat.minimum), seed=s.seed,
+        model, s.servo_period, InferenceLatency(lat.kind, lat.mean, lat.spread, lat.minimum), seed=s.seed,
         align_readings=align))
     schedule = None
     if task and s.speed.transit_factor > 0:
@@ -184,80 +189,95 @@ def build(s: Scenario, record_command_inputs: bool = False) -> ClosedLoop:
     adapter = b.AddNamedSystem("speed_adapter", SpeedAdapter(s.speed.factor, schedule=schedule))
     retimer = b.AddNamedSystem("retimer", TemporalRetimer(s.retimer.method, limits=s.retimer.limits(),
                                                           **s.retimer.options()))
-    executor = b.AddNamedSystem("executor", ChunkExecutor(
-        n, h, s.executor.horizon, plan_capacity(s), s.executor.trigger_remaining,
-        s.executor.predicted_latency, q0, s.executor.on_invalid_chunk, s.executor.execute_demo,
-        mode=s.executor.mode, deadline=s.executor.deadline or math.inf,
-        position_limits=(limits.lower, limits.upper)))
-    if s.command.kind == "mpc":
-        command = b.AddNamedSystem("command", LagMpc(n, s.executor.horizon, h, t_proprio=s.delays.t_proprio,
-                                                     sample_period=sample_period, initial_q=q0,
-                                                     **s.command.lag_mpc_args()))
-    else:
-        command = ReferenceCommand(n, s.executor.horizon, builder=b, name="command")
-
-    # Plant and sensing.
-    b.Connect(plant.GetOutputPort("q_read" if s.plant.effects else "q"), sensor.GetInputPort("q_true"))
-    if task:
-        objs = b.AddNamedSystem("objects", ConstantVectorSource(object_vector))
-        world = b.AddNamedSystem("world", concatenate([n, object_vector.size]))
-        b.Connect(plant.GetOutputPort("q"), world.get_input_port(0))
-        b.Connect(objs.get_output_port(), world.get_input_port(1))
-        b.Connect(world.get_output_port(), camera.GetInputPort("world"))
-        time_limit = s.task.time_limit_factor * task.demo_time / s.speed.factor + 2.0
-        monitor = b.AddNamedSystem("monitor", TaskMonitor(task, objects, h, time_limit, kinematics=kin))
-        b.Connect(plant.GetOutputPort("q"), monitor.GetInputPort("q"))
-        b.Connect(plant.GetOutputPort("v"), monitor.GetInputPort("v"))
-        fields = ChunkExecutor.STATUS_FIELDS
-        i_s, i_to = fields.index("s"), fields.index("policy_timeout")
-        assert i_s < i_to
-        pick = b.AddNamedSystem("executor_status_split", split(
-            [i_s, 1, i_to - i_s - 1, 1, executor.GetOutputPort("status").size() - i_to - 1],
-            ["before", "s", "between", "policy_timeout", "after"]))
-        b.Connect(executor.GetOutputPort("status"), pick.get_input_port())
-        b.Connect(pick.GetOutputPort("s"), monitor.GetInputPort("progress"))
-        b.Connect(pick.GetOutputPort("policy_timeout"), monitor.GetInputPort("policy_timeout"))
-    else:
-        monitor = None
-        b.Connect(plant.GetOutputPort("q"), camera.GetInputPort("world"))
-    # Server.
-    b.Connect(camera.GetOutputPort("frame"), policy.GetInputPort("frame"))
-    b.Connect(sensor.GetOutputPort("reading"), policy.GetInputPort("joint_reading"))
-    b.Connect(executor.GetOutputPort("request"), policy.GetInputPort("request"))
     b.Connect(policy.GetOutputPort("chunk"), adapter.GetInputPort("chunk"))
     b.Connect(policy.GetOutputPort("chunk"), retimer.GetInputPort("chunk"))
     b.Connect(adapter.GetOutputPort("speed_factors"), retimer.GetInputPort("speed_factors"))
-    # Client.
-    b.Connect(retimer.GetOutputPort("timed_chunk"), executor.GetInputPort("timed_chunk"))
-    b.Connect(policy.GetOutputPort("chunk_id"), executor.GetInputPort("chunk_id"))
-    b.Connect(executor.GetOutputPort("reference"), command.GetInputPort("reference"))
-    b.Connect(sensor.GetOutputPort("reading"), command.GetInputPort("joint_reading"))
-    b.Connect(command.GetOutputPort("command"), plant.GetInputPort("command"))
+    return _Server(policy, adapter, retimer)
 
-    # One logger for every vector signal: a C++ Selector that stacks them and a
-    # VectorLogSink; no Python callback per logged tick. (``concatenate``, not
-    # a Multiplexer, whose output a change of time alone invalidates; for the
-    # logger alone the difference was within measurement noise.)
+
+def add_executor(b: DiagramBuilder, s: Scenario, q0) -> ChunkExecutor:
+    limits = arm.joint_limits()
+    return b.AddNamedSystem("executor", ChunkExecutor(
+        arm.NUM_JOINTS, s.servo_period, s.executor.horizon, plan_capacity(s), s.executor.trigger_remaining,
+        s.executor.predicted_latency, q0, s.executor.on_invalid_chunk, s.executor.execute_demo,
+        mode=s.executor.mode, deadline=s.executor.deadline or math.inf,
+        position_limits=(limits.lower, limits.upper)))
+
+
+def add_command(b: DiagramBuilder, s: Scenario, q0, sample_period: float) -> tuple[CommandPorts, LagMpc]:
+    """The command stage: the lag-compensating MPC (returned too) or the baseline (None)."""
+    n = arm.NUM_JOINTS
+    if s.command.kind != "mpc":
+        return add_reference_command(b, n, s.executor.horizon, name="command"), None
+    mpc = b.AddNamedSystem("command", LagMpc(n, s.executor.horizon, s.servo_period, t_proprio=s.delays.t_proprio,
+                                             sample_period=sample_period, initial_q=q0,
+                                             **s.command.lag_mpc_args()))
+    return CommandPorts(reference=mpc.GetInputPort("reference"), joint_reading=mpc.GetInputPort("joint_reading"),
+                        command=mpc.GetOutputPort("command")), mpc
+
+
+def add_world(b: DiagramBuilder, s: Scenario, world: _World, plant: PlantPorts, camera: DelayedCamera,
+              executor: ChunkExecutor) -> TaskMonitor:
+    """What the camera films (the arm, and the task's objects), and the task
+    monitor (returned; None without a task) fed by the arm and the executor."""
+    task, n = world.task, arm.NUM_JOINTS
+    if not task:
+        b.Connect(plant.q, camera.GetInputPort("world"))
+        return None
+    objs = b.AddNamedSystem("objects", ConstantVectorSource(world.object_vector))
+    scene = b.AddNamedSystem("world", concatenate([n, world.object_vector.size]))
+    b.Connect(plant.q, scene.get_input_port(0))
+    b.Connect(objs.get_output_port(), scene.get_input_port(1))
+    b.Connect(scene.get_output_port(), camera.GetInputPort("world"))
+    time_limit = s.task.time_limit_factor * task.demo_time / s.speed.factor + 2.0
+    monitor = b.AddNamedSystem("monitor", TaskMonitor(task, world.objects, s.servo_period, time_limit,
+                                                      kinematics=world.kinematics))
+    b.Connect(plant.q, monitor.GetInputPort("q"))
+    b.Connect(plant.v, monitor.GetInputPort("v"))
+    fields = ChunkExecutor.STATUS_FIELDS
+    i_s, i_to = fields.index("s"), fields.index("policy_timeout")
+    assert i_s < i_to
+    pick = b.AddNamedSystem("executor_status_split", split(
+        [i_s, 1, i_to - i_s - 1, 1, executor.GetOutputPort("status").size() - i_to - 1],
+        ["before", "s", "between", "policy_timeout", "after"]))
+    b.Connect(executor.GetOutputPort("status"), pick.get_input_port())
+    b.Connect(pick.GetOutputPort("s"), monitor.GetInputPort("progress"))
+    b.Connect(pick.GetOutputPort("policy_timeout"), monitor.GetInputPort("policy_timeout"))
+    return monitor
+
+
+def _log_signals(plant: PlantPorts, sensor: SensorPorts, camera, server: _Server, executor, command, mpc,
+                 monitor) -> list:
+    """(port, column names) of every logged vector signal, in log order."""
+    n = arm.NUM_JOINTS
     signals = [
-        (plant.GetOutputPort("q"), _indexed("plant.q", n)),
-        (plant.GetOutputPort("v"), _indexed("plant.v", n)),
-        (command.GetOutputPort("command"), _indexed("command.y", n)),
+        (plant.q, _indexed("plant.q", n)),
+        (plant.v, _indexed("plant.v", n)),
+        (command.command, _indexed("command.y", n)),
         (executor.GetOutputPort("status"),
          [f"executor.{f}" for f in ChunkExecutor.STATUS_FIELDS] + _indexed("executor.reference", n)),
         (executor.GetOutputPort("request"),
          ["executor.request.request_id", "executor.request.t_request", "executor.request.t_start",
           "executor.request.s_start"] + _indexed("executor.request.q_start", n)),
-        (sensor.GetOutputPort("reading"), ["proprio.stamp"] + _indexed("proprio.q", n)),
-        (policy.GetOutputPort("status"), [f"policy.{f}" for f in AsyncPolicy.STATUS_FIELDS]),
+        (sensor.reading, ["proprio.stamp"] + _indexed("proprio.q", n)),
+        (server.policy.GetOutputPort("status"), [f"policy.{f}" for f in AsyncPolicy.STATUS_FIELDS]),
         (camera.GetOutputPort("last_capture"),
          ["camera.index", "camera.t_exposure", "camera.stamp", "camera.t_available"]
          + _indexed("camera.content", camera.world_size)),
     ]
-    if s.command.kind == "mpc":
-        signals.append((command.GetOutputPort("status"), [f"command.{f}" for f in LagMpc.STATUS_FIELDS]
+    if mpc is not None:
+        signals.append((mpc.GetOutputPort("status"), [f"command.{f}" for f in LagMpc.STATUS_FIELDS]
                         + _indexed("command.code", n) + _indexed("command.q_estimate", n)))
     if monitor is not None:
         signals.append((monitor.GetOutputPort("status"), [f"monitor.{f}" for f in TaskMonitor.STATUS_FIELDS]))
+    return signals
+
+
+def add_logger(b: DiagramBuilder, signals: list, period: float) -> tuple[VectorLogSink, list[str]]:
+    """One logger for every vector signal: a C++ Selector that stacks them and
+    a VectorLogSink; no Python callback per logged tick. (``concatenate``,
+    not a Multiplexer, whose output a change of time alone invalidates; for
+    the logger alone the difference was within measurement noise.)"""
     mux = b.AddNamedSystem("log_mux", concatenate([port.size() for port, _ in signals]))
     columns: list[str] = []
     for i, (port, names) in enumerate(signals):
@@ -266,23 +286,66 @@ def build(s: Scenario, record_command_inputs: bool = False) -> ClosedLoop:
         columns += names
     if len(set(columns)) != len(columns):
         raise AssertionError(f"duplicate log columns: {sorted(c for c in columns if columns.count(c) > 1)}")
-    logger = b.AddNamedSystem("logger", VectorLogSink(mux.get_output_port().size(), h))
+    logger = b.AddNamedSystem("logger", VectorLogSink(mux.get_output_port().size(), period))
     b.Connect(mux.get_output_port(), logger.get_input_port())
+    return logger, columns
 
+
+def add_recorders(b: DiagramBuilder, ports: dict, period: float) -> list:
+    """A ``VectorLogSink`` named ``"record_<name>"`` on each of ``ports``."""
     recorders = []
-    if record_command_inputs:
-        for name, port in (("reference", executor.GetOutputPort("reference")),
-                           ("joint_reading", sensor.GetOutputPort("reading"))):
-            rec = b.AddNamedSystem(f"record_{name}", VectorLogSink(port.size(), h))
-            b.Connect(port, rec.get_input_port())
-            recorders.append(rec)
+    for name, port in ports.items():
+        rec = b.AddNamedSystem(f"record_{name}", VectorLogSink(port.size(), period))
+        b.Connect(port, rec.get_input_port())
+        recorders.append(rec)
+    return recorders
 
+
+def build(s: Scenario, record_command_inputs: bool = False) -> ClosedLoop:
+    """Wire the closed loop for scenario ``s`` (validated first).
+
+    ``record_command_inputs``: also log the command stage's two inputs (the
+    executor's whole reference horizon and the joint reading) every tick, as
+    the stage sees them, into ``ClosedLoop.recorders`` (for replaying them,
+    e.g. to time MPC back-ends on the same problems)."""
+    n, h = arm.NUM_JOINTS, s.servo_period
+    validate(s, num_joints=n)
+    q0 = initial_pose(s)
+    b = DiagramBuilder()
+    # Every stage adds its leaves to this one builder (no nested diagram: each
+    # would cost a walk of its own on every simulator step, four per servo
+    # tick with the arm's 1 ms plant step).
+    plant, sample_period = add_plant_path(b, s, q0)
+    sensor = add_proprio_sensor(b, n, sample_period, h, s.delays.t_proprio - plant.reading_shift, q0,
+                                name="proprio")
+    world = _world(s)
+    camera = b.AddNamedSystem("camera", DelayedCamera(n + world.object_vector.size, s.camera.fps,
+                                                       s.delays.t_camera, s.delays.t_readout, s.camera.phase))
+    server = add_server(b, s, _policy_model(s, q0, world), world.task)
+    executor = add_executor(b, s, q0)
+    command, mpc = add_command(b, s, q0, sample_period)
+
+    b.Connect(plant.q_read, sensor.q_true)
+    monitor = add_world(b, s, world, plant, camera, executor)
+    # Server inputs, the seam, and the client.
+    b.Connect(camera.GetOutputPort("frame"), server.policy.GetInputPort("frame"))
+    b.Connect(sensor.reading, server.policy.GetInputPort("joint_reading"))
+    b.Connect(executor.GetOutputPort("request"), server.policy.GetInputPort("request"))
+    b.Connect(server.retimer.GetOutputPort("timed_chunk"), executor.GetInputPort("timed_chunk"))
+    b.Connect(server.policy.GetOutputPort("chunk_id"), executor.GetInputPort("chunk_id"))
+    b.Connect(executor.GetOutputPort("reference"), command.reference)
+    b.Connect(sensor.reading, command.joint_reading)
+    b.Connect(command.command, plant.command)
+
+    logger, columns = add_logger(b, _log_signals(plant, sensor, camera, server, executor, command, mpc, monitor), h)
+    recorders = add_recorders(b, {"reference": executor.GetOutputPort("reference"),
+                                  "joint_reading": sensor.reading} if record_command_inputs else {}, h)
     diagram = b.Build()
     diagram.set_name("rtvla_closed_loop")
     return ClosedLoop(scenario=s, diagram=diagram, plant=plant, sensor=sensor, camera=camera,
-                      policy=policy, adapter=adapter, retimer=retimer, executor=executor,
-                      command=command, logger=logger, columns=columns, initial_q=q0, monitor=monitor,
-                      objects=objects, recorders=recorders)
+                      policy=server.policy, adapter=server.adapter, retimer=server.retimer, executor=executor,
+                      command=command, mpc=mpc, logger=logger, columns=columns, initial_q=q0, monitor=monitor,
+                      objects=world.objects, recorders=recorders)
 
 
 @dataclass
@@ -294,7 +357,7 @@ class EpisodeResult:
         log: one row per servo tick (see ``rtvla.diagrams.logs``).
         chunks: one row per waypoint of every chunk the executor received.
         frames: one row per camera exposure.
-        summary: headline figures (see ``rtvla.analysis.summary``).
+        summary: headline figures (see ``rtvla.diagrams.summary``).
         wall_time: seconds of computer time the simulation took.
     """
 
@@ -336,9 +399,6 @@ def simulate(loop: ClosedLoop, progress: Callable[[float], None] | None = None,
 
 def run(s: Scenario, progress: Callable[[float], None] | None = None) -> EpisodeResult:
     """Build and simulate one episode of scenario ``s``; return its logs."""
-    from rtvla.analysis.summary import summarize
-    from rtvla.diagrams.logs import chunk_table, frame_table, log_frame
-
     loop = build(s)
     sim, wall = simulate(loop, progress)
     context = sim.get_context()

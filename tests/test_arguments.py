@@ -8,6 +8,7 @@ import re
 
 import numpy as np
 import pytest
+from pydrake.systems.framework import DiagramBuilder
 
 from rtvla.models import arm
 from rtvla.models.arguments import positive_finite, whole_number
@@ -17,9 +18,9 @@ from rtvla.systems.server.async_policy import AsyncPolicy, InferenceLatency
 from rtvla.systems.client.chunk_executor import ChunkExecutor
 from rtvla.systems.sensing.delayed_camera import DelayedCamera
 from rtvla.systems.client.lag_mpc import LagMpc
-from rtvla.systems.plant.lag_plant import LagPlant
-from rtvla.systems.sensing.proprio_sensor import ProprioSensor
-from rtvla.systems.client.reference_command import ReferenceCommand
+from rtvla.systems.plant.lag_plant import add_lag_plant
+from rtvla.systems.sensing.proprio_sensor import add_proprio_sensor
+from rtvla.systems.client.reference_command import add_reference_command
 from rtvla.systems.plant.servo_effects import ServoEffects
 
 
@@ -48,19 +49,22 @@ def test_positive_finite_refuses(value):
 
 Q = np.zeros(6)
 CASES = {
-    "command N=-1 (was a Drake abort)": (lambda: ReferenceCommand(6, -1),
+    "command N=-1 (was a Drake abort)": (lambda: add_reference_command(DiagramBuilder(), 6, -1),
                                          "ReferenceCommand: horizon N must be an integer >= 0, got -1"),
-    "command N=2.5": (lambda: ReferenceCommand(6, 2.5), "ReferenceCommand: horizon N must be an integer >= 0, got 2.5"),
-    "command n=0": (lambda: ReferenceCommand(0, 3), "ReferenceCommand: num_joints must be an integer >= 1, got 0"),
+    "command N=2.5": (lambda: add_reference_command(DiagramBuilder(), 6, 2.5),
+                      "ReferenceCommand: horizon N must be an integer >= 0, got 2.5"),
+    "command n=0": (lambda: add_reference_command(DiagramBuilder(), 0, 3),
+                    "ReferenceCommand: num_joints must be an integer >= 1, got 0"),
     "camera world -1 (was std::bad_alloc)": (lambda: DelayedCamera(-1, 30, 0.05, 0.03),
                                              "DelayedCamera: world_size must be an integer >= 1, got -1"),
     "camera world 2.5": (lambda: DelayedCamera(2.5, 30, 0.05, 0.03),
                          "DelayedCamera: world_size must be an integer >= 1, got 2.5"),
-    "sensor n=2.5": (lambda: ProprioSensor(2.5, 0.001, 0.004, 0.05),
+    "sensor n=2.5": (lambda: add_proprio_sensor(DiagramBuilder(), 2.5, 0.001, 0.004, 0.05),
                      "ProprioSensor: num_joints must be an integer >= 1, got 2.5"),
-    "sensor period nan": (lambda: ProprioSensor(6, 0.001, math.nan, 0.05, Q),
+    "sensor period nan": (lambda: add_proprio_sensor(DiagramBuilder(), 6, 0.001, math.nan, 0.05, Q),
                           "ProprioSensor: period must be a finite number > 0 s, got nan"),
-    "lag n=nan": (lambda: LagPlant(math.nan, 0.15, 0.004), "LagPlant: num_joints must be an integer >= 1, got nan"),
+    "lag n=nan": (lambda: add_lag_plant(DiagramBuilder(), math.nan, 0.15, 0.004),
+                  "LagPlant: num_joints must be an integer >= 1, got nan"),
     "executor n=2.5": (lambda: ChunkExecutor(2.5, 0.004, 5, 100, 0.1, 0.05, Q),
                        "ChunkExecutor: num_joints must be an integer >= 1, got 2.5"),
     "executor capacity 1": (lambda: ChunkExecutor(6, 0.004, 5, 1, 0.1, 0.05, Q),

@@ -14,9 +14,10 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
+from _stage_diagram import stage_diagram
 from rtvla.analysis.step_response import fit_first_order
 from rtvla.models import arm
-from rtvla.systems.plant.arm_plant import ArmPlant
+from rtvla.systems.plant.arm_plant import add_arm_plant
 
 TAU = 0.15
 N = arm.NUM_JOINTS
@@ -32,21 +33,20 @@ def _arm_plant(time_step=0.0):
     return plant, instance
 
 
-def _simulate(source, duration, arm_plant=None, q_start=HOME):
-    """Run ArmPlant driven by `source`; return (t, q, v, command) logged every 1 ms."""
+def _simulate(source, duration, q_start=HOME, **arm_args):
+    """Run the arm plant (``add_arm_plant(**arm_args)``) driven by `source`;
+    return (t, q, v, command) logged every 1 ms."""
     builder = DiagramBuilder()
-    stage = arm_plant if arm_plant is not None else ArmPlant()
-    builder.AddSystem(stage.diagram)
-    plant = stage
+    plant = add_arm_plant(builder, **arm_args)
     src = builder.AddSystem(source)
-    builder.Connect(src.get_output_port(), plant.GetInputPort("command"))
-    log_q = LogVectorOutput(plant.GetOutputPort("q"), builder, 0.001)
-    log_v = LogVectorOutput(plant.GetOutputPort("v"), builder, 0.001)
+    builder.Connect(src.get_output_port(), plant.command)
+    log_q = LogVectorOutput(plant.q, builder, 0.001)
+    log_v = LogVectorOutput(plant.v, builder, 0.001)
     log_y = LogVectorOutput(src.get_output_port(), builder, 0.001)
     diagram = builder.Build()
     simulator = Simulator(diagram)
     context = simulator.get_mutable_context()
-    plant.set_initial_q(plant.GetMyMutableContextFromRoot(context), q_start)
+    plant.set_initial_q(context, q_start)
     simulator.AdvanceTo(duration)
     lq, lv, ly = (log.FindLog(context) for log in (log_q, log_v, log_y))
     return lq.sample_times(), lq.data(), lv.data(), ly.data()
@@ -169,7 +169,8 @@ def test_plant_itself_clamps_actuation_to_effort_limits():
 
 
 def test_ports_attributes_and_feedthrough():
-    plant = ArmPlant()
+    plant, ports = stage_diagram(add_arm_plant)
+    servo = ports.servo
     assert plant.num_input_ports() == 1 and plant.num_output_ports() == 2
     assert plant.get_input_port(0).get_name() == "command"
     assert plant.GetInputPort("command").size() == N
@@ -178,34 +179,34 @@ def test_ports_attributes_and_feedthrough():
     assert not plant.HasDirectFeedthrough(0, 0)
     assert not plant.HasDirectFeedthrough(0, 1)
     assert not plant.HasAnyDirectFeedthrough()
-    assert plant.num_joints == N
-    assert (plant.tau, plant.period, plant.plant_step) == (0.15, 0.004, 0.001)
-    np.testing.assert_array_equal(plant.initial_q, HOME)
-    assert isinstance(plant.plant, MultibodyPlant) and plant.plant.time_step() == 0.001
-    assert plant.kp.shape == (N,) and plant.kd.shape == (N,)
-    assert np.all(plant.kp > 0) and np.all(plant.kd > 0)
+    assert ports.num_joints == N
+    assert (servo.tau, servo.period, servo.plant_step) == (0.15, 0.004, 0.001)
+    np.testing.assert_array_equal(servo.initial_q, HOME)
+    assert isinstance(ports.plant, MultibodyPlant) and ports.plant.time_step() == 0.001
+    assert servo.kp.shape == (N,) and servo.kd.shape == (N,)
+    assert np.all(servo.kp > 0) and np.all(servo.kd > 0)
     # kd/kp is the ramp lag tau; per-joint explicit step number far below 2.
-    np.testing.assert_allclose(plant.kd / plant.kp, TAU)
-    assert np.all(plant.plant_step * plant.kd / plant.nominal_inertia < 0.2)
-    assert plant.discrete_spectral_radius < 1.0
+    np.testing.assert_allclose(servo.kd / servo.kp, TAU)
+    assert np.all(servo.plant_step * servo.kd / servo.nominal_inertia < 0.2)
+    assert servo.discrete_spectral_radius < 1.0
     # no continuous state: the Simulator needs no integrator
     assert plant.CreateDefaultContext().num_continuous_states() == 0
 
 
 def test_default_context_starts_at_rest_at_initial_q():
     q1 = HOME + np.array([0.1, -0.1, 0.1, 0.2, -0.2, 0.3])
-    plant = ArmPlant(initial_q=q1)
+    plant, _ = stage_diagram(add_arm_plant, initial_q=q1)
     context = plant.CreateDefaultContext()
     np.testing.assert_array_equal(plant.GetOutputPort("q").Eval(context), q1)
     np.testing.assert_array_equal(plant.GetOutputPort("v").Eval(context), np.zeros(N))
     # Without set_initial_q the held target is already q1: the arm holds still.
     builder = DiagramBuilder()
-    builder.AddSystem(plant.diagram)
+    ports = add_arm_plant(builder, initial_q=q1)
     src = builder.AddSystem(ConstantVectorSource(q1))
-    builder.Connect(src.get_output_port(), plant.get_input_port(0))
+    builder.Connect(src.get_output_port(), ports.command)
     simulator = Simulator(builder.Build())
     simulator.AdvanceTo(0.5)
-    q = plant.GetOutputPort("q").Eval(plant.GetMyContextFromRoot(simulator.get_context()))
+    q = ports.q.Eval(ports.q.get_system().GetMyContextFromRoot(simulator.get_context()))
     np.testing.assert_allclose(q, q1, atol=1e-6)
 
 
@@ -224,7 +225,7 @@ def test_default_context_starts_at_rest_at_initial_q():
 )
 def test_bad_arguments_raise(kwargs, word):
     with pytest.raises(ValueError, match=word):
-        ArmPlant(**kwargs)
+        add_arm_plant(DiagramBuilder(), **kwargs)
 
 
 # --- time responses ---------------------------------------------------------------
@@ -238,7 +239,7 @@ def test_rest_at_home_with_gravity_compensation():
 
 
 def test_without_gravity_compensation_the_arm_sags():
-    t, q, _, _ = _simulate(ConstantVectorSource(HOME), 1.0, ArmPlant(gravity_compensation=False))
+    t, q, _, _ = _simulate(ConstantVectorSource(HOME), 1.0, gravity_compensation=False)
     assert np.abs(q[:, -1] - HOME).max() > 1e-2
 
 
@@ -246,21 +247,20 @@ def test_set_initial_q_resets_the_held_target():
     """Simulate, then move the arm with set_initial_q: it must not jump back."""
     q1 = HOME + 0.2
     builder = DiagramBuilder()
-    plant = ArmPlant()
-    builder.AddSystem(plant.diagram)
+    plant = add_arm_plant(builder)
     src = builder.AddSystem(ConstantVectorSource(q1))
-    builder.Connect(src.get_output_port(), plant.get_input_port(0))
+    builder.Connect(src.get_output_port(), plant.command)
     simulator = Simulator(builder.Build())
     context = simulator.get_mutable_context()
     simulator.AdvanceTo(0.2)  # arm moving from HOME towards q1
-    plant.set_initial_q(plant.GetMyMutableContextFromRoot(context), q1)
-    q = plant.GetOutputPort("q").Eval(plant.GetMyContextFromRoot(context))
+    plant.set_initial_q(context, q1)
+    q = plant.q.Eval(plant.q.get_system().GetMyContextFromRoot(context))
     np.testing.assert_array_equal(q, q1)
     simulator.AdvanceTo(0.4)
-    q = plant.GetOutputPort("q").Eval(plant.GetMyContextFromRoot(context))
+    q = plant.q.Eval(plant.q.get_system().GetMyContextFromRoot(context))
     np.testing.assert_allclose(q, q1, atol=1e-4)
     with pytest.raises(ValueError, match="q"):
-        plant.set_initial_q(plant.GetMyMutableContextFromRoot(context), np.zeros(3))
+        plant.set_initial_q(context, np.zeros(3))
 
 
 @pytest.mark.parametrize("joint", range(N))
@@ -295,10 +295,9 @@ def test_effort_saturation_limits_the_applied_torque():
     peaks = {}
     for saturate in (True, False):
         builder = DiagramBuilder()
-        plant = ArmPlant(effort_saturation=saturate)
-        builder.AddSystem(plant.diagram)
+        plant = add_arm_plant(builder, effort_saturation=saturate)
         src = builder.AddSystem(ConstantVectorSource(target))
-        builder.Connect(src.get_output_port(), plant.get_input_port(0))
+        builder.Connect(src.get_output_port(), plant.command)
         simulator = Simulator(builder.Build())
         mbp_context = plant.plant.GetMyContextFromRoot(simulator.get_context())
         peak = np.zeros(N)
@@ -324,59 +323,21 @@ def test_target_is_clamped_to_position_limits():
 # --- built into the caller's diagram --------------------------------------------
 
 
-def _run_both_ways(duration=0.3):
-    """The same step response from a standalone ArmPlant and from one built
-    into the caller's builder (``builder=``): (t, q, v) of each."""
-    target = HOME + np.array([0.05, -0.05, 0.04, 0.1, -0.1, 0.1])
-    out = []
-    for inline in (False, True):
-        builder = DiagramBuilder()
-        plant = ArmPlant(builder=builder, name="arm") if inline else ArmPlant()
-        if not inline:
-            builder.AddSystem(plant.diagram)
-        src = builder.AddSystem(ConstantVectorSource(target))
-        builder.Connect(src.get_output_port(), plant.GetInputPort("command"))
-        log_q = LogVectorOutput(plant.GetOutputPort("q"), builder, 0.001)
-        log_v = LogVectorOutput(plant.GetOutputPort("v"), builder, 0.001)
-        diagram = builder.Build()
-        simulator = Simulator(diagram)
-        context = simulator.get_mutable_context()
-        plant.set_initial_q(plant.GetMyMutableContextFromRoot(context), HOME)
-        simulator.AdvanceTo(duration)
-        out.append((log_q.FindLog(context).sample_times(), log_q.FindLog(context).data(),
-                    log_v.FindLog(context).data(), diagram))
-    return out
-
-
-def test_built_into_the_callers_diagram_it_is_the_same_plant_bit_for_bit():
-    (t0, q0, v0, _), (t1, q1, v1, diagram) = _run_both_ways()
-    np.testing.assert_array_equal(t0, t1)
-    np.testing.assert_array_equal(q0, q1)
-    np.testing.assert_array_equal(v0, v1)
-    assert np.abs(q1[:, -1] - q1[:, 0]).max() > 0.01  # it moved
-    # Its leaves are the caller's, named "<name>/<element>"; no nested diagram.
+def test_its_leaves_join_the_callers_diagram():
+    """The leaves are the caller's, named "<name>/<element>"; no nested diagram."""
+    builder = DiagramBuilder()
+    plant = add_arm_plant(builder, name="arm")
+    src = builder.AddSystem(ConstantVectorSource(HOME))
+    builder.Connect(src.get_output_port(), plant.command)
+    diagram = builder.Build()
     names = {s.get_name() for s in diagram.GetSystems()}
     assert {"arm/plant", "arm/hold", "arm/pd_feedback", "arm/split"} <= names
     assert all(type(s).__name__ != "Diagram" for s in diagram.GetSystems())
-
-
-def test_built_into_the_callers_diagram_it_has_the_same_ports_and_no_context_of_its_own():
-    builder = DiagramBuilder()
-    plant = ArmPlant(builder=builder, name="arm")
-    assert plant.GetInputPort("command").size() == N
-    assert plant.GetOutputPort("q").size() == N and plant.GetOutputPort("v").size() == N
-    assert plant.num_input_ports() == 1 and plant.num_output_ports() == 2
-    with pytest.raises(AttributeError, match="no Diagram of its own"):
-        plant.CreateDefaultContext()
-    src = builder.AddSystem(ConstantVectorSource(HOME))
-    builder.Connect(src.get_output_port(), plant.GetInputPort("command"))
-    context = builder.Build().CreateDefaultContext()
-    assert plant.GetMyMutableContextFromRoot(context) is context
+    context = diagram.CreateDefaultContext()
     q1 = HOME + 0.1
-    plant.set_initial_q(plant.GetMyMutableContextFromRoot(context), q1)
+    plant.set_initial_q(context, q1)
     # A port is evaluated in the context of the leaf that owns it.
-    q = plant.GetOutputPort("q")
-    np.testing.assert_array_equal(q.Eval(q.get_system().GetMyContextFromRoot(context)), q1)
+    np.testing.assert_array_equal(plant.q.Eval(plant.q.get_system().GetMyContextFromRoot(context)), q1)
 
 
 def test_outputs_depend_on_the_state_not_on_time():
@@ -384,11 +345,11 @@ def test_outputs_depend_on_the_state_not_on_time():
     not invalidate them (a Multiplexer or Demultiplexer in their path would,
     and so would everything downstream, on every 1 ms step)."""
     builder = DiagramBuilder()
-    plant = ArmPlant(builder=builder, name="arm")
+    plant = add_arm_plant(builder, name="arm")
     src = builder.AddSystem(ConstantVectorSource(HOME))
-    builder.Connect(src.get_output_port(), plant.GetInputPort("command"))
+    builder.Connect(src.get_output_port(), plant.command)
     context = builder.Build().CreateDefaultContext()
-    ports = [plant.GetOutputPort("q"), plant.GetOutputPort("v")]
+    ports = [plant.q, plant.v]
     for port in ports:
         port.Eval(port.get_system().GetMyContextFromRoot(context))
     context.SetTime(context.get_time() + 1e-4)

@@ -10,8 +10,8 @@ from pydrake.systems.primitives import VectorLogSink
 
 from rtvla.models.joint_history import JointHistory, aligned_reading, exposure_time, interpolate_reading
 from rtvla.systems.sensing.delayed_camera import DelayedCamera
-from rtvla.systems.plant.lag_plant import LagPlant
-from rtvla.systems.sensing.proprio_sensor import ProprioSensor
+from rtvla.systems.plant.lag_plant import add_lag_plant
+from rtvla.systems.sensing.proprio_sensor import add_proprio_sensor
 from rtvla.systems.rigs.sampled_sine import SampledSine
 
 
@@ -72,16 +72,14 @@ def test_aligned_reading_is_the_position_at_the_exposure():
     h, dt, tp, tc, tr = 0.004, 1e-4, 0.05, 0.055, 0.033
     b = DiagramBuilder()
     src = b.AddSystem(SampledSine([0.0], [0.3], 1.0, h))
-    plant = LagPlant(1, 0.15, dt)
-    sensor = ProprioSensor(1, dt, h, tp)
-    b.AddSystem(plant.diagram)
-    b.AddSystem(sensor.diagram)
+    plant = add_lag_plant(b, 1, 0.15, dt)
+    sensor = add_proprio_sensor(b, 1, dt, h, tp)
     cam = b.AddSystem(DelayedCamera(1, 30.0, tc, tr, 0.0123))
-    b.Connect(src.get_output_port(), plant.GetInputPort("command"))
-    b.Connect(plant.GetOutputPort("q"), sensor.GetInputPort("q_true"))
-    b.Connect(plant.GetOutputPort("q"), cam.GetInputPort("world"))
+    b.Connect(src.get_output_port(), plant.command)
+    b.Connect(plant.q, sensor.q_true)
+    b.Connect(plant.q, cam.GetInputPort("world"))
     log = b.AddSystem(VectorLogSink(2, h))
-    b.Connect(sensor.GetOutputPort("reading"), log.get_input_port())
+    b.Connect(sensor.reading, log.get_input_port())
     sim = Simulator(b.Build())
     ctx = sim.get_mutable_context()
     hist = JointHistory(1, capacity=64)
@@ -92,7 +90,7 @@ def test_aligned_reading_is_the_position_at_the_exposure():
     while t < 3.0:
         t = round(t + h, 9)
         sim.AdvanceTo(t)
-        r = sensor.GetOutputPort("reading").Eval(sensor.GetMyContextFromRoot(ctx))
+        r = sensor.reading.Eval(sensor.reading.get_system().GetMyContextFromRoot(ctx))
         hist.push(r[0], r[1:])
         f = cam.GetOutputPort("frame").Eval(cam_ctx)
         if f is not None and f.index not in seen and t > 1.0:

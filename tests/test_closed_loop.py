@@ -212,7 +212,7 @@ def test_with_fitted_effects_the_reading_starts_as_the_sensor_reads_the_resting_
     s = load_scenario("lag", "{duration: 0.2, plant: {effects: [{name: quantisation, params: {delta: [0.07]}}]}}")
     r = run(s)
     loop = build(s)
-    expected = loop.plant.effects.rest_reading(loop.initial_q)
+    expected = loop.plant.reading_at_rest(loop.initial_q)
     assert np.any(np.abs(expected - loop.initial_q) > 1e-6)  # the quantisation does change the reading
     q_read = r.log[[f"proprio.q[{i}]" for i in range(6)]].to_numpy()
     np.testing.assert_allclose(q_read[:40], np.tile(expected, (40, 1)), atol=1e-12)

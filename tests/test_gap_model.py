@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 from pydrake.systems.analysis import Simulator
 
+from _stage_diagram import stage_diagram
 from rtvla.analysis.gap.model import EFFECTS, ServoModel, read_grid, simulate_grid
-from rtvla.systems.plant.lag_plant import LagPlant
+from rtvla.systems.plant.lag_plant import add_lag_plant
 
 
 def test_replay_equals_lag_plant_exactly():
@@ -15,16 +16,16 @@ def test_replay_equals_lag_plant_exactly():
     rng = np.random.default_rng(1)
     y = np.cumsum(rng.normal(0, 0.01, (K, n)), axis=0)
     q0 = np.array([0.1, -0.2, 0.3])
-    plant = LagPlant(n, tau=tau, period=h, initial_q=q0)
-    sim = Simulator(plant.diagram)
+    plant, _ = stage_diagram(add_lag_plant, n, tau=tau, period=h, initial_q=q0)
+    sim = Simulator(plant)
     ctx = sim.get_mutable_context()
-    port = plant.diagram.get_input_port(0)
+    port = plant.get_input_port(0)
     q_drake = np.empty((K + 1, n))
     for k in range(K):
-        q_drake[k] = plant.diagram.GetOutputPort("q").Eval(ctx)  # the value a logger sees at t_k
+        q_drake[k] = plant.GetOutputPort("q").Eval(ctx)  # the value a logger sees at t_k
         port.FixValue(ctx, y[k])
         sim.AdvanceTo((k + 1) * h)
-    q_drake[K] = plant.diagram.GetOutputPort("q").Eval(ctx)
+    q_drake[K] = plant.GetOutputPort("q").Eval(ctx)
     q_replay = simulate_grid(ServoModel(tau, h, 0.05), y, q0)
     assert np.array_equal(q_drake, q_replay)
 

@@ -16,8 +16,8 @@ from rtvla.models.mpc_qp import (CODE_FALLBACK_FAILED, CODE_HOLD, CODE_OPTIMAL, 
                                  DenseActiveSetBackend, MpcController, MpcLimits, MpcProblem, MpcWeights,
                                  make_backend)
 from rtvla.systems.client.lag_mpc import LagMpc
-from rtvla.systems.plant.lag_plant import LagPlant
-from rtvla.systems.sensing.proprio_sensor import ProprioSensor
+from rtvla.systems.plant.lag_plant import add_lag_plant
+from rtvla.systems.sensing.proprio_sensor import add_proprio_sensor
 
 H, TAU, N, NJ = 0.004, 0.15, 10, 2
 LIMITS = MpcLimits(lower=[-2.0, -2.0], upper=[2.0, 2.0], velocity=[3.0, 3.0], acceleration=[80.0, 80.0],
@@ -73,12 +73,10 @@ def loop(command, t_end=0.8, r=ramp, horizon=N):
     """LagPlant + ProprioSensor + a reference source + ``command`` (a LagMpc,
     or None for command = reference). Returns the log (rows = ticks) and the simulator."""
     b = DiagramBuilder()
-    plant = LagPlant(NJ, TAU, H, initial_q=Q0)
-    b.AddSystem(plant.diagram)
-    sensor = ProprioSensor(NJ, H, H, 0.05, Q0)
-    b.AddSystem(sensor.diagram)
+    plant = add_lag_plant(b, NJ, TAU, H, initial_q=Q0)
+    sensor = add_proprio_sensor(b, NJ, H, H, 0.05, Q0)
     src = b.AddSystem(horizon_source(r, horizon, t_end + 0.1))
-    b.Connect(plant.GetOutputPort("q"), sensor.GetInputPort("q_true"))
+    b.Connect(plant.q, sensor.q_true)
     if command is None:
         from pydrake.systems.primitives import MatrixGain
         pick = np.zeros((NJ, (horizon + 1) * NJ))
@@ -89,15 +87,15 @@ def loop(command, t_end=0.8, r=ramp, horizon=N):
     else:
         b.AddSystem(command)
         b.Connect(src.get_output_port(), command.GetInputPort("reference"))
-        b.Connect(sensor.GetOutputPort("reading"), command.GetInputPort("joint_reading"))
+        b.Connect(sensor.reading, command.GetInputPort("joint_reading"))
         out = command.GetOutputPort("command")
-    b.Connect(out, plant.GetInputPort("command"))
-    logs = {"q": LogVectorOutput(plant.GetOutputPort("q"), b, H), "y": LogVectorOutput(out, b, H),
+    b.Connect(out, plant.command)
+    logs = {"q": LogVectorOutput(plant.q, b, H), "y": LogVectorOutput(out, b, H),
             "ref": LogVectorOutput(src.get_output_port(), b, H)}
     if command is not None:
         logs["status"] = LogVectorOutput(command.GetOutputPort("status"), b, H)
     sim = Simulator(b.Build())
-    sensor.set_initial_q(sensor.GetMyMutableContextFromRoot(sim.get_mutable_context()), Q0)
+    sensor.set_initial_q(sim.get_mutable_context(), Q0)
     sim.AdvanceTo(t_end)
     ctx = sim.get_context()
     data = {k: v.FindLog(ctx).data().T for k, v in logs.items()}
@@ -366,7 +364,7 @@ def test_the_scenario_closed_loop_with_the_mpc_runs_and_beats_the_baseline():
 
     log_b, sb, _, _ = run_loop(scenario_for(3.0, "reference", 3.0, plant="lag"))
     log_m, sm, loop_m, _ = run_loop(scenario_for(3.0, "mpc", 3.0, plant="lag"))
-    assert isinstance(loop_m.command, LagMpc)
+    assert isinstance(loop_m.mpc, LagMpc)
     assert sm["tracking_rms"] < 0.3 * sb["tracking_rms"]
     assert log_m["command.n_fallback"].iloc[-1] == 0
     assert {"command.code[0]", "command.q_estimate[5]"} <= set(log_m.columns)

@@ -10,20 +10,21 @@ from pydrake.systems.primitives import VectorLogSink, ZeroOrderHold
 from pydrake.trajectories import PiecewisePolynomial
 from pydrake.systems.primitives import TrajectorySource
 
-from rtvla.systems.sensing.proprio_sensor import ProprioSensor
+from _stage_diagram import stage_diagram
+from rtvla.systems.sensing.proprio_sensor import add_proprio_sensor
 
 
 def test_ports_and_feedthrough():
-    s = ProprioSensor(6, 0.001, 0.004, 0.05)
+    s, _ = stage_diagram(add_proprio_sensor, 6, 0.001, 0.004, 0.05)
     assert s.GetInputPort("q_true").size() == 6
     assert s.GetOutputPort("reading").size() == 7
     assert not s.HasAnyDirectFeedthrough()
 
 
 def test_initial_reading_is_the_rest_pose():
-    s = ProprioSensor(3, 0.004, 0.004, 0.05)
+    s, ports = stage_diagram(add_proprio_sensor, 3, 0.004, 0.004, 0.05)
     c = s.CreateDefaultContext()
-    s.set_initial_q(c, [0.1, 0.2, 0.3])
+    ports.set_initial_q(c, [0.1, 0.2, 0.3])
     s.GetInputPort("q_true").FixValue(c, np.zeros(3))
     np.testing.assert_array_equal(s.GetOutputPort("reading").Eval(c), [0.0, 0.1, 0.2, 0.3])
 
@@ -39,28 +40,24 @@ def test_initial_reading_is_the_rest_pose():
     (0.0005, 0.004, 0.0511), # remainder of 6 steps of 8 at 0.5 ms: a 1 ms grid
     (0.001, 0.004, 0.0495),  # remainder of 1 step: the plant step
 ])
-@pytest.mark.parametrize("inline", [False, True], ids=["standalone", "inline"])
-def test_reading_holds_q_delayed_by_t_proprio(dt, h, t_proprio, inline):
+def test_reading_holds_q_delayed_by_t_proprio(dt, h, t_proprio):
     """A piecewise-constant plant output (a ZOH of a fast ramp at dt) through
     the sensor: the reading stamped t holds q(t - t_proprio) exactly, with
-    q(s) the value a sampler sees at s (constant on (t_{j-1}, t_j]). The same
-    whether the sensor is its own diagram or built into the caller's."""
+    q(s) the value a sampler sees at s (constant on (t_{j-1}, t_j])."""
     rate = 1000.0
     b = DiagramBuilder()
     src = b.AddSystem(TrajectorySource(PiecewisePolynomial.FirstOrderHold([0.0, 10.0], [[1.0, 1.0 + rate * 10.0]])))
     plant = b.AddSystem(ZeroOrderHold(dt, 1))  # value changes just after each t_j to u(t_j)
-    sensor = ProprioSensor(1, dt, h, t_proprio, builder=b if inline else None)
-    if not inline:
-        b.AddSystem(sensor.diagram)
+    sensor = add_proprio_sensor(b, 1, dt, h, t_proprio)
     b.Connect(src.get_output_port(), plant.get_input_port())
-    b.Connect(plant.get_output_port(), sensor.GetInputPort("q_true"))
+    b.Connect(plant.get_output_port(), sensor.q_true)
     log_q = b.AddSystem(VectorLogSink(1, dt))
     log_r = b.AddSystem(VectorLogSink(2, h))
     b.Connect(plant.get_output_port(), log_q.get_input_port())
-    b.Connect(sensor.GetOutputPort("reading"), log_r.get_input_port())
+    b.Connect(sensor.reading, log_r.get_input_port())
     d = b.Build()
     sim = Simulator(d)
-    sensor.set_initial_q(sensor.GetMyMutableContextFromRoot(sim.get_mutable_context()), [1.0])
+    sensor.set_initial_q(sim.get_mutable_context(), [1.0])
     plant_ctx = plant.GetMyMutableContextFromRoot(sim.get_mutable_context())
     plant_ctx.SetDiscreteState([1.0])
     sim.AdvanceTo(0.2)
@@ -97,13 +94,11 @@ def test_reading_holds_q_delayed_by_t_proprio(dt, h, t_proprio, inline):
 def test_only_the_elements_the_delay_needs(dt, t_proprio, elements):
     """Every element is a leaf the simulator visits on every step, and only the
     remainder below one servo period runs at the plant step."""
-    s = ProprioSensor(6, dt, 0.004, t_proprio)
-    assert [x.get_name() for x in s.diagram.GetSystems()] == elements
+    s, ports = stage_diagram(add_proprio_sensor, 6, dt, 0.004, t_proprio, name="proprio")
+    assert [x.get_name() for x in s.GetSystems()] == [f"proprio/{e}" for e in elements]
+    assert [x.get_name() for x in ports.leaves] == [f"proprio/{e}" for e in elements]
     assert not s.HasAnyDirectFeedthrough()
-    b = DiagramBuilder()
-    inline = ProprioSensor(6, dt, 0.004, t_proprio, builder=b, name="proprio")
-    assert inline.GetInputPort("q_true").size() == 6 and inline.GetOutputPort("reading").size() == 7
-    assert [x.get_name() for x in b.GetSystems()] == [f"proprio/{e}" for e in elements]
+    assert ports.q_true.size() == 6 and ports.reading.size() == 7
 
 
 @pytest.mark.parametrize("dt,h,t_proprio,period", [
@@ -116,15 +111,15 @@ def test_only_the_elements_the_delay_needs(dt, t_proprio, elements):
 def test_remainder_runs_on_the_coarsest_exact_grid(dt, h, t_proprio, period):
     """The remainder's events are the costly ones (they fire between ticks):
     it runs on the coarsest grid whose times are the plant's own step times."""
-    s = ProprioSensor(6, dt, h, t_proprio)
+    s = add_proprio_sensor(DiagramBuilder(), 6, dt, h, t_proprio)
     assert s.remainder_period == period
-    remainder = [x for x in s.diagram.GetSystems() if x.get_name() == "remainder"][0]
+    remainder = [x for x in s.leaves if x.get_name() == "proprio/remainder"][0]
     timing = remainder.GetUniquePeriodicDiscreteUpdateAttribute()
     assert (timing.period_sec(), timing.offset_sec()) == (period, 0.0)
 
 
 def test_bad_arguments_name_the_field():
     with pytest.raises(ValueError, match="t_proprio"):
-        ProprioSensor(6, 0.001, 0.004, -0.01)
+        add_proprio_sensor(DiagramBuilder(), 6, 0.001, 0.004, -0.01)
     with pytest.raises(ValueError, match="period"):
-        ProprioSensor(6, 0.003, 0.004, 0.05)
+        add_proprio_sensor(DiagramBuilder(), 6, 0.003, 0.004, 0.05)

@@ -3,10 +3,14 @@
 import numpy as np
 import pytest
 from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ConstantVectorSource
+
+from _stage_diagram import stage_diagram
 
 from rtvla.models.retiming import uniform_squeeze
 from rtvla.systems.messages import ActionChunk, SpeedProfile, TimedChunk
-from rtvla.systems.client.reference_command import ReferenceCommand
+from rtvla.systems.client.reference_command import add_reference_command
 from rtvla.systems.server.speed_adapter import SpeedAdapter
 from rtvla.systems.server.temporal_retimer import TemporalRetimer
 
@@ -89,7 +93,7 @@ def test_uniform_squeeze_validates_its_inputs():
 
 
 def test_reference_command_is_r0_with_feedthrough_from_reference_only():
-    cmd = ReferenceCommand(3, 4)
+    cmd, _ = stage_diagram(add_reference_command, 3, 4)
     assert cmd.GetInputPort("reference").size() == 15
     assert cmd.GetInputPort("joint_reading").size() == 4
     assert cmd.GetOutputPort("command").size() == 3
@@ -104,19 +108,15 @@ def test_reference_command_is_r0_with_feedthrough_from_reference_only():
     np.testing.assert_array_equal(cmd.GetOutputPort("command").Eval(c), [0.0, 1.0, 2.0])
 
 
-def test_reference_command_is_one_leaf_and_the_same_built_into_the_callers_diagram():
-    from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.primitives import ConstantVectorSource
-
-    cmd = ReferenceCommand(3, 4)
-    assert len(cmd.diagram.GetSystems()) == 1
+def test_reference_command_is_one_leaf_of_the_callers_diagram():
     b = DiagramBuilder()
-    inline = ReferenceCommand(3, 4, builder=b, name="command")
+    cmd = add_reference_command(b, 3, 4, name="command")
+    assert [s.get_name() for s in b.GetSystems()] == ["command/pick_r0"]
     ref = b.AddSystem(ConstantVectorSource(np.arange(15.0)))
     reading = b.AddSystem(ConstantVectorSource(np.zeros(4)))
-    b.Connect(ref.get_output_port(), inline.GetInputPort("reference"))
-    b.Connect(reading.get_output_port(), inline.GetInputPort("joint_reading"))
+    b.Connect(ref.get_output_port(), cmd.reference)
+    b.Connect(reading.get_output_port(), cmd.joint_reading)
     context = b.Build().CreateDefaultContext()
-    out = inline.GetOutputPort("command")
+    out = cmd.command
     assert out.get_system().get_name() == "command/pick_r0"
     np.testing.assert_array_equal(out.Eval(out.get_system().GetMyContextFromRoot(context)), [0.0, 1.0, 2.0])

@@ -10,9 +10,10 @@ from pydrake.systems.framework import DiagramBuilder
 from rtvla.analysis.gap.fit import GapData
 from rtvla.analysis.gap.model import ServoModel, predict_readings
 from rtvla.models import arm
-from rtvla.systems.plant.lag_plant import LagPlant
-from rtvla.systems.sensing.proprio_sensor import ProprioSensor
-from rtvla.systems.plant.servo_effects import PARAMS, PlantWithEffects, ServoEffects, arm_gravity, check_effects
+from rtvla.systems.plant.lag_plant import add_lag_plant
+from rtvla.systems.sensing.proprio_sensor import add_proprio_sensor
+from rtvla.systems.plant.servo_effects import PARAMS, ServoEffects, check_effects
+from rtvla.systems.plant.with_effects import add_servo_effects, arm_gravity
 
 H, TAU, T_PROPRIO, K = 0.004, 0.15, 0.05, 500
 N = arm.NUM_JOINTS
@@ -41,17 +42,17 @@ def _commands():
 
 def _drake_readings(effects, y, q0):
     b = DiagramBuilder()
-    plant = LagPlant(N, tau=TAU, period=H, initial_q=q0, builder=b, name="plant")
-    wrapped = PlantWithEffects(b, plant, effects, TAU, H, H, q0)
-    sensor = ProprioSensor(N, H, H, T_PROPRIO - wrapped.reading_shift, q0, builder=b, name="proprio")
-    b.Connect(wrapped.GetOutputPort("q_read"), sensor.GetInputPort("q_true"))
-    b.ExportInput(wrapped.GetInputPort("command"), "command")
-    b.ExportOutput(sensor.GetOutputPort("reading"), "reading")
+    plant = add_lag_plant(b, N, tau=TAU, period=H, initial_q=q0, name="plant")
+    wrapped = add_servo_effects(b, plant, effects, TAU, H, H, q0)
+    sensor = add_proprio_sensor(b, N, H, H, T_PROPRIO - wrapped.reading_shift, q0, name="proprio")
+    b.Connect(wrapped.q_read, sensor.q_true)
+    b.ExportInput(wrapped.command, "command")
+    b.ExportOutput(sensor.reading, "reading")
     diagram = b.Build()
     sim = Simulator(diagram)
     ctx = sim.get_mutable_context()
     wrapped.set_initial_q(ctx, q0)
-    sensor.set_initial_q(sensor.GetMyMutableContextFromRoot(ctx), wrapped.effects.rest_reading(q0))
+    sensor.set_initial_q(ctx, wrapped.reading_at_rest(q0))
     out = np.empty((K, N))
     for k in range(K):
         diagram.get_input_port(0).FixValue(ctx, y[k])

@@ -1,13 +1,12 @@
-"""stage_wiring: Selector stand-ins for Multiplexer / Demultiplexer that do not
-depend on time, and the builder that puts a stage's leaves into its caller's
-diagram."""
+"""plumbing: Selector stand-ins for Multiplexer / Demultiplexer that do not
+depend on time."""
 
 import numpy as np
 import pytest
 from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, Demultiplexer, Multiplexer, ZeroOrderHold
 
-from rtvla.systems.stage_wiring import InlineBuilder, concatenate, split, stage_builder
+from rtvla.systems.plumbing import concatenate, split
 
 
 def _wire(system, inputs):
@@ -63,23 +62,3 @@ def test_sizes_and_names_must_agree():
         concatenate([1, 2], ["a"])
     with pytest.raises(ValueError, match="2 sizes but 3"):
         split([1, 2], ["a", "b", "c"])
-
-
-def test_inline_builder_adds_named_leaves_to_the_callers_builder_and_records_ports():
-    b = DiagramBuilder()
-    assert isinstance(stage_builder(None, None), DiagramBuilder)
-    ib = stage_builder(b, "stage")
-    assert isinstance(ib, InlineBuilder)
-    hold = ib.AddNamedSystem("hold", ZeroOrderHold(0.1, 2))
-    ib.ExportInput(hold.get_input_port(), "u")
-    ib.ExportOutput(hold.get_output_port(), "y")
-    with pytest.raises(ValueError, match="exported twice"):
-        ib.ExportOutput(hold.get_output_port(), "y")
-    d = ib.Build()
-    assert [s.get_name() for s in b.GetSystems()] == ["stage/hold"]
-    assert d.GetInputPort("u") is not None and d.GetOutputPort("y").get_system().get_name() == "stage/hold"
-    assert d.num_input_ports() == 1 and d.num_output_ports() == 1
-    with pytest.raises(RuntimeError, match="no output port named 'z'"):
-        d.GetOutputPort("z")
-    with pytest.raises(ValueError, match="needs a name"):
-        InlineBuilder(b, "")

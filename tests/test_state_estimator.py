@@ -17,8 +17,8 @@ from pydrake.systems.primitives import LogVectorOutput, TrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from rtvla.models.state_estimator import LagStateEstimator
-from rtvla.systems.plant.lag_plant import LagPlant
-from rtvla.systems.sensing.proprio_sensor import ProprioSensor
+from rtvla.systems.plant.lag_plant import add_lag_plant
+from rtvla.systems.sensing.proprio_sensor import add_proprio_sensor
 
 H, TAU = 0.004, 0.15
 
@@ -112,14 +112,11 @@ def test_matches_proprio_sensor_and_lag_plant_in_a_diagram():
     values = rng.normal(size=(n, times.size))
     b = DiagramBuilder()
     src = b.AddSystem(TrajectorySource(PiecewisePolynomial.ZeroOrderHold(times, values)))
-    plant = LagPlant(n, TAU, H)
-    b.AddSystem(plant.diagram)
-    sensor = ProprioSensor(n, H, H, t_proprio)
-    b.AddSystem(sensor.diagram)
-    b.Connect(src.get_output_port(), plant.GetInputPort("command"))
-    b.Connect(plant.GetOutputPort("q"), sensor.GetInputPort("q_true"))
-    logs = [LogVectorOutput(port, b, H) for port in
-            (src.get_output_port(), plant.GetOutputPort("q"), sensor.GetOutputPort("reading"))]
+    plant = add_lag_plant(b, n, TAU, H)
+    sensor = add_proprio_sensor(b, n, H, H, t_proprio)
+    b.Connect(src.get_output_port(), plant.command)
+    b.Connect(plant.q, sensor.q_true)
+    logs = [LogVectorOutput(port, b, H) for port in (src.get_output_port(), plant.q, sensor.reading)]
     sim = Simulator(b.Build())
     sim.AdvanceTo(0.6)
     ctx = sim.get_context()

@@ -2,7 +2,8 @@
 
 ``simulate_led``: ``LedStrip`` -> ``DelayedCamera``. ``simulate_sway``:
 ``SampledSine`` -> plant (``LagPlant`` or ``ArmPlant``) -> ``ProprioSensor``,
-all three into ``SwayRig`` -> ``DelayedCamera`` (the fast camera). Both
+all three into ``SwayRig`` -> ``DelayedCamera`` (the fast camera); the
+diagrams come from ``rtvla.diagrams.calibration_rigs``. Both
 return what a real recording gives (uint8 frames with stamps and arrival
 times; for the sway also the host's log of commands and readings) plus the
 true values, so the estimators can be scored.
@@ -44,16 +45,12 @@ from typing import Optional
 
 import numpy as np
 from pydrake.systems.analysis import Simulator
-from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import VectorLogSink
 
 from rtvla.analysis.calibration.lag_model import lag_phase
 from rtvla.analysis.calibration.readers import FrameSet, JointLog
-from rtvla.systems.sensing.delayed_camera import DelayedCamera
-from rtvla.systems.rigs.led_strip import LedStrip, LedStripLayout
-from rtvla.systems.sensing.proprio_sensor import ProprioSensor
-from rtvla.systems.rigs.sampled_sine import SampledSine
-from rtvla.systems.rigs.sway_rig import SwayRig, SwayRigLayout
+from rtvla.diagrams.calibration_rigs import build_led_rig, build_sway_rig
+from rtvla.systems.rigs.led_strip import LedStripLayout
+from rtvla.systems.rigs.sway_rig import SwayRigLayout
 
 
 @dataclass(frozen=True)
@@ -134,12 +131,8 @@ def simulate_led(t_camera: float, t_readout: float, *, fps: float = 30.0, phase:
         k = int(round((t - phase) * fps))
         return float(offsets[k]) if 0 <= k < offsets.size else 0.0
 
-    b = DiagramBuilder()
-    strip = b.AddSystem(LedStrip(layout, time_offset))
-    size = layout.shape[0] * layout.shape[1]
-    cam = b.AddSystem(DelayedCamera(size, fps, t_camera, t_readout, phase))
-    b.Connect(strip.get_output_port(), cam.GetInputPort("world"))
-    rows = _capture(b.Build(), cam, n_frames, fps, phase)
+    diagram, cam = build_led_rig(layout, fps, t_camera, t_readout, phase, time_offset)
+    rows = _capture(diagram, cam, n_frames, fps, phase)
     frames, t_exp = _finish(rows, layout.shape, imperfections, rng)
     return LedRecording(frames, layout, t_exp, {"t_camera": t_camera, "t_readout": t_readout})
 
@@ -197,37 +190,11 @@ class SwayRecording:
     truth: dict
 
 
-def _sway_plant(cfg: SwayConfig):
-    if cfg.plant == "lag":
-        from rtvla.systems.plant.lag_plant import LagPlant
-
-        step = cfg.plant_step or 1e-4
-        return LagPlant(1, cfg.tau, step), 1, step, np.zeros(1)
-    if cfg.plant == "arm":
-        from rtvla.models import arm
-        from rtvla.systems.plant.arm_plant import ArmPlant
-
-        step = cfg.plant_step or 1e-3
-        return ArmPlant(tau=cfg.tau, period=cfg.servo_period, plant_step=step), arm.NUM_JOINTS, step, \
-            np.array(arm.HOME_Q)
-    raise ValueError(f"simulate_sway: plant must be 'lag' or 'arm', got {cfg.plant!r}")
-
-
 def simulate_sway(cfg: SwayConfig = SwayConfig(), imperfections: Imperfections = Imperfections(),
                   seed: int = 0) -> SwayRecording:
     """Film the sway rig (module docstring); frames before ``settle`` are dropped."""
     rng = np.random.default_rng(seed)
     settle = max(1.0, 8.0 * cfg.tau) if cfg.settle is None else float(cfg.settle)
-    plant, n, step, q0 = _sway_plant(cfg)
-    j = cfg.joint if cfg.plant == "arm" else 0
-    h = cfg.servo_period
-    amp = np.zeros(n)
-    amp[j] = cfg.amplitude
-    b = DiagramBuilder()
-    src = b.AddSystem(SampledSine(q0, amp, cfg.frequency, h, cfg.time_phase))
-    b.AddSystem(plant.diagram)
-    sensor = ProprioSensor(n, step, h, cfg.t_proprio, q0)
-    b.AddSystem(sensor.diagram)
     n_frames = int(math.floor((settle + cfg.duration) * cfg.fps))
     offsets = _normal(rng, imperfections.exposure_jitter, n_frames + 2)
     time_offset = None
@@ -239,28 +206,14 @@ def simulate_sway(cfg: SwayConfig = SwayConfig(), imperfections: Imperfections =
             k = int(round((t - cfg.camera_phase) * cfg.fps))
             return float(offsets[k]) if 0 <= k < offsets.size else 0.0
 
-    rig = b.AddSystem(SwayRig(n, j, h, cfg.frequency, cfg.display_latency, float(q0[j]), cfg.amplitude,
-                              cfg.time_phase, layout=cfg.layout, time_offset=time_offset))
-    cam = b.AddSystem(DelayedCamera(int(np.prod(rig.shape)), cfg.fps, cfg.t_camera, cfg.t_readout,
-                                    cfg.camera_phase))
-    b.Connect(src.get_output_port(), plant.GetInputPort("command"))
-    b.Connect(plant.GetOutputPort("q"), sensor.GetInputPort("q_true"))
-    b.Connect(src.get_output_port(), rig.GetInputPort("command"))
-    b.Connect(sensor.GetOutputPort("reading"), rig.GetInputPort("reading"))
-    b.Connect(plant.GetOutputPort("q"), rig.GetInputPort("q_true"))
-    if time_offset is not None:
-        b.Connect(plant.GetOutputPort("v"), rig.GetInputPort("v_true"))
-    b.Connect(rig.GetOutputPort("image"), cam.GetInputPort("world"))
-    log_cmd = b.AddSystem(VectorLogSink(n, h))
-    log_rep = b.AddSystem(VectorLogSink(1 + n, h))
-    b.Connect(src.get_output_port(), log_cmd.get_input_port())
-    b.Connect(sensor.GetOutputPort("reading"), log_rep.get_input_port())
-    diagram = b.Build()
+    sway = build_sway_rig(cfg.plant, cfg.tau, cfg.servo_period, cfg.plant_step, cfg.t_proprio, cfg.joint,
+                          cfg.amplitude, cfg.frequency, cfg.time_phase, cfg.display_latency, cfg.layout, cfg.fps,
+                          cfg.t_camera, cfg.t_readout, cfg.camera_phase, time_offset)
+    j, step, cam, h = (cfg.joint if cfg.plant == "arm" else 0), sway.plant_step, sway.camera, cfg.servo_period
     # The arm starts at rest at the sway's centre (the sensor too).
-    sim = Simulator(diagram)
+    sim = Simulator(sway.diagram)
     ctx = sim.get_mutable_context()
-    sensor.set_initial_q(sensor.GetMyMutableContextFromRoot(ctx), q0)
-    plant.set_initial_q(plant.GetMyMutableContextFromRoot(ctx), q0)
+    sway.set_initial_state(ctx)
     cam_ctx = cam.GetMyContextFromRoot(ctx)
     sim.Initialize()
     port = cam.GetOutputPort("last_capture")
@@ -269,8 +222,8 @@ def simulate_sway(cfg: SwayConfig = SwayConfig(), imperfections: Imperfections =
         sim.AdvanceTo(cfg.camera_phase + (k + 0.5) / cfg.fps)
         row = port.Eval(cam_ctx)
         rows.append((row[:4].copy(), np.asarray(row[4:], dtype=np.float32)))
-    frames, _ = _finish(rows, rig.shape, imperfections, rng, start_time=settle)
-    lc, lr = log_cmd.FindLog(ctx), log_rep.FindLog(ctx)
+    frames, _ = _finish(rows, sway.rig.shape, imperfections, rng, start_time=settle)
+    lc, lr = sway.log_command.FindLog(ctx), sway.log_reading.FindLog(ctx)
     tc, yc = lc.sample_times(), lc.data()[j]
     rep = lr.data()
     keep_c = tc >= settle

@@ -4,8 +4,9 @@ The gap workflow fits effects in its numpy replay (``model``); item 5 of issue
 7 puts them into the Drake plant path (``rtvla.systems.plant.servo_effects``,
 scenario ``plant.effects``). This module closes the loop: it builds a small
 Drake diagram from the *same systems* the closed loop uses for a scenario's
-plant -- the first-order lag ``LagPlant`` (the model the gap is measured
-against), wrapped in ``PlantWithEffects`` when the scenario has effects --
+plant (``rtvla.diagrams.plant_path.build_command_replay``) -- the
+first-order lag ``LagPlant`` (the model the gap is measured against), with
+``ServoEffects`` around it when the scenario has effects --
 drives it with the log's commands (held on the servo grid, as the servo
 samples them), records what the encoder reads and the link position every
 servo period, and evaluates them at the log's stamps: a reading stamped ``t``
@@ -23,7 +24,10 @@ import copy
 
 import numpy as np
 
+from pydrake.systems.analysis import Simulator
+
 from rtvla.analysis.gap.model import EFFECTS, ServoModel, read_grid
+from rtvla.diagrams.plant_path import build_command_replay
 
 
 def model_from_scenario(scenario) -> ServoModel:
@@ -61,44 +65,16 @@ def resimulate(scenario, data) -> list:
     """Drake's predictions for ``data`` (a ``fit.GapData``) through
     ``scenario``'s plant path (module docstring): one array per channel,
     readings then camera frames, as ``fit.residuals`` orders them."""
-    from pydrake.systems.analysis import Simulator
-    from pydrake.systems.framework import DiagramBuilder
-    from pydrake.systems.primitives import VectorLogSink
-    from pydrake.systems.primitives import TrajectorySource
-    from pydrake.trajectories import PiecewisePolynomial
-
-    from rtvla.systems.plant.lag_plant import LagPlant
-    from rtvla.systems.plant.servo_effects import PlantWithEffects
-
     n, h = data.num_joints, scenario.servo_period
     K = data.y_grid.shape[0]
-    b = DiagramBuilder()
-    plant = LagPlant(n, tau=scenario.plant.tau, period=h, initial_q=data.q0, builder=b, name="plant")
-    shift = 0.0
-    read_port = link_port = plant.GetOutputPort("q")
-    if scenario.plant.effects:
-        plant = PlantWithEffects(b, plant, {e.name: e.params for e in scenario.plant.effects}, scenario.plant.tau,
-                                 h, h, data.q0)
-        shift = plant.reading_shift
-        read_port, link_port = plant.GetOutputPort("q_read"), plant.GetOutputPort("q")
-    # The held commands on Drake's clock (t0 -> 0): y[k] on [k h, (k + 1) h).
-    times = h * np.arange(K + 1)
-    y = np.vstack([data.y_grid, data.y_grid[-1:]])
-    src = b.AddSystem(TrajectorySource(PiecewisePolynomial.ZeroOrderHold(times, y.T)))
-    b.Connect(src.get_output_port(), plant.GetInputPort("command"))
-    logs = []
-    for port in (read_port, link_port):
-        sink = b.AddSystem(VectorLogSink(n, h))
-        b.Connect(port, sink.get_input_port())
-        logs.append(sink)
-    diagram = b.Build()
-    sim = Simulator(diagram)
+    replay = build_command_replay(scenario, data.q0, data.y_grid)
+    sim = Simulator(replay.diagram)
     ctx = sim.get_mutable_context()
-    plant.set_initial_q(plant.GetMyMutableContextFromRoot(ctx), data.q0)
+    replay.plant.set_initial_q(ctx, data.q0)
     sim.AdvanceTo(K * h)
     # A sink at t_k records the value before t_k's updates: the grid value q[k].
-    read_grid_, link_grid_ = (s.FindLog(ctx).data().T[:K + 1] for s in logs)
-    t_proprio = scenario.delays.t_proprio - shift
+    read_grid_, link_grid_ = (s.FindLog(ctx).data().T[:K + 1] for s in (replay.read_log, replay.link_log))
+    t_proprio = scenario.delays.t_proprio - replay.plant.reading_shift
     out = [read_grid(read_grid_[:, j], data.t0, h, data.t_reported[j], t_proprio) for j in range(n)]
     if data.has_camera:
         # as the replay (model.predict_camera): the camera's delay blended between grid values

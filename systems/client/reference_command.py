@@ -17,38 +17,49 @@ Ports:
 Args:
     num_joints: n.
     horizon: N.
-    builder, name: build the stage's leaf straight into this
-        ``DiagramBuilder`` as ``"<name>/pick_r0"`` (see
-        ``rtvla.systems.stage_wiring``); default: a standalone diagram.
+    name: the leaf is ``"<name>/pick_r0"``.
+
+``add_reference_command`` adds the leaf to the caller's ``DiagramBuilder``
+and returns ``CommandPorts``.
 """
 
 from __future__ import annotations
 
-from rtvla.models.arguments import whole_number
-from rtvla.systems.stage_wiring import stage_builder
-from rtvla.systems.primitive_diagram import PrimitiveDiagram
+from dataclasses import dataclass
+
+from pydrake.systems.framework import DiagramBuilder, InputPort, OutputPort
 from pydrake.systems.primitives import Selector, SelectorParams
 
+from rtvla.models.arguments import whole_number
 
-class ReferenceCommand(PrimitiveDiagram):
+
+@dataclass(frozen=True)
+class CommandPorts:
+    """Ports of a command stage: inputs ``reference`` and ``joint_reading``,
+    output ``command`` (see the module docstring)."""
+
+    reference: InputPort
+    joint_reading: InputPort
+    command: OutputPort
+
+
+def add_reference_command(builder: DiagramBuilder, num_joints: int, horizon: int,
+                          name: str = "command") -> CommandPorts:
+    """Add the baseline command stage (one leaf) to ``builder``."""
     # One C++ Selector, so the baseline costs no Python callback per tick and
-    # a single leaf (the simulator visits every leaf on every step: ~0.6 us
-    # each at a 1 ms plant step). It has both ports, copies r_0 exactly and
-    # reports direct feedthrough from ``reference`` only (its output reads no
-    # element of ``joint_reading``), which is why it replaced a MatrixGain
-    # plus a PassThrough that only gave the joint reading a port to land on.
-    def __init__(self, num_joints: int, horizon: int, builder=None, name: str = "command"):
-        self.num_joints = n = whole_number(num_joints, "ReferenceCommand: num_joints", 1)
-        self.horizon = whole_number(horizon, "ReferenceCommand: horizon N", 0)
-        P = SelectorParams
-        params = P(
-            inputs=[P.InputPortParams(name="reference", size=(self.horizon + 1) * n),
-                    P.InputPortParams(name="joint_reading", size=1 + n)],
-            outputs=[P.OutputPortParams(name="command", selections=[
-                P.OutputSelection(input_port_index=0, input_offset=i) for i in range(n)])])
-        b = stage_builder(builder, name)
-        pick = b.AddNamedSystem("pick_r0", Selector(params))
-        b.ExportInput(pick.GetInputPort("reference"), "reference")
-        b.ExportInput(pick.GetInputPort("joint_reading"), "joint_reading")
-        b.ExportOutput(pick.GetOutputPort("command"), "command")
-        self._finish(b, "reference_command")
+    # a single leaf (the simulator visits every leaf on every step). It has
+    # both ports, copies r_0 exactly and reports direct feedthrough from
+    # ``reference`` only (its output reads no element of ``joint_reading``),
+    # which is why it replaced a MatrixGain plus a PassThrough that only gave
+    # the joint reading a port to land on.
+    n = whole_number(num_joints, "ReferenceCommand: num_joints", 1)
+    horizon = whole_number(horizon, "ReferenceCommand: horizon N", 0)
+    P = SelectorParams
+    params = P(
+        inputs=[P.InputPortParams(name="reference", size=(horizon + 1) * n),
+                P.InputPortParams(name="joint_reading", size=1 + n)],
+        outputs=[P.OutputPortParams(name="command", selections=[
+            P.OutputSelection(input_port_index=0, input_offset=i) for i in range(n)])])
+    pick = builder.AddNamedSystem(f"{name}/pick_r0", Selector(params))
+    return CommandPorts(reference=pick.GetInputPort("reference"), joint_reading=pick.GetInputPort("joint_reading"),
+                        command=pick.GetOutputPort("command"))

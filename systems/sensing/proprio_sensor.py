@@ -40,9 +40,10 @@ Args:
     period: the servo period h (s); an integer multiple of ``sample_period``.
     t_proprio: reading delay (s), >= 0.
     initial_q: the rest pose before t = 0 (rad).
-    builder, name: build the stage's leaves straight into this
-        ``DiagramBuilder`` as ``"<name>/<element>"`` (see
-        ``rtvla.systems.stage_wiring``); default: a standalone diagram.
+    name: prefix of the leaves' names (``"<name>/<element>"``).
+
+``add_proprio_sensor`` adds the leaves to the caller's ``DiagramBuilder`` and
+returns ``SensorPorts``.
 """
 
 from __future__ import annotations
@@ -50,10 +51,13 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from rtvla.models.arguments import positive_finite, whole_number
-from rtvla.systems.stage_wiring import stage_builder
-from rtvla.systems.primitive_diagram import PrimitiveDiagram
+from dataclasses import dataclass
+from typing import Callable
+
+from pydrake.systems.framework import DiagramBuilder, InputPort, OutputPort
 from pydrake.systems.primitives import AffineSystem, DiscreteTimeDelay, ZeroOrderHold
+
+from rtvla.models.arguments import positive_finite, whole_number
 
 _EPS = 1e-9  # tolerance on floating-point times, far below any physical step
 
@@ -95,88 +99,104 @@ def stamp_and_hold(num_joints: int, period: float) -> AffineSystem:
     return AffineSystem(A=A, B=B, f0=f0, C=C, D=np.zeros((1 + n, n)), y0=np.zeros(1 + n), time_period=period)
 
 
-class ProprioSensor(PrimitiveDiagram):
-    def __init__(self, num_joints: int, sample_period: float, period: float, t_proprio: float, initial_q=None,
-                 builder=None, name: str = "proprio"):
-        if not (math.isfinite(t_proprio) and t_proprio >= 0):
-            raise ValueError(f"ProprioSensor: t_proprio must be a finite delay >= 0 s, got {t_proprio!r}")
-        if not (math.isfinite(sample_period) and sample_period > 0):
-            raise ValueError(f"ProprioSensor: sample_period must be > 0 s, got {sample_period!r}")
-        self.num_joints = n = whole_number(num_joints, "ProprioSensor: num_joints", 1)
-        positive_finite(period, "ProprioSensor: period")
-        self.sample_period = float(sample_period)
-        self.period = float(period)
-        self.t_proprio = float(t_proprio)
-        integer_ratio(period, sample_period, "ProprioSensor: period")
-        q0 = np.zeros(n) if initial_q is None else np.asarray(initial_q, dtype=float)
-        if q0.shape != (n,):
-            raise ValueError(f"ProprioSensor: initial_q must have {n} entries, got {initial_q!r}")
-        # Plant steps between the true position and the reading, split into
-        # whole servo periods m and a remainder of r plant steps.
-        self.delay_steps = D = int(math.floor(t_proprio / sample_period + _EPS))
-        ratio = integer_ratio(period, sample_period, "ProprioSensor: period")
-        m, r = divmod(D, ratio)
-        # The remainder runs on the coarsest grid that holds t_k - r dt for
-        # every tick t_k: p plant steps with p = gcd(r, ratio), r / p samples
-        # (DESIGN figures: r = 2 of 4 -> one hold at 2 ms, two events per tick
-        # instead of four; each event costs ~1.5 us). Its event times must be
-        # bit-equal to the plant's and the ticks', or a sample would land a
-        # step off (see below): with p and ratio / p powers of two (and h
-        # exactly ratio / p times the grid), Drake's event times k p dt and
-        # k h are the plant's own step times exactly, since scaling by a
-        # power of two is exact in floating point; otherwise the remainder
-        # stays on the plant step.
-        every = math.gcd(r, ratio) if r else 1
-        if not (_power_of_two(every) and _power_of_two(ratio // every)
-                and (ratio // every) * (every * sample_period) == period):
-            every = 1
-        self.remainder_period = every * sample_period
+@dataclass(frozen=True)
+class SensorPorts:
+    """Ports of the proprio sensor built into the caller's builder.
 
-        # A sampler at t sees the value from before t's updates, so a
-        # ZeroOrderHold(p) delays by one period p and DiscreteTimeDelay(p, d)
-        # by d + 1 (checked exactly in tests/test_proprio_sensor.py). The
-        # whole servo periods run at h; only the remainder (< h) needs a finer
-        # grid. (A hold at an offset inside the period would avoid that,
-        # but offset event times are not bit-equal to the plant's step times,
-        # so its samples would jitter by a step; a sample strictly between
-        # two plant steps would be exact but costs a simulator step per tick.)
-        b = stage_builder(builder, name)
-        chain = []
-        for name, steps, p in (("remainder", r // every, self.remainder_period), ("delay", m, period)):
-            if steps == 1:
-                chain.append(b.AddNamedSystem(name, ZeroOrderHold(p, n)))
-            elif steps >= 2:
-                chain.append(b.AddNamedSystem(name, DiscreteTimeDelay(p, steps - 1, n)))
-        for up, down in zip(chain, chain[1:]):
-            b.Connect(up.get_output_port(), down.get_input_port())
-        self._chain = chain
-        # The stamp-and-hold samples the delayed position at every tick: the
-        # reading stamped t_k, on the output from just after t_k.
-        hold = b.AddNamedSystem("reading", stamp_and_hold(n, period))
-        self._hold = hold
-        if chain:
-            b.Connect(chain[-1].get_output_port(), hold.get_input_port())
-            b.ExportInput(chain[0].get_input_port(), "q_true")
-        else:
-            b.ExportInput(hold.get_input_port(), "q_true")
-        b.ExportOutput(hold.get_output_port(), "reading")
-        self._finish(b, "proprio_sensor")
-        self.initial_q = q0
+    Attributes:
+        q_true: input (n, rad); reading: output (1 + n), ``[stamp, q...]``.
+        set_initial_q: ``(root_context, q)``: start as if the arm rested at
+            ``q`` before t = 0. Drake's primitives start at zero, so a diagram
+            that contains this sensor must call it on every new or reset
+            context (``ClosedLoop.set_initial_state`` does).
+        delay_steps: plant steps between the true position and the reading.
+        remainder_period: the step of the delay line for the remainder below
+            one servo period (s).
+        leaves: the sensor's leaves, upstream first.
+    """
 
-    def set_initial_q(self, context, q) -> None:
-        """Start (this sensor's own ``context``) as if the arm rested at ``q``
-        before t = 0. Drake's primitives start at zero, so a diagram that
-        contains this sensor must call this on every new or reset context
-        (``ClosedLoop.set_initial_state`` does)."""
+    q_true: InputPort
+    reading: OutputPort
+    set_initial_q: Callable[[object, np.ndarray], None]
+    delay_steps: int
+    remainder_period: float
+    leaves: tuple
+
+
+def _remainder_grid(r: int, ratio: int, sample_period: float, period: float) -> int:
+    """Plant steps per sample of the remainder's delay line (see below)."""
+    # The remainder runs on the coarsest grid that holds t_k - r dt for
+    # every tick t_k: p plant steps with p = gcd(r, ratio), r / p samples
+    # (e.g. r = 2 of 4 -> one hold at 2 ms, two events per tick instead of
+    # four; each event costs ~1.5 us). Its event times must be bit-equal to
+    # the plant's and the ticks', or a sample would land a step off (see
+    # add_proprio_sensor): with p and ratio / p powers of two (and h exactly
+    # ratio / p times the grid), Drake's event times k p dt and k h are the
+    # plant's own step times exactly, since scaling by a power of two is
+    # exact in floating point; otherwise the remainder stays on the plant step.
+    every = math.gcd(r, ratio) if r else 1
+    if not (_power_of_two(every) and _power_of_two(ratio // every)
+            and (ratio // every) * (every * sample_period) == period):
+        every = 1
+    return every
+
+
+def add_proprio_sensor(builder: DiagramBuilder, num_joints: int, sample_period: float, period: float,
+                       t_proprio: float, initial_q=None, name: str = "proprio") -> SensorPorts:
+    """Add the sensor's leaves to ``builder``; see the module docstring."""
+    if not (math.isfinite(t_proprio) and t_proprio >= 0):
+        raise ValueError(f"ProprioSensor: t_proprio must be a finite delay >= 0 s, got {t_proprio!r}")
+    if not (math.isfinite(sample_period) and sample_period > 0):
+        raise ValueError(f"ProprioSensor: sample_period must be > 0 s, got {sample_period!r}")
+    n = whole_number(num_joints, "ProprioSensor: num_joints", 1)
+    positive_finite(period, "ProprioSensor: period")
+    ratio = integer_ratio(period, sample_period, "ProprioSensor: period")
+    q0 = np.zeros(n) if initial_q is None else np.asarray(initial_q, dtype=float)
+    if q0.shape != (n,):
+        raise ValueError(f"ProprioSensor: initial_q must have {n} entries, got {initial_q!r}")
+    # Plant steps between the true position and the reading, split into
+    # whole servo periods m and a remainder of r plant steps.
+    D = int(math.floor(t_proprio / sample_period + _EPS))
+    m, r = divmod(D, ratio)
+    every = _remainder_grid(r, ratio, sample_period, period)
+    remainder_period = every * sample_period
+
+    # A sampler at t sees the value from before t's updates, so a
+    # ZeroOrderHold(p) delays by one period p and DiscreteTimeDelay(p, d)
+    # by d + 1 (checked exactly in tests/test_proprio_sensor.py). The
+    # whole servo periods run at h; only the remainder (< h) needs a finer
+    # grid. (A hold at an offset inside the period would avoid that,
+    # but offset event times are not bit-equal to the plant's step times,
+    # so its samples would jitter by a step; a sample strictly between
+    # two plant steps would be exact but costs a simulator step per tick.)
+    chain = []
+    for element, steps, p in (("remainder", r // every, remainder_period), ("delay", m, period)):
+        if steps == 1:
+            chain.append(builder.AddNamedSystem(f"{name}/{element}", ZeroOrderHold(p, n)))
+        elif steps >= 2:
+            chain.append(builder.AddNamedSystem(f"{name}/{element}", DiscreteTimeDelay(p, steps - 1, n)))
+    for up, down in zip(chain, chain[1:]):
+        builder.Connect(up.get_output_port(), down.get_input_port())
+    # The stamp-and-hold samples the delayed position at every tick: the
+    # reading stamped t_k, on the output from just after t_k.
+    hold = builder.AddNamedSystem(f"{name}/reading", stamp_and_hold(n, period))
+    if chain:
+        builder.Connect(chain[-1].get_output_port(), hold.get_input_port())
+
+    def set_initial_q(root_context, q) -> None:
         q = np.asarray(q, dtype=float)
-        if q.shape != (self.num_joints,):
-            raise ValueError(f"ProprioSensor.set_initial_q: q must have {self.num_joints} entries, got {q!r}")
-        for element in self._chain:
-            ctx = self.diagram.GetMutableSubsystemContext(element, context)
+        if q.shape != (n,):
+            raise ValueError(f"ProprioSensor.set_initial_q: q must have {n} entries, got {q!r}")
+        for element in chain:
+            ctx = element.GetMyMutableContextFromRoot(root_context)
             if isinstance(element, ZeroOrderHold):
                 ctx.SetDiscreteState(q)
             elif isinstance(element, DiscreteTimeDelay):
                 size = ctx.get_discrete_state_vector().size()
-                ctx.SetDiscreteState(np.tile(q, size // self.num_joints))
+                ctx.SetDiscreteState(np.tile(q, size // n))
         # Tick counter 0, stamp 0, holding q: the reading before the first tick.
-        self.diagram.GetMutableSubsystemContext(self._hold, context).SetDiscreteState(np.concatenate([[0.0, 0.0], q]))
+        hold.GetMyMutableContextFromRoot(root_context).SetDiscreteState(np.concatenate([[0.0, 0.0], q]))
+
+    return SensorPorts(q_true=(chain[0] if chain else hold).get_input_port(), reading=hold.get_output_port(),
+                       set_initial_q=set_initial_q, delay_steps=D, remainder_period=remainder_period,
+                       leaves=tuple(chain) + (hold,))

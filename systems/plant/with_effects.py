@@ -1,0 +1,64 @@
+"""add_servo_effects: a plant path with a ``ServoEffects`` around the plant.
+
+::
+
+    command --> ServoEffects --command_out--> plant (add_lag_plant / add_arm_plant)
+                    ^ q_plant                   | q
+                    +---------------------------+
+    ServoEffects --q_link--> q (the link side), --q_read--> q_read (the encoder)
+
+The result answers as the plant does (``PlantPorts``): ``command`` is the
+effects' input, ``q`` the link position, ``v`` the plant's, ``q_read`` what
+the encoder reads; ``set_initial_q`` rests both at ``q``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.systems.framework import DiagramBuilder
+
+from rtvla.models import arm as arm_model
+from rtvla.systems.plant.ports import PlantPorts
+from rtvla.systems.plant.servo_effects import ServoEffects, reading_shift
+
+
+def arm_gravity():
+    """``q -> g(q)``: the gravity generalized forces (N m) of the arm model
+    (``rtvla.models.arm``), for ``gravity_sag``."""
+    plant = MultibodyPlant(0.0)
+    arm_model.add_arm(plant)
+    plant.Finalize()
+    ctx = plant.CreateDefaultContext()
+
+    def g(q):
+        plant.SetPositions(ctx, q)
+        return plant.CalcGravityGeneralizedForces(ctx)
+
+    return g
+
+
+def add_servo_effects(builder: DiagramBuilder, plant: PlantPorts, effects: dict, tau: float, period: float,
+                      sample_period: float, initial_q, name: str = "plant") -> PlantPorts:
+    """Add a ``ServoEffects`` named ``"<name>_effects"`` around ``plant``
+    (already in ``builder``) and return the wrapped plant's ports; its
+    ``reading_shift`` (s) is to be taken off the sensor's t_proprio.
+
+    Args: as ``ServoEffects`` (``effects``: ``{name: {param: values}}``;
+    ``tau``: the plant's nominal lag; ``sample_period``: the plant's output step).
+    """
+    shift = reading_shift(effects, period)
+    gravity = arm_gravity() if "gravity_sag" in effects else None
+    servo = builder.AddNamedSystem(f"{name}_effects", ServoEffects(
+        plant.num_joints, effects, tau, period, sample_period, initial_q, gravity=gravity, reading_shift=shift))
+    builder.Connect(servo.GetOutputPort("command_out"), plant.command)
+    builder.Connect(plant.q, servo.GetInputPort("q_plant"))
+
+    def set_initial_q(root_context, q) -> None:
+        plant.set_initial_q(root_context, q)
+        servo.set_initial_q(servo.GetMyMutableContextFromRoot(root_context), q)
+
+    return dataclasses.replace(plant, command=servo.GetInputPort("command"), q=servo.GetOutputPort("q_link"),
+                               q_read=servo.GetOutputPort("q_read"), set_initial_q=set_initial_q,
+                               rest_reading=servo.rest_reading, reading_shift=shift)
