@@ -24,6 +24,15 @@ from pathlib import Path
 
 from pydrake.common.yaml import yaml_dump, yaml_dump_typed, yaml_load, yaml_load_typed
 
+from rtvla.models import mpc_acados
+from rtvla.models.arguments import nonnegative_finite, one_of, positive_finite
+from rtvla.models.chunk_plan import MODES as EXECUTOR_MODES
+from rtvla.models.chunk_plan import ON_INVALID_CHUNK
+from rtvla.models.demo_path import KINDS as DEMO_KINDS
+from rtvla.models.retiming import METHODS
+from rtvla.models.servo_effect_params import check_effects, reading_shift
+from rtvla.models.tasks import tasks
+
 
 class ScenarioError(ValueError):
     """A scenario value, key or name that cannot be used."""
@@ -504,25 +513,38 @@ def dump_scenario(scenario: Scenario) -> str:
 
 
 # --------------------------------------------------------------- validation
+#
+# The checks the stages' constructors make on the same values are the shared
+# ones of ``rtvla.models.arguments`` (and the stages' own option lists), here
+# named by the field's dotted path, so that a bad value is refused before the
+# run with the field's name rather than by a constructor in the middle of
+# building the diagram.
 
 def _require(ok: bool, field_name: str, message: str, value) -> None:
     if not ok:
         raise ScenarioError(f"scenario.{field_name} {message}, got {value!r}")
 
 
-def _positive(s, path: str) -> None:
-    v = _get(s, path)
-    _require(math.isfinite(v) and v > 0, path, "must be a finite number > 0", v)
+def _shared(check, s, path: str, *args) -> None:
+    """``check(value, "scenario.<path>", *args)`` of ``rtvla.models.arguments``, as a ``ScenarioError``."""
+    try:
+        check(_get(s, path), f"scenario.{path}", *args)
+    except ValueError as e:
+        raise ScenarioError(str(e)) from None
 
 
-def _nonnegative(s, path: str) -> None:
-    v = _get(s, path)
-    _require(math.isfinite(v) and v >= 0, path, "must be a finite number >= 0", v)
+def _positive(s, *paths: str) -> None:
+    for path in paths:
+        _shared(positive_finite, s, path, "")
+
+
+def _nonnegative(s, *paths: str) -> None:
+    for path in paths:
+        _shared(nonnegative_finite, s, path, "")
 
 
 def _one_of(s, path: str, options) -> None:
-    v = _get(s, path)
-    _require(v in options, path, f"must be one of {list(options)}", v)
+    _shared(one_of, s, path, list(options))
 
 
 def _get(s, path: str):
@@ -533,16 +555,11 @@ def _get(s, path: str):
 
 def validate(s: Scenario, num_joints: typing.Optional[int] = None) -> None:
     """Raise ``ScenarioError`` naming the first field that cannot be used."""
-    from rtvla.models.demo_path import KINDS as DEMO_KINDS
-    from rtvla.models.retiming import METHODS
-
-    for p in ("duration", "servo_period", "plant.tau", "plant.plant_step", "plant.fast_pole",
-              "camera.fps", "policy.dt_demo", "speed.factor", "demo.amplitude", "demo.move_time"):
-        _positive(s, p)
-    for p in ("delays.t_camera", "delays.t_readout", "delays.t_proprio", "policy.latency.mean",
-              "policy.latency.spread", "policy.latency.minimum", "executor.trigger_remaining",
-              "executor.predicted_latency", "demo.dwell_time", "executor.execute_demo", "executor.deadline"):
-        _nonnegative(s, p)
+    _positive(s, "duration", "servo_period", "plant.tau", "plant.plant_step", "plant.fast_pole",
+              "camera.fps", "policy.dt_demo", "speed.factor", "demo.amplitude", "demo.move_time")
+    _nonnegative(s, "delays.t_camera", "delays.t_readout", "delays.t_proprio", "policy.latency.mean",
+                 "policy.latency.spread", "policy.latency.minimum", "executor.trigger_remaining",
+                 "executor.predicted_latency", "demo.dwell_time", "executor.execute_demo", "executor.deadline")
     _require(0 <= s.camera.phase < 1.0 / s.camera.fps, "camera.phase", "must be in [0, 1/fps)", s.camera.phase)
     _require(s.seed >= 0, "seed", "must be >= 0", s.seed)
     _require(s.policy.horizon >= 2, "policy.horizon", "(H) must be >= 2", s.policy.horizon)
@@ -550,63 +567,11 @@ def validate(s: Scenario, num_joints: typing.Optional[int] = None) -> None:
     _require(s.executor.capacity == 0 or s.executor.capacity >= 2, "executor.capacity",
              "must be 0 (automatic) or >= 2 ticks", s.executor.capacity)
     _one_of(s, "plant.kind", ("arm", "lag"))
-    _one_of(s, "policy.kind", ("scripted", "surrogate"))
-    from rtvla.models.tasks import tasks as _tasks
-
-    _one_of(s, "task.name", [""] + sorted(_tasks()))
-    _positive(s, "task.time_limit_factor")
-    _nonnegative(s, "speed.transit_factor")
-    _require(s.speed.transit_factor == 0 or bool(s.task.name), "speed.transit_factor",
-             "needs a task (its phases say where transit is)", s.speed.transit_factor)
-    _require((s.policy.kind == "surrogate") == bool(s.task.name), "policy.kind",
-             "must be 'surrogate' with a task and 'scripted' without one", s.policy.kind)
-    _nonnegative(s, "policy.perception_noise")
-    _nonnegative(s, "policy.tail_drift")
-    _require(0 <= s.policy.memory < 1, "policy.memory", "must be in [0, 1)", s.policy.memory)
-    _one_of(s, "policy.latency.kind", ("constant", "uniform", "normal"))
-    _one_of(s, "demo.kind", DEMO_KINDS)
-    _one_of(s, "retimer.method", sorted(METHODS))
-    _positive(s, "retimer.dt_min")
-    _positive(s, "retimer.dt_max")
-    _require(s.retimer.dt_min <= s.retimer.dt_max, "retimer.dt_min",
-             f"must not exceed retimer.dt_max ({s.retimer.dt_max} s)", s.retimer.dt_min)
-    _nonnegative(s, "retimer.lambda_acc")
-    _nonnegative(s, "retimer.lambda_time")
-    _nonnegative(s, "retimer.lambda_jerk")
-    _require(s.retimer.lambda_acc > 0 or s.retimer.lambda_time > 0, "retimer.lambda_time",
-             "and retimer.lambda_acc must not both be 0", s.retimer.lambda_time)
-    for p in ("retimer.v_max", "retimer.a_max"):
-        v = _get(s, p)
-        _require(all(math.isfinite(x) and x > 0 for x in v), p, "entries must be finite numbers > 0", v)
-        if num_joints is not None:
-            _require(len(v) in (0, 1, num_joints), p, f"must have 0 (default), 1 or {num_joints} entries", v)
-    _one_of(s, "executor.on_invalid_chunk", ("reject", "raise"))
-    from rtvla.systems.client.chunk_executor import MODES as EXECUTOR_MODES
-
+    _validate_policy(s)
+    _validate_retimer(s, num_joints)
+    _one_of(s, "executor.on_invalid_chunk", ON_INVALID_CHUNK)
     _one_of(s, "executor.mode", EXECUTOR_MODES)
-    _one_of(s, "command.kind", ("reference", "mpc"))
-    _one_of(s, "command.backend", ("dense", "osqp", "acados"))
-    if s.command.kind == "mpc" and s.command.backend == "acados":
-        from rtvla.models import mpc_acados
-
-        if not mpc_acados.installed():  # before the run, not as an ImportError inside it
-            raise ScenarioError(f"scenario.command.backend is 'acados', but {mpc_acados.install_hint()}")
-    _one_of(s, "command.on_invalid_input", ("raise", "hold"))
-    _positive(s, "command.tau")
-    for p in ("command.lambda_cmd", "command.lambda_lag", "command.lambda_delta", "command.lambda_delta2",
-              "command.lambda_terminal", "command.position_margin"):
-        _nonnegative(s, p)
-    _require(s.command.horizon >= 0, "command.horizon", "must be 0 (the executor's horizon) or >= 1",
-             s.command.horizon)
-    _require(s.command.solve_every >= 1, "command.solve_every", "must be >= 1", s.command.solve_every)
-    for p in ("command.velocity_limit", "command.acceleration_limit", "command.deviation_limit"):
-        v = _get(s, p)
-        _require(all(math.isfinite(x) and x > 0 for x in v), p, "must be finite numbers > 0", v)
-        if num_joints is not None:
-            _require(len(v) in (0, num_joints), p, f"must have {num_joints} entries (or be empty)", v)
-    if s.policy.latency.kind == "uniform":
-        _require(s.policy.latency.spread <= s.policy.latency.mean, "policy.latency.spread",
-                 "must not exceed policy.latency.mean for a uniform latency", s.policy.latency.spread)
+    _validate_command(s, num_joints)
     if s.plant.kind == "arm":
         r = s.servo_period / s.plant.plant_step
         _require(abs(r - round(r)) < 1e-6 and round(r) >= 1, "servo_period",
@@ -618,10 +583,62 @@ def validate(s: Scenario, num_joints: typing.Optional[int] = None) -> None:
     _validate_effects(s, num_joints)
 
 
+def _validate_policy(s: Scenario) -> None:
+    """The task, the speed, the policy and its demonstration."""
+    _one_of(s, "policy.kind", ("scripted", "surrogate"))
+    _one_of(s, "task.name", [""] + sorted(tasks()))
+    _positive(s, "task.time_limit_factor")
+    _nonnegative(s, "speed.transit_factor")
+    _require(s.speed.transit_factor == 0 or bool(s.task.name), "speed.transit_factor",
+             "needs a task (its phases say where transit is)", s.speed.transit_factor)
+    _require((s.policy.kind == "surrogate") == bool(s.task.name), "policy.kind",
+             "must be 'surrogate' with a task and 'scripted' without one", s.policy.kind)
+    _nonnegative(s, "policy.perception_noise", "policy.tail_drift")
+    _require(0 <= s.policy.memory < 1, "policy.memory", "must be in [0, 1)", s.policy.memory)
+    _one_of(s, "policy.latency.kind", ("constant", "uniform", "normal"))
+    if s.policy.latency.kind == "uniform":
+        _require(s.policy.latency.spread <= s.policy.latency.mean, "policy.latency.spread",
+                 "must not exceed policy.latency.mean for a uniform latency", s.policy.latency.spread)
+    _one_of(s, "demo.kind", DEMO_KINDS)
+
+
+def _validate_retimer(s: Scenario, num_joints: typing.Optional[int]) -> None:
+    _one_of(s, "retimer.method", sorted(METHODS))
+    _positive(s, "retimer.dt_min", "retimer.dt_max")
+    _require(s.retimer.dt_min <= s.retimer.dt_max, "retimer.dt_min",
+             f"must not exceed retimer.dt_max ({s.retimer.dt_max} s)", s.retimer.dt_min)
+    _nonnegative(s, "retimer.lambda_acc", "retimer.lambda_time", "retimer.lambda_jerk")
+    _require(s.retimer.lambda_acc > 0 or s.retimer.lambda_time > 0, "retimer.lambda_time",
+             "and retimer.lambda_acc must not both be 0", s.retimer.lambda_time)
+    for p in ("retimer.v_max", "retimer.a_max"):
+        v = _get(s, p)
+        _require(all(math.isfinite(x) and x > 0 for x in v), p, "entries must be finite numbers > 0", v)
+        if num_joints is not None:
+            _require(len(v) in (0, 1, num_joints), p, f"must have 0 (default), 1 or {num_joints} entries", v)
+
+
+def _validate_command(s: Scenario, num_joints: typing.Optional[int]) -> None:
+    _one_of(s, "command.kind", ("reference", "mpc"))
+    _one_of(s, "command.backend", ("dense", "osqp", "acados"))
+    if s.command.kind == "mpc" and s.command.backend == "acados":
+        if not mpc_acados.installed():  # before the run, not as an ImportError inside it
+            raise ScenarioError(f"scenario.command.backend is 'acados', but {mpc_acados.install_hint()}")
+    _one_of(s, "command.on_invalid_input", ("raise", "hold"))
+    _positive(s, "command.tau")
+    _nonnegative(s, "command.lambda_cmd", "command.lambda_lag", "command.lambda_delta", "command.lambda_delta2",
+                 "command.lambda_terminal", "command.position_margin")
+    _require(s.command.horizon >= 0, "command.horizon", "must be 0 (the executor's horizon) or >= 1",
+             s.command.horizon)
+    _require(s.command.solve_every >= 1, "command.solve_every", "must be >= 1", s.command.solve_every)
+    for p in ("command.velocity_limit", "command.acceleration_limit", "command.deviation_limit"):
+        v = _get(s, p)
+        _require(all(math.isfinite(x) and x > 0 for x in v), p, "must be finite numbers > 0", v)
+        if num_joints is not None:
+            _require(len(v) in (0, num_joints), p, f"must have {num_joints} entries (or be empty)", v)
+
+
 def _validate_effects(s: Scenario, num_joints: typing.Optional[int]) -> None:
     """plant.effects: known names, their parameters, 1 or n finite values each (issue 7)."""
-    from rtvla.systems.plant.servo_effects import check_effects, reading_shift
-
     if not s.plant.effects:
         return
     names = [e.name for e in s.plant.effects]

@@ -30,3 +30,19 @@ def positive_finite(value, what: str, unit: str = "s") -> float:
     if not ok:
         raise ValueError(f"{what} must be a finite number > 0{' ' + unit if unit else ''}, got {value!r}")
     return float(value)
+
+
+def nonnegative_finite(value, what: str, unit: str = "s") -> float:
+    """``value`` as a float, or a ``ValueError`` saying ``what`` must be a
+    finite number >= 0 (in ``unit``)."""
+    ok = isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value) and value >= 0
+    if not ok:
+        raise ValueError(f"{what} must be a finite number >= 0{' ' + unit if unit else ''}, got {value!r}")
+    return float(value)
+
+
+def one_of(value, what: str, options):
+    """``value``, or a ``ValueError`` saying ``what`` must be one of ``options``."""
+    if value not in options:
+        raise ValueError(f"{what} must be one of {options!r}, got {value!r}")
+    return value

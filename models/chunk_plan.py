@@ -39,12 +39,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from rtvla.models.arguments import whole_number
+from rtvla.models.arguments import nonnegative_finite, one_of, positive_finite, whole_number
 from rtvla.models.retiming import linear_resample as resample  # the retimer's own interpolation
 
 EPS = 1e-9  # tolerance on floating-point times, far below any servo period
 
 MODES = ("rtc", "naive", "sync")
+ON_INVALID_CHUNK = ("reject", "raise")  # keep the plan and record the rejection, or stop the run
 
 
 class InvalidChunkError(ValueError):
@@ -98,20 +99,15 @@ def plan_settings(num_joints, period, horizon, capacity, trigger_remaining, pred
     n = whole_number(num_joints, "ChunkExecutor: num_joints", 1)
     horizon = whole_number(horizon, "ChunkExecutor: horizon N", 1)
     capacity = whole_number(capacity, "ChunkExecutor: capacity", 2, "ticks")
-    for name, v in (("period", period), ("trigger_remaining", trigger_remaining),
-                    ("predicted_latency", predicted_latency)):
-        if not (math.isfinite(v) and v >= 0) or (name == "period" and v <= 0):
-            raise ValueError(f"ChunkExecutor: {name} must be a finite number "
-                             f"{'> 0' if name == 'period' else '>= 0'} s, got {v!r}")
-    if on_invalid_chunk not in ("reject", "raise"):
-        raise ValueError(f"ChunkExecutor: on_invalid_chunk must be 'reject' or 'raise', got {on_invalid_chunk!r}")
+    period = positive_finite(period, "ChunkExecutor: period")
+    trigger_remaining = nonnegative_finite(trigger_remaining, "ChunkExecutor: trigger_remaining")
+    predicted_latency = nonnegative_finite(predicted_latency, "ChunkExecutor: predicted_latency")
+    one_of(on_invalid_chunk, "ChunkExecutor: on_invalid_chunk", ON_INVALID_CHUNK)
     q0 = np.asarray(initial_q, dtype=float)
     if q0.shape != (n,) or not np.all(np.isfinite(q0)):
         raise ValueError(f"ChunkExecutor: initial_q must be {n} finite values, got {initial_q!r}")
-    if not (math.isfinite(execute_demo) and execute_demo >= 0):
-        raise ValueError(f"ChunkExecutor: execute_demo must be a finite number >= 0 s, got {execute_demo!r}")
-    if mode not in MODES:
-        raise ValueError(f"ChunkExecutor: mode must be one of {MODES}, got {mode!r}")
+    execute_demo = nonnegative_finite(execute_demo, "ChunkExecutor: execute_demo")
+    one_of(mode, "ChunkExecutor: mode", MODES)
     if math.isnan(deadline) or deadline <= 0:
         raise ValueError(f"ChunkExecutor: deadline must be a number > 0 s (inf = none), got {deadline!r}")
     limits = None

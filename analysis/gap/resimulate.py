@@ -28,6 +28,7 @@ from pydrake.systems.analysis import Simulator
 
 from rtvla.analysis.gap.model import EFFECTS, ServoModel, read_grid
 from rtvla.diagrams.plant_path import build_command_replay
+from rtvla.models.servo_effect_params import PARAMS
 
 
 def model_from_scenario(scenario) -> ServoModel:
@@ -45,7 +46,6 @@ def scenario_with_effects(scenario, model: ServoModel, num_joints: int, name_suf
     a property of the measurement, is left out), a ``camera_offset`` o
     becomes ``delays.t_camera + o``. Validated."""
     from rtvla.diagrams.scenario import EffectConfig, validate
-    from rtvla.systems.plant.servo_effects import PARAMS
 
     s = copy.deepcopy(scenario)
     s.name = scenario.name + name_suffix

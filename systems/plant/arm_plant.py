@@ -173,6 +173,21 @@ def _add_hold(builder, name, plant, target, servo: ArmServo):
     return hold
 
 
+def _check_times(tau, period, plant_step, fast_pole) -> tuple[float, float, float, float]:
+    tau = positive_finite(tau, "ArmPlant: tau", unit="")
+    period = positive_finite(period, "ArmPlant: period", unit="")
+    plant_step = positive_finite(plant_step, "ArmPlant: plant_step", unit="")
+    fast_pole = positive_finite(fast_pole, "ArmPlant: fast_pole", unit="")
+    if plant_step > period * (1 + 1e-12):
+        raise ValueError(f"ArmPlant: plant_step ({plant_step!r} s) must be <= period ({period!r} s)")
+    if fast_pole * tau <= 2.0:
+        raise ValueError(
+            "ArmPlant: fast_pole * tau must be > 2 (the fast pole must be faster than the "
+            f"dominant one), got fast_pole={fast_pole!r}, tau={tau!r}"
+        )
+    return tau, period, plant_step, fast_pole
+
+
 def add_arm_plant(
     builder: DiagramBuilder,
     tau: float = 0.15,
@@ -200,17 +215,7 @@ def add_arm_plant(
             clamps the servo torque to them); False removes them.
         name: prefix of the leaves' names.
     """
-    tau = positive_finite(tau, "ArmPlant: tau", unit="")
-    period = positive_finite(period, "ArmPlant: period", unit="")
-    plant_step = positive_finite(plant_step, "ArmPlant: plant_step", unit="")
-    fast_pole = positive_finite(fast_pole, "ArmPlant: fast_pole", unit="")
-    if plant_step > period * (1 + 1e-12):
-        raise ValueError(f"ArmPlant: plant_step ({plant_step!r} s) must be <= period ({period!r} s)")
-    if fast_pole * tau <= 2.0:
-        raise ValueError(
-            "ArmPlant: fast_pole * tau must be > 2 (the fast pole must be faster than the "
-            f"dominant one), got fast_pole={fast_pole!r}, tau={tau!r}"
-        )
+    tau, period, plant_step, fast_pole = _check_times(tau, period, plant_step, fast_pole)
     n = arm_model.NUM_JOINTS
     limits = arm_model.joint_limits()
     q0 = check_q("ArmPlant: initial_q", arm_model.HOME_Q if initial_q is None else initial_q, limits)

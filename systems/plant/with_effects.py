@@ -21,7 +21,8 @@ from pydrake.systems.framework import DiagramBuilder
 
 from rtvla.models import arm as arm_model
 from rtvla.systems.plant.ports import PlantPorts
-from rtvla.systems.plant.servo_effects import ServoEffects, reading_shift
+from rtvla.models.servo_effect_params import reading_shift
+from rtvla.systems.plant.servo_effects import ServoEffects
 
 
 def arm_gravity():
