@@ -96,6 +96,8 @@ def _per_tick(diagram, duration, repeat) -> float:
 
 
 def _floor_loop(body=None):
+    # Built here, not in diagrams/: it holds none of the project's stages,
+    # only Drake primitives and this benchmark's own probe, to time Drake.
     b = DiagramBuilder()
     n = 7
     a = np.exp(-H / 0.15)

@@ -15,6 +15,9 @@ r"""The closed loop: every stage of the deployment stack in one Drake diagram.
 ``build(scenario)`` wires it and returns the diagram with handles to its
 systems; ``run(scenario)`` simulates one episode and returns its logs
 (``EpisodeResult``). Tests call ``run``; the CLI is a thin layer on top.
+``build`` is a sequence of ``add_*`` calls, one per sub-assembly (the plant
+path, the sensor, the server, the executor, the command stage, the world,
+the logger), each adding its leaves to the one builder.
 """
 
 from __future__ import annotations
