@@ -44,7 +44,7 @@ class EffectConfig:
     (``rtvla.systems.plant.servo_effects.ServoEffects``).
 
     Args:
-        name: an effect of ``rtvla.systems.plant.servo_effects.PARAMS`` (``dead_time``,
+        name: an effect of ``rtvla.models.servo_effect_params.PARAMS`` (``dead_time``,
             ``lag_tau``, ``second_order``, ``velocity_saturation``,
             ``acceleration_saturation``, ``coulomb_friction``, ``stiction``,
             ``backlash``, ``gravity_sag``, ``quantisation``).

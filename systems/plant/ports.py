@@ -30,7 +30,7 @@ class PlantPorts:
             (its leaves' contexts are found from the root's).
         rest_reading: ``q -> q_read`` of the plant resting at ``q`` (None: ``q``).
         reading_shift: take this off the sensor's ``t_proprio`` (s; see
-            ``rtvla.systems.plant.servo_effects.reading_shift``).
+            ``rtvla.models.servo_effect_params.reading_shift``).
     """
 
     command: InputPort
