@@ -58,6 +58,7 @@ from typing import Callable, Iterable, Iterator
 
 import numpy as np
 import pandas as pd
+from tqdm import tqdm
 
 from rtvla.diagrams.logs import json_safe
 from rtvla.diagrams.scenario import Scenario, ScenarioError, apply_overrides, load_scenario, scenario_names, validate
@@ -449,6 +450,18 @@ def _exit_with_parent(parent_pid: int) -> None:
             os._exit(1)
 
 
+def _worker_pool(workers: int, max_tasks_per_child: int):
+    """The episode workers: a ``multiprocessing.Pool(maxtasksperchild=K)``,
+    not a ``ProcessPoolExecutor(max_tasks_per_child=K)``: on Python 3.11-3.13
+    the latter deadlocks once a worker retires with episodes still queued
+    (CPython gh-115634; seen here: a 150-episode sweep stopped after 8).
+    ``run_specs`` hands out at most ``workers`` episodes at a time, so an
+    interrupt only waits for the running ones."""
+    # ``spawn``: a clean interpreter per worker (no Drake state inherited).
+    return multiprocessing.get_context("spawn").Pool(workers, initializer=_worker_init, initargs=(os.getpid(),),
+                                                     maxtasksperchild=max_tasks_per_child)
+
+
 def run_specs(specs: Iterable[EpisodeSpec], jobs: int = 2, max_tasks_per_child: int = 4,
               on_row: Callable[[EpisodeSpec, dict], None] | None = None,
               progress: bool = True, desc: str = "episodes",
@@ -473,16 +486,7 @@ def run_specs(specs: Iterable[EpisodeSpec], jobs: int = 2, max_tasks_per_child: 
     exception is raised. A KeyboardInterrupt does the same (a second one
     abandons the running episodes). Workers ignore SIGINT and exit by
     themselves if this process dies.
-
-    The workers are a ``multiprocessing.Pool(maxtasksperchild=K)`` (spawn),
-    not a ``ProcessPoolExecutor(max_tasks_per_child=K)``: on Python 3.11-3.13
-    the latter deadlocks once a worker retires with episodes still queued
-    (CPython gh-115634; seen here: a 150-episode sweep stopped after 8).
-    At most ``jobs`` episodes are handed out at a time, so an interrupt only
-    waits for the running ones.
     """
-    from tqdm import tqdm
-
     todo = collections.deque(specs)
     check_workers(jobs, max_tasks_per_child)
     if not todo:
@@ -490,9 +494,7 @@ def run_specs(specs: Iterable[EpisodeSpec], jobs: int = 2, max_tasks_per_child: 
     workers = min(jobs, len(todo))
     bar = tqdm(total=len(todo) + done_before, initial=done_before, desc=desc, unit="ep", file=sys.stderr,
                disable=not progress, dynamic_ncols=True)
-    # ``spawn``: a clean interpreter per worker (no Drake state inherited).
-    pool = multiprocessing.get_context("spawn").Pool(workers, initializer=_worker_init, initargs=(os.getpid(),),
-                                                    maxtasksperchild=max_tasks_per_child)
+    pool = _worker_pool(workers, max_tasks_per_child)
     finished: queue.Queue = queue.Queue()
     in_flight = n_ok = n_done = 0
     stop: BaseException | None = None

@@ -130,27 +130,7 @@ def read_arm_log(path, columns: Union[str, Mapping, None] = None, units: Union[s
     if cells is not None:
         _reject_nan_cells(cells, has_header, path)
     if columns is None or (isinstance(columns, str) and not columns.strip()):
-        ncol = df.shape[1]
-        if num_joints is not None and ncol in (2 * num_joints + 1, 3 * num_joints + 2):
-            n = num_joints
-        elif num_joints is None and ncol >= 3 and (ncol - 1) % 2 == 0:
-            n = (ncol - 1) // 2
-        elif num_joints is None and ncol >= 5 and (ncol - 2) % 3 == 0:
-            n = (ncol - 2) // 3
-        else:
-            want = (f"{2 * num_joints + 1} or {3 * num_joints + 2} for the scenario's {num_joints} joints"
-                    if num_joints is not None else "2n + 1 or 3n + 2")
-            raise ValueError(f"gap log {path.name!r}: mismatched joint count or missing columns: without --columns "
-                             f"the documented order is time, n commanded, n reported [, camera_stamp, n camera] "
-                             f"(2n + 1 columns, or 3n + 2 with camera frames), i.e. {want}, but the file has "
-                             f"{ncol} columns")
-        cols = {"time": [0], "commanded": list(range(1, 1 + n)), "reported": list(range(1 + n, 1 + 2 * n))}
-        if ncol == 3 * n + 2:
-            cols["camera_stamp"] = [1 + 2 * n]
-            cols["camera"] = list(range(2 + 2 * n, 2 + 3 * n))
-        if has_header:
-            names = [str(c) for c in df.columns]
-            cols = {k: [names[i] if names[i] else i for i in v] for k, v in cols.items()}  # a blank name: its index
+        cols = _documented_columns(df, has_header, num_joints, path)
     else:
         cols = parse_columns(columns)
     for role in ("time", "commanded", "reported"):
@@ -195,6 +175,32 @@ def read_arm_log(path, columns: Union[str, Mapping, None] = None, units: Union[s
     if "camera" in cols:
         out.t_camera, out.camera = _read_camera(df, has_header, cols, ts, ps, f"gap log {path.name!r}")
     return out
+
+
+def _documented_columns(df, has_header: bool, num_joints: Optional[int], path: Path) -> dict:
+    """The column map of a log in the documented order (no ``--columns``)."""
+    ncol = df.shape[1]
+    if num_joints is not None and ncol in (2 * num_joints + 1, 3 * num_joints + 2):
+        n = num_joints
+    elif num_joints is None and ncol >= 3 and (ncol - 1) % 2 == 0:
+        n = (ncol - 1) // 2
+    elif num_joints is None and ncol >= 5 and (ncol - 2) % 3 == 0:
+        n = (ncol - 2) // 3
+    else:
+        want = (f"{2 * num_joints + 1} or {3 * num_joints + 2} for the scenario's {num_joints} joints"
+                if num_joints is not None else "2n + 1 or 3n + 2")
+        raise ValueError(f"gap log {path.name!r}: mismatched joint count or missing columns: without --columns "
+                         f"the documented order is time, n commanded, n reported [, camera_stamp, n camera] "
+                         f"(2n + 1 columns, or 3n + 2 with camera frames), i.e. {want}, but the file has "
+                         f"{ncol} columns")
+    cols = {"time": [0], "commanded": list(range(1, 1 + n)), "reported": list(range(1 + n, 1 + 2 * n))}
+    if ncol == 3 * n + 2:
+        cols["camera_stamp"] = [1 + 2 * n]
+        cols["camera"] = list(range(2 + 2 * n, 2 + 3 * n))
+    if has_header:
+        names = [str(c) for c in df.columns]
+        cols = {k: [names[i] if names[i] else i for i in v] for k, v in cols.items()}  # a blank name: its index
+    return cols
 
 
 ROLES = ("time", "commanded", "reported", "reported_stamp", "camera_stamp", "camera")
