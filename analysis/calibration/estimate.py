@@ -122,6 +122,46 @@ def check_times(t, what: str = "time", strict: bool = True) -> np.ndarray:
     return t
 
 
+def _usable_samples(t, x, frequency, name, min_samples, min_periods):
+    """(t, x, span) of the finite samples; a ValueError naming the problem."""
+    if not (math.isfinite(frequency) and frequency > 0):
+        raise ValueError(f"{name}: frequency must be a finite number > 0 Hz, got {frequency!r}")
+    t = check_times(t, f"{name}: time")
+    x = np.asarray(x, dtype=float)
+    if x.shape != t.shape:
+        raise ValueError(f"{name}: {x.size} samples for {t.size} times")
+    ok = np.isfinite(x)
+    t, x = t[ok], x[ok]
+    if t.size < min_samples:
+        raise ValueError(f"{name}: too few samples: {t.size} usable, need at least {min_samples}")
+    span = float(t[-1] - t[0])
+    if span * frequency < min_periods:
+        raise ValueError(f"{name}: samples span {span:.3f} s, less than {min_periods:g} period(s) of the "
+                         f"{frequency:g} Hz sway ({min_periods / frequency:.3f} s)")
+    return t, x, span
+
+
+def _sine_design(tr, freq, harmonics, drift, span):
+    """Design matrix: offset [, drift], then sin and cos of each harmonic."""
+    w = 2 * math.pi * freq
+    cols = [np.ones_like(tr)]
+    if drift:
+        cols.append((tr - tr.mean()) / max(span, 1e-12))
+    for h in range(1, harmonics + 1):
+        cols += [np.sin(h * w * tr), np.cos(h * w * tr)]
+    return np.column_stack(cols)
+
+
+def _sine_design_d_freq(tr, coef, freq, harmonics, k0):
+    """d/df of the model (all harmonics) at the coefficients ``coef``."""
+    w = 2 * math.pi * freq
+    dcol = np.zeros_like(tr)
+    for h in range(1, harmonics + 1):
+        a, b = coef[k0 + 2 * (h - 1)], coef[k0 + 2 * (h - 1) + 1]
+        dcol += 2 * math.pi * h * tr * (a * np.cos(h * w * tr) - b * np.sin(h * w * tr))
+    return dcol
+
+
 def fit_sine(t, x, frequency: float, *, name: str = "signal", harmonics: int = 3, drift: bool = False,
              fit_frequency: bool = False, min_periods: float = 1.0, min_samples: int = 20,
              min_snr: float = 10.0, max_residual: float = 0.5) -> SineFit:
@@ -145,20 +185,7 @@ def fit_sine(t, x, frequency: float, *, name: str = "signal", harmonics: int = 3
         ValueError naming the problem: too few samples, too short, non-monotonic
         time, no motion.
     """
-    if not (math.isfinite(frequency) and frequency > 0):
-        raise ValueError(f"{name}: frequency must be a finite number > 0 Hz, got {frequency!r}")
-    t = check_times(t, f"{name}: time")
-    x = np.asarray(x, dtype=float)
-    if x.shape != t.shape:
-        raise ValueError(f"{name}: {x.size} samples for {t.size} times")
-    ok = np.isfinite(x)
-    t, x = t[ok], x[ok]
-    if t.size < min_samples:
-        raise ValueError(f"{name}: too few samples: {t.size} usable, need at least {min_samples}")
-    span = float(t[-1] - t[0])
-    if span * frequency < min_periods:
-        raise ValueError(f"{name}: samples span {span:.3f} s, less than {min_periods:g} period(s) of the "
-                         f"{frequency:g} Hz sway ({min_periods / frequency:.3f} s)")
+    t, x, span = _usable_samples(t, x, frequency, name, min_samples, min_periods)
     f = float(frequency)
     # Time origin: a whole number of (given) periods near the first sample, so
     # that the phase referred to it is the phase referred to t = 0 and the
@@ -166,39 +193,20 @@ def fit_sine(t, x, frequency: float, *, name: str = "signal", harmonics: int = 3
     t_ref = round(float(t[0]) * f) / f
     tr = t - t_ref
 
-    def design(freq):
-        w = 2 * math.pi * freq
-        cols = [np.ones_like(tr)]
-        if drift:
-            cols.append((tr - tr.mean()) / max(span, 1e-12))
-        for h in range(1, harmonics + 1):
-            cols += [np.sin(h * w * tr), np.cos(h * w * tr)]
-        return np.column_stack(cols)
-
     k0 = 2 if drift else 1  # index of the fundamental's sin coefficient
-
-    def d_design_d_freq(coef, freq):
-        # d/df of the model (all harmonics) at the coefficients ``coef``.
-        w = 2 * math.pi * freq
-        dcol = np.zeros_like(tr)
-        for h in range(1, harmonics + 1):
-            a, b = coef[k0 + 2 * (h - 1)], coef[k0 + 2 * (h - 1) + 1]
-            dcol += 2 * math.pi * h * tr * (a * np.cos(h * w * tr) - b * np.sin(h * w * tr))
-        return dcol
-
     f_se = 0.0
     for _ in range(8 if fit_frequency else 1):
-        A = design(f)
+        A = _sine_design(tr, f, harmonics, drift, span)
         coef, *_ = np.linalg.lstsq(A, x, rcond=None)
         if not fit_frequency:
             break
-        J = np.column_stack([A, d_design_d_freq(coef, f)])
+        J = np.column_stack([A, _sine_design_d_freq(tr, coef, f, harmonics, k0)])
         r = x - A @ coef
         step, *_ = np.linalg.lstsq(J, r, rcond=None)
         f += step[-1]
         if abs(step[-1]) < 1e-12 * f:
             break
-    A = design(f)
+    A = _sine_design(tr, f, harmonics, drift, span)
     if np.linalg.matrix_rank(A) < A.shape[1]:
         raise ValueError(f"{name}: the sample times cannot resolve a {f:g} Hz sinusoid (they alias onto it); "
                          f"are the times in the right unit?")
@@ -208,7 +216,7 @@ def fit_sine(t, x, frequency: float, *, name: str = "signal", harmonics: int = 3
     s2 = float(r @ r) / dof
     cov = s2 * np.linalg.inv(A.T @ A)
     if fit_frequency:
-        J = np.column_stack([A, d_design_d_freq(coef, f)])
+        J = np.column_stack([A, _sine_design_d_freq(tr, coef, f, harmonics, k0)])
         covj = s2 * np.linalg.inv(J.T @ J)
         f_se = math.sqrt(max(covj[-1, -1], 0.0))
         cov = covj[:-1, :-1]
