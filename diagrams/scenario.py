@@ -29,7 +29,8 @@ from rtvla.models.arguments import nonnegative_finite, one_of, positive_finite
 from rtvla.models.chunk_plan import MODES as EXECUTOR_MODES
 from rtvla.models.chunk_plan import ON_INVALID_CHUNK
 from rtvla.models.demo_path import KINDS as DEMO_KINDS
-from rtvla.models.retiming import METHODS
+from rtvla.models.retiming import DEFAULT_A_MAX, DEFAULT_V_MAX, RetimingLimits
+from rtvla.models.retiming import METHODS as RETIMING_METHODS
 from rtvla.models.servo_effect_params import check_effects, reading_shift
 from rtvla.models.tasks import tasks
 
@@ -213,8 +214,6 @@ class RetimerConfig:
 
     def limits(self):
         """These fields as a ``rtvla.models.retiming.RetimingLimits``."""
-        from rtvla.models.retiming import DEFAULT_A_MAX, DEFAULT_V_MAX, RetimingLimits
-
         return RetimingLimits(dt_min=self.dt_min, dt_max=self.dt_max,
                               v_max=tuple(self.v_max) if self.v_max else DEFAULT_V_MAX,
                               a_max=tuple(self.a_max) if self.a_max else DEFAULT_A_MAX,
@@ -603,7 +602,7 @@ def _validate_policy(s: Scenario) -> None:
 
 
 def _validate_retimer(s: Scenario, num_joints: typing.Optional[int]) -> None:
-    _one_of(s, "retimer.method", sorted(METHODS))
+    _one_of(s, "retimer.method", sorted(RETIMING_METHODS))
     _positive(s, "retimer.dt_min", "retimer.dt_max")
     _require(s.retimer.dt_min <= s.retimer.dt_max, "retimer.dt_min",
              f"must not exceed retimer.dt_max ({s.retimer.dt_max} s)", s.retimer.dt_min)

@@ -40,7 +40,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from rtvla.models.arguments import nonnegative_finite, one_of, positive_finite, whole_number
-from rtvla.models.retiming import linear_resample as resample  # the retimer's own interpolation
+from rtvla.models.retiming.resample import linear_resample as resample  # the retimer's own interpolation
 
 EPS = 1e-9  # tolerance on floating-point times, far below any servo period
 
