@@ -62,6 +62,8 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource, LinearSystem, VectorLogSink
 
+from rtvla.diagrams.plant_path import build_arm_alone
+from rtvla.models import arm
 from rtvla.models.servo.lag import DEFAULT_SERVO_PERIOD, DEFAULT_TAU, pole
 
 H = DEFAULT_SERVO_PERIOD  # the servo period of the default scenario (s)
@@ -95,6 +97,8 @@ def _per_tick(diagram, duration, repeat) -> float:
 
 
 def _floor_loop(body=None):
+    # Built here, not in diagrams/: it holds none of the project's stages,
+    # only Drake primitives and this benchmark's own probe, to time Drake.
     b = DiagramBuilder()
     n = 7
     a = pole(H, DEFAULT_TAU)
@@ -167,20 +171,7 @@ def _bodies_us(number: int = 20000) -> tuple[float, float]:
 
 def _arm_diagram(leaves: int = 0):
     """ArmPlant alone on a constant command, plus ``leaves`` C++ Gains on q."""
-    from pydrake.systems.primitives import Gain
-
-    from rtvla.models import arm
-    from rtvla.systems.plant.arm_plant import ArmPlant
-
-    b = DiagramBuilder()
-    q0 = arm.HOME_Q.copy()
-    plant = ArmPlant(tau=DEFAULT_TAU, period=H, plant_step=0.001, initial_q=q0, builder=b, name="plant")
-    src = b.AddSystem(ConstantVectorSource(q0 + 0.1))
-    b.Connect(src.get_output_port(), plant.GetInputPort("command"))
-    for _ in range(leaves):
-        g = b.AddSystem(Gain(1.0, q0.size))
-        b.Connect(plant.GetOutputPort("q"), g.get_input_port())
-    return b.Build()
+    return build_arm_alone(H, arm.HOME_Q + 0.1, leaves)
 
 
 def _arm_leaf_us(duration: float, repeat: int, arm_plant_us: float, leaves: int = 8) -> float:

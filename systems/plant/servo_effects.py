@@ -67,7 +67,7 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 
 from rtvla.models.arguments import positive_finite, whole_number
 from rtvla.models.servo.effects import (Dynamics, backlash, check_effects, dynamics_step, has_dynamics, quantise,
-                                        reading_shift, split_delay)
+                                        split_delay)
 from rtvla.models.servo.lag import pole
 
 
@@ -206,66 +206,3 @@ class ServoEffects(LeafSystem):
             x[1 + 4 * n:] = np.concatenate([link, hist[:-1].ravel()]) if self._hist > 1 else link
         x[0] += 1.0
         discrete_state.get_mutable_vector().SetFromVector(x)
-
-
-def arm_gravity():
-    """``q -> g(q)``: the gravity generalized forces (N m) of the arm model
-    (``rtvla.models.arm``), for ``gravity_sag``."""
-    from pydrake.multibody.plant import MultibodyPlant
-
-    from rtvla.models import arm as arm_model
-
-    plant = MultibodyPlant(0.0)
-    arm_model.add_arm(plant)
-    plant.Finalize()
-    ctx = plant.CreateDefaultContext()
-
-    def g(q):
-        plant.SetPositions(ctx, q)
-        return plant.CalcGravityGeneralizedForces(ctx)
-
-    return g
-
-
-class PlantWithEffects:
-    """A plant stage (LagPlant / ArmPlant) with a ``ServoEffects`` around it,
-    answering as the plant does: input ``command`` (the effects' command
-    input), outputs ``q`` (the link, ``q_link``), ``v`` (the plant's),
-    ``q_read`` (for the sensor), ``set_initial_q`` (both). Built into the
-    caller's ``builder`` as ``"<name>_effects"``.
-
-    Attributes:
-        plant: the plant stage; effects: the ``ServoEffects``;
-        reading_shift: take this off the sensor's t_proprio (s; see ``reading_shift``).
-    """
-
-    def __init__(self, builder, plant, effects: dict, tau: float, period: float, sample_period: float,
-                 initial_q, name: str = "plant"):
-        n = plant.num_joints
-        self.plant = plant
-        self.reading_shift = reading_shift(effects, period)
-        gravity = arm_gravity() if "gravity_sag" in effects else None
-        self.effects = builder.AddNamedSystem(f"{name}_effects", ServoEffects(
-            n, effects, tau, period, sample_period, initial_q, gravity=gravity, reading_shift=self.reading_shift))
-        builder.Connect(self.effects.GetOutputPort("command_out"), plant.GetInputPort("command"))
-        builder.Connect(plant.GetOutputPort("q"), self.effects.GetInputPort("q_plant"))
-        self.num_joints = n
-
-    def GetInputPort(self, name):
-        if name == "command":
-            return self.effects.GetInputPort("command")
-        return self.plant.GetInputPort(name)
-
-    def GetOutputPort(self, name):
-        if name == "q":
-            return self.effects.GetOutputPort("q_link")
-        if name == "q_read":
-            return self.effects.GetOutputPort("q_read")
-        return self.plant.GetOutputPort(name)
-
-    def GetMyMutableContextFromRoot(self, root_context):
-        return root_context
-
-    def set_initial_q(self, root_context, q) -> None:
-        self.plant.set_initial_q(self.plant.GetMyMutableContextFromRoot(root_context), q)
-        self.effects.set_initial_q(self.effects.GetMyMutableContextFromRoot(root_context), q)
