@@ -51,6 +51,11 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
+from rtvla.analysis.calibration.harness import Imperfections, SwayConfig, simulate_led, simulate_sway
+from rtvla.analysis.calibration.lag_log import estimate_lag_from_log
+from rtvla.analysis.calibration.led import estimate_t_camera
+from rtvla.analysis.calibration.readout import estimate_t_readout
+from rtvla.analysis.calibration.sway import estimate_sway, extract_tracks
 from rtvla.models.servo.lag import DEFAULT_TAU, lag_phase
 
 KEYS = ("t_readout", "t_camera", "sway_camera_t_camera", "screen_latency", "t_proprio", "t_motion", "tau",
@@ -68,12 +73,6 @@ def draw(seed: int) -> dict:
 
 
 def run_set(seed: int) -> dict:
-    from rtvla.analysis.calibration.harness import Imperfections, SwayConfig, simulate_led, simulate_sway
-    from rtvla.analysis.calibration.lag_log import estimate_lag_from_log
-    from rtvla.analysis.calibration.led import estimate_t_camera
-    from rtvla.analysis.calibration.readout import estimate_t_readout
-    from rtvla.analysis.calibration.sway import estimate_sway, extract_tracks
-
     d = draw(seed)
     imp = Imperfections()
     main = simulate_led(d["t_camera"], d["t_readout"], fps=30.0, phase=d["camera_phase"], duration=10.0,
@@ -101,10 +100,6 @@ def run_set(seed: int) -> dict:
 
 
 def run_arm(seed: int = 1000) -> dict:
-    from rtvla.analysis.calibration.harness import Imperfections, SwayConfig, simulate_led, simulate_sway
-    from rtvla.analysis.calibration.led import estimate_t_camera
-    from rtvla.analysis.calibration.sway import estimate_sway, extract_tracks
-
     d = draw(seed)
     imp = Imperfections()
     fast = simulate_led(d["sway_camera_t_camera"], 0.005, fps=FAST_FPS, phase=d["fast_phase"], duration=3.0,

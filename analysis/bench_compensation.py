@@ -20,10 +20,10 @@ import argparse
 import collections
 import json
 
+from rtvla.analysis.rollout import MODES, EpisodeSpec, run_specs
+
 
 def main(argv=None) -> dict:
-    from rtvla.analysis.rollout import MODES, EpisodeSpec, run_specs
-
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--scenario", default="fixture", help="a task scenario (default fixture)")
     p.add_argument("--episodes", type=int, default=20)

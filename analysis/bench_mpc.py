@@ -62,16 +62,20 @@ import time
 
 import numpy as np
 
+from rtvla.analysis.preamplification_figure import plot
+from rtvla.diagrams.closed_loop import build, simulate
+from rtvla.diagrams.logs import chunk_table, log_frame
 from rtvla.diagrams.scenario import Scenario, load_scenario
+from rtvla.diagrams.summary import summarize
 from rtvla.models import arm
-
+from rtvla.models.mpc import acados_backend as mpc_acados
+from rtvla.systems.client.lag_mpc import LagMpc
 
 # --------------------------------------------------------------- the command stage
 
 def make_lag_mpc(s: Scenario, q0, backend=None, **kw):
     """The ``LagMpc`` that scenario ``s`` asks for (``command.kind: mpc``);
     ``backend`` overrides ``s.command.backend``."""
-    from rtvla.systems.client.lag_mpc import LagMpc
 
     args = s.command.lag_mpc_args(s.plant.tau)
     if backend is not None:
@@ -84,9 +88,6 @@ def make_lag_mpc(s: Scenario, q0, backend=None, **kw):
 
 def run_loop(s: Scenario):
     """Simulate ``closed_loop.build(s)``; returns ``(log, summary, loop, simulator)``."""
-    from rtvla.diagrams.summary import summarize
-    from rtvla.diagrams.closed_loop import build, simulate
-    from rtvla.diagrams.logs import chunk_table, log_frame
 
     loop = build(s)
     sim, wall = simulate(loop, progress_step=s.duration)
@@ -107,7 +108,6 @@ def scenario_for(factor: float, kind: str, duration: float, plant: str = "arm", 
 def record_inputs(s: Scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Simulate ``s`` and return ``(times, references, readings)``: the
     command stage's two inputs at every tick, as its update there sees them."""
-    from rtvla.diagrams.closed_loop import build, simulate
 
     loop = build(s, record_command_inputs=True)
     sim, _ = simulate(loop, progress_step=s.duration)
@@ -182,7 +182,6 @@ def _stats(dt) -> dict:
 def timing(horizons=(15, 20), duration: float = 10.0, skip_acados: bool = False, repeat: int = 2,
            ticks: int | None = None) -> tuple[dict, list[str]]:
     """Part 1: time per tick of every back-end on the same recorded inputs."""
-    from rtvla.models.mpc import acados_backend as mpc_acados
 
     backends = [("dense", {}), ("dense-numpy", {"kernel": "numpy"}), ("osqp", {})]
     notes = []
@@ -286,8 +285,6 @@ def tracking(factors=(1.0, 2.0, 3.0), duration: float = 10.0, horizons=(15, 20))
 
 
 def main(argv=None) -> dict:
-    from rtvla.analysis.preamplification_figure import plot
-
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--duration", type=float, default=10.0, help="simulated seconds per episode (default 10)")
     p.add_argument("--out", default="mpc_preamplification.png", help="the figure's path")

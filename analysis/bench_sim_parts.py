@@ -62,9 +62,13 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource, LinearSystem, VectorLogSink
 
+from rtvla.diagrams.closed_loop import build, simulate
 from rtvla.diagrams.plant_path import build_arm_alone
+from rtvla.diagrams.scenario import load_scenario
 from rtvla.models import arm
 from rtvla.models.servo.lag import DEFAULT_SERVO_PERIOD, DEFAULT_TAU, pole
+from rtvla.systems.client.chunk_executor import ChunkExecutor
+from rtvla.systems.server.async_policy import AsyncPolicy
 
 H = DEFAULT_SERVO_PERIOD  # the servo period of the default scenario (s)
 
@@ -114,9 +118,6 @@ def _floor_loop(body=None):
 
 
 def _loop_us(plant: str, duration: float, repeat: int) -> float:
-    from rtvla.diagrams.closed_loop import build, simulate
-    from rtvla.diagrams.scenario import load_scenario
-
     scenario = load_scenario("default", f"{{plant: {{kind: {plant}}}, duration: {duration}}}")
     best = min(simulate(build(scenario), progress_step=duration)[1] for _ in range(repeat))
     return best / (duration / H) * 1e6
@@ -143,8 +144,6 @@ def _policy_calls(policy, context, discrete_state) -> None:
 def _loop_with_bodies_us(plant: str, tick, poll, duration: float, repeat: int) -> float:
     """The default loop with ``ChunkExecutor._tick`` and ``AsyncPolicy._poll``
     replaced by ``tick`` and ``poll`` (so no chunk is asked for)."""
-    from rtvla.systems.server.async_policy import AsyncPolicy
-    from rtvla.systems.client.chunk_executor import ChunkExecutor
 
     saved = ChunkExecutor._tick, AsyncPolicy._poll
     ChunkExecutor._tick, AsyncPolicy._poll = tick, poll
@@ -155,9 +154,6 @@ def _loop_with_bodies_us(plant: str, tick, poll, duration: float, repeat: int) -
 
 
 def _bodies_us(number: int = 20000) -> tuple[float, float]:
-    from rtvla.diagrams.closed_loop import build, simulate
-    from rtvla.diagrams.scenario import load_scenario
-
     loop = build(load_scenario("default", "{plant: {kind: lag}, duration: 2}"))
     sim, _ = simulate(loop, progress_step=2.0)
     root = sim.get_mutable_context()
@@ -181,10 +177,6 @@ def _arm_leaf_us(duration: float, repeat: int, arm_plant_us: float, leaves: int 
 
 def _chunk_us(duration: float) -> tuple[float, float]:
     """(us per chunk, chunks per simulated second) in the default LagPlant loop."""
-    from rtvla.diagrams.closed_loop import build, simulate
-    from rtvla.diagrams.scenario import load_scenario
-    from rtvla.systems.server.async_policy import AsyncPolicy
-    from rtvla.systems.client.chunk_executor import ChunkExecutor
 
     spent = [0.0]
     saved = {}

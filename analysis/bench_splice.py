@@ -29,6 +29,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from rtvla.analysis.rollout import EpisodeSpec, run_specs
+
 
 def compare(table: pd.DataFrame) -> dict:
     """The per-(task, speed, mode) figures of the module docstring, from an episode table."""
@@ -74,8 +76,6 @@ def main(argv=None) -> dict:
     if a.tables:
         table = pd.concat([_read(x) for x in a.tables], ignore_index=True)
     else:
-        from rtvla.analysis.rollout import EpisodeSpec, run_specs
-
         specs = [EpisodeSpec(a.task, a.speed, m, seed, a.plant) for m in a.modes for seed in range(a.episodes)]
         table = pd.DataFrame([row for _, row in run_specs(specs, a.jobs, desc="splice")])
     out = compare(table)

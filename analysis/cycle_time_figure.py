@@ -23,6 +23,7 @@ import pandas as pd
 
 from rtvla.analysis.plotting import save_figure
 from rtvla.analysis.rollout import RolloutError, resolve_task
+from rtvla.models.tasks import get_task
 
 
 def speed_table(table: pd.DataFrame, task: str) -> pd.DataFrame:
@@ -46,7 +47,6 @@ def cycle_time_data(table: pd.DataFrame, min_success: float = 0.8) -> pd.DataFra
         table: an episode table, one condition per speed.
         min_success: the success rate a speed needs to count as ``best``, in [0, 1].
     """
-    from rtvla.models.tasks import get_task
 
     if not 0.0 <= min_success <= 1.0:
         raise RolloutError(f"min_success must be in [0, 1], got {min_success!r}")

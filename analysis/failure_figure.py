@@ -24,6 +24,7 @@ import pandas as pd
 
 from rtvla.analysis.plotting import save_figure
 from rtvla.analysis.rollout import RolloutError, resolve_task
+from rtvla.models.tasks import get_task
 
 # One colour per phase kind (rtvla.models.tasks.KINDS); the bottleneck kinds warm.
 KIND_COLOURS = {"transit": "#7f9fbf", "approach": "#9fbfa0", "release": "#b0a0c8",
@@ -33,7 +34,6 @@ KIND_COLOURS = {"transit": "#7f9fbf", "approach": "#9fbfa0", "release": "#b0a0c8
 def phase_bands(task_name: str) -> pd.DataFrame:
     """One row per phase of the task: ``index``, ``phase``, ``kind``,
     ``precise``, ``start`` and ``end`` (fractions of the demonstration time)."""
-    from rtvla.models.tasks import get_task
 
     task = get_task(resolve_task(task_name)[0])
     ends = task.phase_ends() / task.demo_time

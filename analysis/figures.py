@@ -19,6 +19,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from rtvla.analysis.cycle_time_figure import cycle_time_data, plot_cycle_times
+from rtvla.analysis.failure_figure import plot_failure_distribution
 from rtvla.analysis.rollout import RolloutError, parse_value
 
 # The condition a figure shows when the table holds several: the paper's
@@ -93,8 +95,6 @@ def write_figures(table: pd.DataFrame, out, where: dict | None = None, speeds=(1
     Returns:
         ``{name: path}`` of the files written.
     """
-    from rtvla.analysis.cycle_time_figure import cycle_time_data, plot_cycle_times
-    from rtvla.analysis.failure_figure import plot_failure_distribution
 
     rows, chosen = reference_slice(table, where)
     if not len(rows):

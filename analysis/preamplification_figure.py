@@ -11,13 +11,11 @@ The logs are ``rtvla.diagrams.logs`` frames of the same scenario (same seed)
 with ``command.kind`` ``mpc`` and ``reference``. The joint and window default
 to the largest reference speed change of the episode.
 
-Usage (regenerates it from fresh runs):
-``python -m rtvla.analysis.preamplification_figure [--speed 3] [--out mpc_preamplification.png]``
+``python -m rtvla.analysis.bench_mpc --out mpc_preamplification.png`` draws it
+from fresh runs (3x, ArmPlant), beside its timing tables.
 """
 
 from __future__ import annotations
-
-import argparse
 
 import numpy as np
 
@@ -73,22 +71,3 @@ def plot(mpc_log, baseline_log, path, joint=None, window=None, title: str = "") 
     ax2.legend(loc="best", fontsize=9)
     ax2.grid(alpha=0.3)
     return str(save_figure(fig, path))
-
-
-def main(argv=None) -> str:
-    from rtvla.analysis.bench_mpc import run_loop, scenario_for
-
-    p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    p.add_argument("--speed", type=float, default=3.0)
-    p.add_argument("--duration", type=float, default=10.0)
-    p.add_argument("--out", default="mpc_preamplification.png")
-    a = p.parse_args(argv)
-    mpc = run_loop(scenario_for(a.speed, "mpc", a.duration))[0]
-    base = run_loop(scenario_for(a.speed, "reference", a.duration))[0]
-    out = plot(mpc, base, a.out, title=f"ArmPlant at {a.speed:g}x: reference, MPC command, realised paths")
-    print(out)
-    return out
-
-
-if __name__ == "__main__":
-    main()

@@ -60,8 +60,10 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
+from rtvla.diagrams.closed_loop import run
 from rtvla.diagrams.logs import json_safe
 from rtvla.diagrams.scenario import Scenario, ScenarioError, apply_overrides, load_scenario, scenario_names, validate
+from rtvla.models.tasks import get_task
 from rtvla.systems.client.chunk_executor import MODES  # the executor's own list: rtc, naive, sync
 
 PLANTS = ("arm", "lag")
@@ -384,7 +386,6 @@ def _scalar(v):
 def episode_row(spec: EpisodeSpec, summary: dict, log: pd.DataFrame | None = None) -> dict:
     """The table row of an episode of ``spec`` from its ``summary`` (and its
     ``log``, for ``failure_progress``). Columns: the module docstring."""
-    from rtvla.models.tasks import get_task
 
     task = get_task(spec.task)
     names = [p.name for p in task.phases]
@@ -425,7 +426,6 @@ def episode_row(spec: EpisodeSpec, summary: dict, log: pd.DataFrame | None = Non
 
 def run_episode(spec: EpisodeSpec) -> dict:
     """Build and simulate the episode of ``spec``; return its row (``episode_row``)."""
-    from rtvla.diagrams.closed_loop import run
 
     result = run(build_scenario(spec))
     return episode_row(spec, result.summary, result.log)

@@ -46,9 +46,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from rtvla.analysis.figures import write_figures
 from rtvla.analysis.rollout import (EpisodeSpec, RolloutError, build_scenario, canonical_overrides, check_delay_scale,
-                                    check_mode, check_overrides, check_plant, check_speed, check_workers,
-                                    order_columns, parse_value, resolve_task, run_specs)
+                                    check_mode, check_overrides, check_plant, check_speed, check_workers, order_columns,
+                                    parse_value, resolve_task, run_specs)
 from rtvla.diagrams.logs import json_safe
 
 SUMMARY_COLUMNS = ("episodes", "successes", "success_rate", "running", "median_cycle_time", "failures_precise",
@@ -367,8 +368,6 @@ def sweep(grid: SweepGrid, out, jobs: int | None = None, max_tasks_per_child: in
         # Also when interrupted: the tables of what is in the store.
         result = _finish(grid, specs, done, Path(out), len(specs) - len(todo), n_run, n_broken)
     if figures and len(result.table):
-        from rtvla.analysis.figures import write_figures
-
         try:
             result.paths.update(write_figures(result.table, Path(out) / "figures"))
         except RolloutError as e:

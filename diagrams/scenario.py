@@ -25,15 +25,14 @@ from pathlib import Path
 
 from pydrake.common.yaml import yaml_dump, yaml_dump_typed, yaml_load, yaml_load_typed
 
-from rtvla.models.mpc import acados_backend
 from rtvla.models.arguments import nonnegative_finite, one_of, positive_finite
-from rtvla.models.chunk_plan import MODES as EXECUTOR_MODES
-from rtvla.models.chunk_plan import ON_INVALID_CHUNK
+from rtvla.models.chunk_plan import MODES as EXECUTOR_MODES, ON_INVALID_CHUNK
 from rtvla.models.demo_path import KINDS as DEMO_KINDS
-from rtvla.models.retiming import DEFAULT_A_MAX, DEFAULT_V_MAX, RetimingLimits
-from rtvla.models.retiming import METHODS as RETIMING_METHODS
-from rtvla.models.servo.lag import DEFAULT_SERVO_PERIOD, DEFAULT_TAU
+from rtvla.models.mpc import acados_backend
+from rtvla.models.mpc.problem import MpcLimits, MpcWeights
+from rtvla.models.retiming import DEFAULT_A_MAX, DEFAULT_V_MAX, METHODS as RETIMING_METHODS, RetimingLimits
 from rtvla.models.servo.effects import check_effects, reading_shift
+from rtvla.models.servo.lag import DEFAULT_SERVO_PERIOD, DEFAULT_TAU
 from rtvla.models.tasks import tasks
 
 
@@ -308,7 +307,6 @@ class CommandConfig:
     def mpc_limits(self, tau: float):
         """These fields as ``rtvla.models.mpc.problem.MpcLimits`` (the arm's defaults
         where empty) for an arm of lag ``tau`` (s, the scenario's ``plant.tau``)."""
-        from rtvla.models.mpc.problem import MpcLimits
 
         return MpcLimits.for_arm(tau=tau, velocity=self.velocity_limit or None,
                                  acceleration=self.acceleration_limit or None,
@@ -316,7 +314,6 @@ class CommandConfig:
 
     def mpc_weights(self):
         """These fields as ``rtvla.models.mpc.problem.MpcWeights``."""
-        from rtvla.models.mpc.problem import MpcWeights
 
         return MpcWeights(cmd=self.lambda_cmd, lag=self.lambda_lag, delta=self.lambda_delta,
                           delta2=self.lambda_delta2, terminal=self.lambda_terminal)

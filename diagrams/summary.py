@@ -33,6 +33,9 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from rtvla.models.tasks import get_task
+from rtvla.systems.world.task_monitor import CAUSES
+
 
 def _cols(df: pd.DataFrame, prefix: str) -> np.ndarray:
     names = [c for c in df.columns if c.startswith(prefix + "[")]
@@ -81,8 +84,6 @@ def splice_steps(log: pd.DataFrame, chunks: pd.DataFrame, period: float) -> tupl
 
 def task_outcome(log: pd.DataFrame, scenario) -> dict:
     """The task monitor's verdict from the log's ``monitor.*`` columns."""
-    from rtvla.models.tasks import get_task
-    from rtvla.systems.world.task_monitor import CAUSES
 
     task = get_task(scenario.task.name)
     last = log.iloc[-1]

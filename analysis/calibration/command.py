@@ -25,14 +25,18 @@ import numpy as np
 
 from rtvla.analysis.calibration.delays_yaml import write_delays_yaml
 from rtvla.analysis.calibration.estimate import Estimate
+from rtvla.analysis.calibration.lag_log import estimate_lag_from_log
+from rtvla.analysis.calibration.led import estimate_t_camera
+from rtvla.analysis.calibration.readers import (INDEX_FILE, LAYOUT_FILE, LedLayoutFile, SwayLayoutFile, check_file,
+                                                led_layout_from_file, load_layout, read_frames, read_joint_log,
+                                                sway_tracks_from_file)
+from rtvla.analysis.calibration.readout import estimate_t_readout
+from rtvla.analysis.calibration.sway import estimate_sway, extract_tracks
 from rtvla.models.servo.lag import DEFAULT_SERVO_PERIOD
+from rtvla.systems.rigs.led_strip import LedStripLayout
 
 
 def _led_layout(folder: Path, layout_arg):
-    from rtvla.analysis.calibration.readers import (LAYOUT_FILE, LedLayoutFile, check_file, led_layout_from_file,
-                                                    load_layout)
-    from rtvla.systems.rigs.led_strip import LedStripLayout
-
     path = Path(layout_arg) if layout_arg else folder / LAYOUT_FILE
     if layout_arg:
         check_file(path, "layout file")
@@ -78,9 +82,6 @@ def _warn(warnings) -> None:
 
 def _led_estimates(folder, layout_arg, stamp_unit):
     """``(t_camera, t_readout or None, warnings)`` of the LED strip film in ``folder``."""
-    from rtvla.analysis.calibration.led import estimate_t_camera
-    from rtvla.analysis.calibration.readers import read_frames
-    from rtvla.analysis.calibration.readout import estimate_t_readout
 
     folder = Path(folder)
     frames = read_frames(folder, stamp_unit)
@@ -111,9 +112,6 @@ def run_led(args) -> int:
 
 
 def _sway_layout(folder: Path, layout_arg):
-    from rtvla.analysis.calibration.readers import (LAYOUT_FILE, SwayLayoutFile, check_file, load_layout,
-                                                    sway_tracks_from_file)
-
     path = Path(layout_arg) if layout_arg else folder / LAYOUT_FILE
     if layout_arg:
         check_file(path, "layout file")
@@ -160,12 +158,9 @@ def run_sway(args) -> int:
         raise ValueError(f"sway: {str(source)!r} does not exist (a folder of frames, or a joint log file)")
     extras, notes, warnings = [], [], []
     if source.is_dir():
-        from rtvla.analysis.calibration.readers import INDEX_FILE, read_frames
-
         if not (source / INDEX_FILE).is_file():
             raise ValueError(f"sway: {str(source)!r} is a folder, so it is read as a film of the sway, but it has no "
                              f"{INDEX_FILE}; a joint log is given as its file")
-        from rtvla.analysis.calibration.sway import estimate_sway, extract_tracks
 
         lf, tracks = _sway_layout(source, args.layout)
         freq = args.frequency if args.frequency is not None else (lf.frequency if lf else None)
@@ -202,9 +197,6 @@ def run_sway(args) -> int:
                                                              cam.n)]
         source_name = "sway film"
     else:
-        from rtvla.analysis.calibration.lag_log import estimate_lag_from_log
-        from rtvla.analysis.calibration.readers import read_joint_log
-
         if not args.columns:
             raise ValueError("sway: a joint log needs --columns time=...,commanded=...,reported=...")
         if args.frequency is None:

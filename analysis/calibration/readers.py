@@ -81,8 +81,9 @@ from typing import Mapping, Optional, Union
 import numpy as np
 import pandas as pd
 
+from rtvla.analysis.calibration.sway import TrackLine
 from rtvla.models.servo.lag import DEFAULT_SERVO_PERIOD
-from rtvla.systems.rigs.led_strip import LedStripLayout as _LEDSTRIP
+from rtvla.systems.rigs.led_strip import LedStripLayout, LedStripLayout as _LEDSTRIP
 
 _LED = _LEDSTRIP()
 
@@ -568,7 +569,6 @@ def led_layout_file(layout, boxes=None) -> LedLayoutFile:
 
 def led_layout_from_file(f: LedLayoutFile):
     """(``LedStripLayout``, boxes or None) from a layout file."""
-    from rtvla.systems.rigs.led_strip import LedStripLayout
 
     names = [x.name for x in dataclasses.fields(LedStripLayout)]
     layout = LedStripLayout(**{k: getattr(f, k) for k in names})
@@ -582,7 +582,5 @@ def sway_layout_file(tracks: Mapping, frequency: float, servo_period: float, tim
 
 
 def sway_tracks_from_file(f: SwayLayoutFile) -> dict:
-    from rtvla.analysis.calibration.sway import TrackLine
-
     return {name: TrackLine(t.row, t.channel, t.col0, t.col1, t.sign)
             for name, t in ((n, getattr(f, n)) for n in ("time", "command", "reported", "tip"))}

@@ -20,6 +20,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from rtvla.analysis.gap.data import check_joint_range, read_arm_log
+from rtvla.analysis.gap.fit import analyse_gap, arm_gravity, check_options, prepare
+from rtvla.analysis.gap.resimulate import model_from_scenario
+from rtvla.models import arm as arm_model
+
 
 def run_gap(path, scenario, columns=None, units=None, header="auto", candidates=None,
             min_improvement: float = 0.10, max_effects: int = 3, train_fraction: float = 0.6):
@@ -30,10 +35,6 @@ def run_gap(path, scenario, columns=None, units=None, header="auto", candidates=
     not a joint angle is a ``ValueError``). ``min_improvement`` (a fraction in [0, 1))
     and ``max_effects`` (an integer >= 1): ``fit.check_options``.
     """
-    from rtvla.analysis.gap.data import check_joint_range, read_arm_log
-    from rtvla.analysis.gap.fit import analyse_gap, arm_gravity, check_options, prepare
-    from rtvla.analysis.gap.resimulate import model_from_scenario
-    from rtvla.models import arm as arm_model
 
     check_options(min_improvement, max_effects)  # before the log is read
     log = read_arm_log(path, columns, units, header=header, num_joints=arm_model.NUM_JOINTS)

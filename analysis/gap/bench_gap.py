@@ -57,6 +57,9 @@ from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 
+from rtvla.analysis.gap.fit import analyse_gap, arm_gravity, pooled_rms, prepare, residuals
+from rtvla.analysis.gap.model import EFFECTS, ServoModel
+from rtvla.analysis.gap.synthetic import MAGNITUDES, make_log
 from rtvla.models.servo.lag import DEFAULT_SERVO_PERIOD, DEFAULT_TAU
 
 PAIRS = [("dead_time", "backlash"), ("lag_tau", "coulomb_friction"), ("gravity_sag", "dead_time"),
@@ -64,10 +67,6 @@ PAIRS = [("dead_time", "backlash"), ("lag_tau", "coulomb_friction"), ("gravity_s
 
 
 def one_case(case):
-    from rtvla.analysis.gap.fit import analyse_gap, arm_gravity, pooled_rms, prepare, residuals
-    from rtvla.analysis.gap.model import ServoModel
-    from rtvla.analysis.gap.synthetic import MAGNITUDES, make_log
-
     hidden_names, level, seed, duration = case
     hidden = [(n, MAGNITUDES[n][level]) for n in hidden_names]
     s = make_log(hidden, seed=1000 * seed + 17 * level + len(hidden_names), duration=duration)
@@ -91,8 +90,6 @@ def one_case(case):
 
 
 def main(argv=None):
-    from rtvla.analysis.gap.model import EFFECTS
-
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seeds", type=int, default=1)
     p.add_argument("--levels", default="0,1,2")

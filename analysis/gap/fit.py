@@ -42,8 +42,10 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.sparse import lil_matrix
 
-from rtvla.analysis.gap.model import (EFFECTS, ServoModel, command_grid, link_grid, predict_camera,
-                                     predict_readings, simulate_grid)
+from rtvla.analysis.gap.model import (EFFECTS, ServoModel, command_grid, link_grid, predict_camera, predict_readings,
+                                      simulate_grid)
+from rtvla.models import arm as arm_model
+from rtvla.models.arguments import whole_number
 from rtvla.models.servo.lag import DEFAULT_TAU
 
 
@@ -154,7 +156,6 @@ def arm_gravity(grid: np.ndarray) -> np.ndarray:
     """Gravity generalized forces (N m) of the arm model along ``grid`` (K+1, 6)."""
     from pydrake.multibody.plant import MultibodyPlant
 
-    from rtvla.models import arm as arm_model
 
     plant = MultibodyPlant(0.0)
     arm_model.add_arm(plant)
@@ -450,7 +451,6 @@ def check_options(min_improvement, max_effects) -> tuple[float, int]:
     the held-out residual worse would be accepted; 1 or more accepts none)
     and ``max_effects`` an integer >= 1, or a ``ValueError`` naming them as
     the ``rtvla gap`` flags do."""
-    from rtvla.models.arguments import whole_number
 
     ok = (isinstance(min_improvement, numbers.Real) and not isinstance(min_improvement, bool)
           and 0.0 <= min_improvement < 1.0)

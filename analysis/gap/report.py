@@ -18,9 +18,11 @@ from pathlib import Path
 
 import numpy as np
 
-from rtvla.analysis.gap.fit import GapResult, residuals
+from rtvla.analysis.gap.fit import SPLIT_CYCLE, GapResult, residuals
 from rtvla.analysis.gap.model import EFFECTS
+from rtvla.analysis.gap.resimulate import drake_table, scenario_with_effects
 from rtvla.analysis.plotting import save_figure
+from rtvla.diagrams.scenario import dump_scenario
 
 
 def _fmt_params(name: str, values: dict) -> str:
@@ -52,7 +54,6 @@ def held_out_spans(d, t_first: float, t_last: float) -> list:
     """The held-out intervals of ``d``'s split within [t_first, t_last]."""
     if d.block <= 0:
         return [(d.t_split, t_last)]
-    from rtvla.analysis.gap.fit import SPLIT_CYCLE
 
     out = []
     k = int(np.floor((t_first - d.origin) / d.block))
@@ -200,8 +201,6 @@ def write_report(result: GapResult, out, source: str = "", scenario=None) -> dic
         plot(result, paths["figure"])
         paths["report"].write_text(markdown(result, source))
         return paths
-    from rtvla.analysis.gap.resimulate import drake_table, scenario_with_effects
-    from rtvla.diagrams.scenario import dump_scenario
 
     new = scenario_with_effects(scenario, result.final, result.data.num_joints)
     before, after = drake_table(scenario, result.data), drake_table(new, result.data)

@@ -23,11 +23,12 @@ from __future__ import annotations
 import copy
 
 import numpy as np
-
 from pydrake.systems.analysis import Simulator
 
+from rtvla.analysis.gap.fit import max_per_joint, pooled_rms, rms_per_joint
 from rtvla.analysis.gap.model import EFFECTS, ServoModel, read_grid
 from rtvla.diagrams.plant_path import build_command_replay
+from rtvla.diagrams.scenario import EffectConfig, validate
 from rtvla.models.servo.effects import PARAMS
 
 
@@ -45,7 +46,6 @@ def scenario_with_effects(scenario, model: ServoModel, num_joints: int, name_suf
     ``plant.effects`` lists them (per joint, SI units; a quantiser's dither,
     a property of the measurement, is left out), a ``camera_offset`` o
     becomes ``delays.t_camera + o``. Validated."""
-    from rtvla.diagrams.scenario import EffectConfig, validate
 
     s = copy.deepcopy(scenario)
     s.name = scenario.name + name_suffix
@@ -87,7 +87,6 @@ def drake_table(scenario, data, part: str = "test") -> dict:
     """Per joint held-out residual RMS and max of ``scenario`` re-simulated in
     Drake (readings), the camera's per joint RMS (with frames), and the
     pooled RMS over all channels."""
-    from rtvla.analysis.gap.fit import max_per_joint, pooled_rms, rms_per_joint
 
     pred = resimulate(scenario, data)
     res = [m - p for m, p in zip(data.measured, pred)]

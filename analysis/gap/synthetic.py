@@ -27,7 +27,8 @@ import numpy as np
 from rtvla.analysis.gap.data import ArmLog
 from rtvla.analysis.gap.fit import GapData, arm_gravity
 from rtvla.analysis.gap.model import (ServoModel, command_grid, link_grid, predict_camera, predict_readings,
-                                     simulate_grid)
+                                      simulate_grid)
+from rtvla.models import arm as arm_model
 from rtvla.models.servo.lag import DEFAULT_SERVO_PERIOD, DEFAULT_TAU
 
 # Hidden-effect magnitudes (three each): name -> list of {param: value}.
@@ -114,7 +115,6 @@ def make_log(hidden=(), seed: int = 0, duration: float = 12.0, tau: float = DEFA
             joint's link position at ``t_exp`` measured with ``camera_noise``
             (rad); ``drop_frame`` of them lost.
     """
-    from rtvla.models import arm as arm_model
 
     rng = np.random.default_rng(seed)
     steps = np.full(int(duration / sample) + 1, sample) + rng.uniform(-jitter, jitter, int(duration / sample) + 1)

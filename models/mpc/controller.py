@@ -8,6 +8,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+# acados itself (an optional extra) is imported only when that back-end is built.
+from rtvla.models.mpc.acados_backend import AcadosBackend
 from rtvla.models.mpc.dense import DenseActiveSetBackend
 from rtvla.models.mpc.osqp_backend import OsqpBackend
 from rtvla.models.mpc.problem import FAILED, INFEASIBLE, OK, MpcLimits, MpcProblem
@@ -80,9 +82,6 @@ def make_backend(name: str, problem: MpcProblem, limits: MpcLimits, **options):
     if name == "osqp":
         return OsqpBackend(problem, limits, **options)
     if name == "acados":
-        # Optional extra (comma-deps-acados): imported only when asked for.
-        from rtvla.models.mpc.acados_backend import AcadosBackend
-
         return AcadosBackend(problem, limits, **options)
     raise ValueError(f"unknown MPC back-end {name!r}; choose one of {BACKENDS}")
 

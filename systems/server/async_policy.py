@@ -59,6 +59,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
 from rtvla.models.arguments import positive_finite
+from rtvla.models.joint_history import aligned_reading
 from rtvla.systems.messages import ActionChunk, RequestLayout
 
 _EPS = 1e-9
@@ -206,7 +207,6 @@ class AsyncPolicy(LeafSystem):
         """``[stamp, q]`` of the reading at ``frame``'s true exposure (see
         ``rtvla.models.joint_history``), from the history plus the newest
         ``reading``; held at the nearest reading outside the history."""
-        from rtvla.models.joint_history import aligned_reading
 
         x = self._history(context.get_abstract_state(self._buffers).get_value())
         c, L, w = int(x[0]), self._hist_len, 1 + self.num_joints
