@@ -1,4 +1,4 @@
-r"""Benchmark of the lag-compensating MPC (issue 5): solve time, tracking, and the figure.
+r"""Benchmark of the lag-compensating MPC: solve time, tracking, and the figure.
 
 Three parts, in one run:
 

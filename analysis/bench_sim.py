@@ -5,7 +5,7 @@ scenario otherwise) ``--repeat`` times in this process, one core, and reports
 the best and median wall time. Building the diagram is not timed (a sweep
 builds once and resets); the simulation loop is, logging included.
 
-Goal (issue 2): >= 20x real time with ArmPlant at a 1 ms plant step and
+Goal: >= 20x real time with ArmPlant at a 1 ms plant step and
 >= 100x with LagPlant.
 
 Prints a table, then one line of JSON with the headline figures:

@@ -1,4 +1,4 @@
-"""Benchmark: where a servo tick of the closed loop goes (issue 2's speed goal).
+"""Benchmark: where a servo tick of the closed loop goes (against the closed loop's speed goal).
 
 ``bench_sim`` gives the whole loop's real-time factor; this one splits a
 tick into parts, to tell which of them a speed-up can still reach. Each

@@ -10,7 +10,7 @@ episode's summary), and ``rollout(...)`` runs N seeds of one condition in
 worker processes and returns a pandas DataFrame, one row per episode.
 
 Why worker processes: Python systems in a built Drake diagram are never
-freed (DESIGN §6), so a loop over episodes in one process grows without
+freed (docs/design.md, Drake, used well), so a loop over episodes in one process grows without
 bound. Episodes run in a pool of worker processes, each replaced after
 ``max_tasks_per_child`` episodes, which keeps memory bounded (``run_specs``
 says why that pool is a ``multiprocessing.Pool``).
@@ -473,7 +473,7 @@ def run_specs(specs: Iterable[EpisodeSpec], jobs: int = 2, max_tasks_per_child: 
         specs: the episodes.
         jobs: worker processes (>= 1).
         max_tasks_per_child: a worker is replaced after this many episodes
-            (Drake's Python systems are never freed, DESIGN §6).
+            (Drake's Python systems are never freed, docs/design.md, Drake, used well).
         on_row: called in this process for each finished episode, before it
             is yielded (e.g. to store it at once).
         progress: a tqdm bar on stderr.

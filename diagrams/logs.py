@@ -1,4 +1,4 @@
-"""Episode logs as pandas DataFrames, and writing them to disk (DESIGN §4).
+"""Episode logs as pandas DataFrames, and writing them to disk (docs/design.md, Data and configuration).
 
 ``log`` -- one row per servo tick:
 
@@ -56,7 +56,7 @@ def chunk_table(splice_log: list, episode: int = 0) -> pd.DataFrame:
     """One row per waypoint of every received chunk (rejected ones included).
 
     Built column-wise in one go: a DataFrame per chunk and ``concat`` cost
-    ~12 ms per chunk, a quarter of a task episode's wall time."""
+    about a quarter of a task episode's wall time (docs/results/stage_costs.md)."""
     n_joints, any_chunk = 0, False
     for rec in splice_log:
         tc = rec.get("timed_chunk")

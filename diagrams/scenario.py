@@ -2,7 +2,7 @@
 
 Named scenarios are YAML files in ``rtvla/diagrams/scenarios/`` (or any YAML
 file given by path); each holds only what differs from the defaults below,
-which are the paper's and DESIGN §5's figures. Overrides are YAML text, e.g.
+which are the paper's and the reference figures of docs/design.md. Overrides are YAML text, e.g.
 ``{plant: {kind: lag}, speed: {factor: 3.0}}``. Loading uses Drake's
 ``yaml_load_typed``; the resolved scenario is written beside every result with
 ``yaml_dump_typed`` so that any result can be reproduced exactly.
@@ -42,7 +42,7 @@ class ScenarioError(ValueError):
 
 @dataclass
 class EffectConfig:
-    """One effect fitted by ``rtvla gap`` (issue 7), added to the plant path
+    """One effect fitted by ``rtvla gap``, added to the plant path
     (``rtvla.systems.plant.servo_effects.ServoEffects``).
 
     Args:
@@ -88,7 +88,7 @@ class PlantConfig:
 
 @dataclass
 class DelaysConfig:
-    """Sensing delays (s), DESIGN §5 (paper's DOS W1, RealSense D435, Airbot Play).
+    """Sensing delays (s); defaults: the paper's (DOS W1, RealSense D435, Airbot Play; docs/design.md).
 
     Args:
         t_camera: exposure to camera stamp.
@@ -130,9 +130,9 @@ class PolicyConfig:
         kind: ``scripted`` -- follows a generated demonstration path exactly
             (no task); ``surrogate`` -- the surrogate VLA on the scenario's
             task (``rtvla.models.surrogate_vla``).
-        horizon: H, waypoints per chunk (DESIGN §5: 50).
+        horizon: H, waypoints per chunk (reference figure: 50).
         dt_demo: the demonstration step (s). 25 ms, so that the retimer's
-            step bounds [8, 25] ms of DESIGN §5 span 1x to 3x.
+            step bounds [8, 25] ms (docs/design.md, Reference figures) span 1x to 3x.
         latency: inference latency.
         perception_noise, memory, tail_drift: the surrogate VLA's parameters
             (``SurrogateVlaParams``: m, 0..1, rad/s^2).
@@ -188,15 +188,15 @@ class RetimerConfig:
     Args:
         method: a retiming method of ``rtvla.models.retiming.METHODS``:
             ``uniform`` (baseline), ``paper_qp``, ``accel_sqp``, ``toppra``.
-        dt_min: shortest step (s); DESIGN §5: 8 ms.
-        dt_max: longest step (s); DESIGN §5: 25 ms.
+        dt_min: shortest step (s); reference figure: 8 ms.
+        dt_max: longest step (s); reference figure: 25 ms.
         v_max: joint velocity limits (rad/s), one per joint or one for all;
-            empty = DESIGN §5 (3.14 joints 1-3, 6.28 joints 4-6).
+            empty = the arm's (3.14 joints 1-3, 6.28 joints 4-6; docs/design.md).
         a_max: joint acceleration limits (rad/s^2) (``toppra``'s limit,
             ``accel_sqp``'s unit), one per joint or one for all; empty =
             ``rtvla.models.retiming.DEFAULT_A_MAX``.
-        lambda_acc: weight of the acceleration term; DESIGN §5: 10.
-        lambda_time: weight of the reference-speed term; DESIGN §5: 1.
+        lambda_acc: weight of the acceleration term; reference figure: 10.
+        lambda_time: weight of the reference-speed term; reference figure: 1.
         lambda_jerk: weight of ``accel_sqp``'s jerk term (our addition).
         keep_duration: ``accel_sqp`` only: keep each chunk's total duration
             equal to the reference's.
@@ -236,7 +236,7 @@ class ExecutorConfig:
     """The client's plan.
 
     Args:
-        horizon: N, the controller's horizon in servo ticks (DESIGN §5: 15).
+        horizon: N, the controller's horizon in servo ticks (reference figure: 15).
         trigger_remaining: ask for a chunk when this much plan is left (s).
         execute_demo: also ask once this much demonstration time of the newest
             chunk has run (s; 0 = off): the execution horizon.
@@ -668,7 +668,7 @@ def _validate_command(s: Scenario, num_joints: typing.Optional[int]) -> None:
 
 
 def _validate_effects(s: Scenario, num_joints: typing.Optional[int]) -> None:
-    """plant.effects: known names, their parameters, 1 or n finite values each (issue 7)."""
+    """plant.effects: known names, their parameters, 1 or n finite values each."""
     if not s.plant.effects:
         return
     names = [e.name for e in s.plant.effects]

@@ -1,6 +1,6 @@
 """SurrogateVla: a chunk model that behaves like a VLA where it matters for timing.
 
-Honest about what a VLA is (DESIGN §3): it acts on what it sees, late; its
+Honest about what a VLA is (docs/design.md, The task world): it acts on what it sees, late; its
 chunk is good near the start and drifts along the horizon; it corrects only
 from fresh observations. Three parameters, each there for one reason:
 

@@ -1,7 +1,7 @@
 """Tasks as phase lists: where execution speed turns into success or failure.
 
 We cannot simulate cloth or 0.2 mm PCB insertion contact here, and do not need
-to (DESIGN §3): a task is a sequence of **phases**, each with a goal for the
+to (docs/design.md, The task world): a task is a sequence of **phases**, each with a goal for the
 tool position relative to an object whose position is randomised per episode,
 a tolerance checked on the *true* arm at the end of the phase, and, where
 physics would punish speed (a sleeve slipping, a latch bouncing, a shield

@@ -2,7 +2,7 @@
 
 These are plain immutable values (frozen dataclasses holding read-only numpy
 arrays): Drake caches and aliases abstract port values, so nothing that flows
-through a port may be mutated after it is made (DESIGN §6).
+through a port may be mutated after it is made (docs/design.md, Drake, used well).
 
 What crosses the server/client seam (policy, speed adapter and retimer on one
 side; executor, command stage and estimator on the other) is data only: an

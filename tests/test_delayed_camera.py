@@ -25,7 +25,7 @@ def test_ports_and_feedthrough():
 
 
 @pytest.mark.parametrize("fps,t_camera,t_readout,phase", [
-    (30.0, 0.055, 0.033, 0.0),     # DESIGN §5
+    (30.0, 0.055, 0.033, 0.0),     # docs/design.md, Reference figures
     (120.0, 0.0137, 0.0041, 0.002),  # delays that are not multiples of anything
     (10.0, 0.0, 0.0, 0.05),
 ])

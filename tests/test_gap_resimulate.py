@@ -1,4 +1,4 @@
-"""The gap workflow's Drake re-simulation (issue 7, item 5): the scenario with
+"""The gap workflow's Drake re-simulation: the scenario with
 the fitted effects, re-simulated through the closed loop's own plant systems,
 predicts what the numpy replay predicts."""
 

@@ -30,7 +30,7 @@ def test_initial_reading_is_the_rest_pose():
 
 
 @pytest.mark.parametrize("dt,h,t_proprio", [
-    (0.001, 0.004, 0.050),   # DESIGN §5 figures on the arm's 1 ms step
+    (0.001, 0.004, 0.050),   # docs/design.md, Reference figures, on the arm's 1 ms step
     (0.001, 0.004, 0.0473),  # not a multiple of the step
     (0.004, 0.004, 0.050),   # LagPlant: sampled at the servo period
     (0.001, 0.004, 0.0),     # no delay

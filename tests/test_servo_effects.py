@@ -1,4 +1,4 @@
-"""ServoEffects (issue 7, item 5): the Drake plant path with fitted effects
+"""ServoEffects: the Drake plant path with fitted effects
 equals the gap workflow's numpy replay, effect by effect; bad effects are
 named; a scenario with effects runs."""
 

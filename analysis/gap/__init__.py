@@ -1,4 +1,4 @@
-"""Where simulation and measurement disagree, and which missing effect explains it (issue 7).
+"""Where simulation and measurement disagree, and which missing effect explains it.
 
 Pipeline (``run_gap``): read a measured multi-joint log (``data.read_arm_log``,
 built on ``calibration.readers.read_joint_log``) -> replay its commands through

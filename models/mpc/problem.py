@@ -19,7 +19,7 @@ BLOCKS = ("range", "deviation", "velocity", "acceleration")
 OK, INFEASIBLE, FAILED = 0, 1, 2
 
 # Default command acceleration limit (rad/s^2), per joint. Not in the public
-# spec (DESIGN §5 lists velocity and effort only). Chosen from the effort
+# spec (docs/design.md, Reference figures, lists velocity and effort only). Chosen from the effort
 # limits over the nominal reflected inertia at HOME_Q (ArmPlant): joint 2,
 # the weakest big joint, can accelerate at 18 N m / 0.228 kg m^2 = 79 rad/s^2
 # unloaded (joints 1 and 3: 116 and 255), so 80 rad/s^2 for joints 1-3; the
@@ -115,7 +115,7 @@ class MpcLimits:
         """The rtvla arm's limits (``rtvla.models.arm.joint_limits``).
 
         Defaults: range = the URDF position limits shrunk by ``margin`` (rad);
-        velocity = the URDF velocity limits (DESIGN §5); acceleration =
+        velocity = the URDF velocity limits (docs/design.md, Reference figures); acceleration =
         ``DEFAULT_ACCELERATION``; deviation = ``tau * velocity``: the largest
         ``y - q`` at which the lag ``q' = (y - q) / tau`` stays within v_max.
         """

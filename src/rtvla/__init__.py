@@ -1,6 +1,6 @@
 """rtvla: run VLA-driven robot arms fast, smooth and accurate.
 
-Subpackages (each a top-level folder of the repository, DESIGN §1):
+Subpackages (each a top-level folder of the repository, docs/design.md, Layout):
 
 - ``rtvla.systems``  one Drake LeafSystem (or plant builder) per file
 - ``rtvla.diagrams`` scenario dataclasses and the builders that wire systems

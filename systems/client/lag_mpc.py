@@ -58,11 +58,10 @@ Ports:
   used (n). ``code`` is the largest per-joint code of the tick; the counters
   count joint-ticks since the start. A state output port.
 
-Cost per tick: one Python discrete update -- two input evaluations, three
-state views, the estimate, the parameter assembly and the solve (one call into
-the C kernel of the dense back-end): about 80 us median and 105-115 us p99
-for 6 joints at N = 15 or 20 on the dev VM, Drake's dispatch included
-(``rtvla.analysis.bench_mpc``); 0.1-0.5 ms more p99 with the numpy kernel.
+Per tick: one Python discrete update -- two input evaluations, three state
+views, the estimate, the parameter assembly and the solve (one call into the
+C kernel of the dense back-end). Its cost: ``rtvla.analysis.bench_mpc``,
+``docs/results/stage_costs.md``.
 
 Args:
     num_joints: n.

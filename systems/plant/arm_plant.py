@@ -41,8 +41,8 @@ the explicit PD step is unstable).
 *Gravity feed-forward.* ``g`` comes from Drake's ``InverseDynamics`` in
 ``kGravityCompensation`` mode, sampled with the command every ``period`` (as
 the host side of a position servo sends it), not every plant step:
-evaluated every 1 ms step it costs ~10 us per step (it redoes the kinematics
-on its own context). The error is ``dg/dq * v * period``, below 0.1 N m at
+evaluated every 1 ms step it would redo the kinematics on its own context
+at every plant step. The error is ``dg/dq * v * period``, below 0.1 N m at
 3 rad/s (< 1e-3 rad of deflection), and zero at rest.
 
 *Effort limits.* Since Drake v1.51 (RobotLocomotion/drake#24115, closing
@@ -64,18 +64,14 @@ as servo firmware does with soft limits. The loop is overdamped, so q stays
 within the limits up to small coupling transients.
 
 *Plant.* Discrete ``MultibodyPlant`` (``plant_step``, default 1 ms), no
-SceneGraph, no contact, TAMSI solver and unsampled output ports. Per 1 ms
-step, bare plant with constant actuation: TAMSI 19.8 us, SAP ~27 us (more
-with limit constraints active); sampled output ports add ~10 us (an
-unrestricted update with a snapshot needed only by force outputs, which we do
-not export). A ``PidController`` would add ~10 us per step more: its
-integral state is continuous, so the Simulator must run its (RK3) integrator
-between the discrete events, even with ``ki = 0``; the PD here is a
-stateless ``MatrixGain``.
+SceneGraph, no contact, TAMSI solver (cheaper per step than SAP) and
+unsampled output ports (a sampled port adds an unrestricted update with a
+snapshot that only force outputs need, which we do not export). The PD is a
+stateless ``MatrixGain``, not a ``PidController``: that one's integral state
+is continuous, so the Simulator would run its integrator between the
+discrete events, even with ``ki = 0``. What each choice costs per step:
+``docs/results/stage_costs.md``.
 
-Cost (pydrake 1.51.1, one core of the dev VM, ``ArmPlant`` alone driven by a
-``ConstantVectorSource``): ~28 us per 1 ms plant step (25 us without gravity
-compensation), i.e. ~35x real time; of that the bare plant step is ~20 us.
 Everything between the plant and its ports is chosen for the
 per-step cost, since the whole diagram is stepped every ``plant_step``: the
 ``q`` / ``v`` split is a ``Selector`` (a ``Demultiplexer``'s outputs depend on

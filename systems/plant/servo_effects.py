@@ -1,4 +1,4 @@
-"""ServoEffects: the effects ``rtvla gap`` fitted (issue 7), in the Drake plant path.
+"""ServoEffects: the effects ``rtvla gap`` fitted, in the Drake plant path.
 
 Opt-in (a scenario's ``plant.effects``), so a Python system: it costs one
 discrete update and a few output evaluations per plant step. Placed around

@@ -1,7 +1,7 @@
 """DelayedCamera: frames that are late, and stamped later than they were taken.
 
 A real camera exposes at ``t_exp``, stamps the frame ``t_exp + t_camera`` and
-delivers it ``t_readout`` after the stamp (paper, section 3.1; DESIGN §5:
+delivers it ``t_readout`` after the stamp (paper, section 3.1; docs/design.md, Reference figures:
 55 ms and 33 ms for a RealSense D435 at 30 fps). The content of a frame is a
 snapshot of the world vector at ``t_exp`` (the value a sampler sees at that
 instant, before any discrete update at ``t_exp``; see ``ProprioSensor``).

@@ -20,14 +20,14 @@ Built from Drake's C++ primitives (delay lines, and one affine system that
 stamps and holds the reading), mostly at the servo period, so a reading costs
 no Python callback -- at a 1 ms plant step a Python history buffer cost more
 than the arm itself. Every element is a leaf the simulator visits on every
-step (~0.6 us each at a 1 ms plant step, plus its events), so there are as
+step (plus its events), so there are as
 few as the delay allows: at most a delay line for the remainder of
 ``t_proprio`` below one servo period (on the coarsest grid of plant steps
 whose event times are exactly the plant's, e.g. 2 ms for 2 steps of 1 ms: its
 events are the only ones between ticks), a servo-period delay line, and the
 stamp-and-hold. (Folding the servo-period delay line into the stamp-and-hold
 as a shift register saves that leaf, but its dense 80 x 80 update cost more
-than the leaf: +10k instructions per tick with LagPlant, measured.)
+than the leaf; docs/results/stage_costs.md.)
 
 Ports:
 

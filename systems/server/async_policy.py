@@ -1,6 +1,6 @@
 """AsyncPolicy: a policy server that is triggered, thinks, and answers late.
 
-This is the server half of the seam (DESIGN §2). Every servo tick it checks its
+This is the server half of the seam (docs/design.md, The server/client seam). Every servo tick it checks its
 ``request`` input (a real server would check its socket). When a new request
 arrives and it is idle, it takes the observation it has at that instant -- the
 newest camera ``Frame`` and the newest joint reading -- asks its chunk model

@@ -1,7 +1,7 @@
 """TaskMonitor: judges a task on the true world state, tick by tick.
 
 Success is judged on the *true* arm (never on what the policy believes,
-DESIGN §3). The monitor follows the plan's progress (the executor's
+docs/design.md, The task world). The monitor follows the plan's progress (the executor's
 demonstration time ``s``) through the task's phases; when the plan leaves a
 phase, it checks the true tool position against that phase's goal (the true
 object position plus the phase's offset); while a phase with a contact limit
