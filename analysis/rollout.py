@@ -63,8 +63,8 @@ from tqdm import tqdm
 from rtvla.diagrams.closed_loop import run
 from rtvla.diagrams.logs import json_safe
 from rtvla.diagrams.scenario import Scenario, ScenarioError, apply_overrides, load_scenario, scenario_names, validate
+from rtvla.models.chunk_plan import MODES  # the executor's own list: rtc, naive, sync
 from rtvla.models.tasks import get_task
-from rtvla.systems.client.chunk_executor import MODES  # the executor's own list: rtc, naive, sync
 
 PLANTS = ("arm", "lag")
 # What "delay" means on the sweep's delay axis: every latency the real stack

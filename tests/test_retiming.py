@@ -15,21 +15,11 @@ from rtvla.analysis import bench_retimer
 from rtvla.analysis.retiming_figure import before_after_figure
 from rtvla.diagrams.closed_loop import run
 from rtvla.diagrams.scenario import ScenarioError, load_scenario, validate
-from rtvla.models.retiming import (
-    METHODS,
-    AccelSqp,
-    DrakeBackend,
-    InfeasibleRetimingError,
-    OsqpBackend,
-    PaperQp,
-    RetimingError,
-    RetimingLimits,
-    SolverFailedError,
-    linear_resample,
-    make_method,
-    path_derivatives,
-)
-from rtvla.systems.client.chunk_executor import ChunkExecutor, InvalidChunkError, resample
+from rtvla.models.chunk_plan import resample
+from rtvla.models.retiming import (METHODS, AccelSqp, DrakeBackend, InfeasibleRetimingError, OsqpBackend, PaperQp,
+                                   RetimingError, RetimingLimits, SolverFailedError, linear_resample, make_method,
+                                   path_derivatives)
+from rtvla.systems.client.chunk_executor import ChunkExecutor, InvalidChunkError
 from rtvla.systems.messages import ActionChunk, SpeedProfile, TimedChunk
 from rtvla.systems.server.temporal_retimer import TemporalRetimer, plan_velocity
 

@@ -58,17 +58,22 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem, ValueProducer
 
-from rtvla.models.chunk_plan import (MODES, InvalidChunkError, check_chunk, deadline_index, plan_settings,
+from rtvla.models.chunk_plan import (InvalidChunkError, check_chunk, deadline_index, plan_settings,
                                      request_tick, splice, trigger_index)
-from rtvla.models.chunk_plan import resample  # noqa: F401 (re-exported: the executor's interpolation)
 from rtvla.systems.messages import RequestLayout, TimedChunk
 
 
+# status = STATUS_FIELDS, then r_0 (n): the reference for the next tick,
+# repeated from ``reference`` so a log needs no extra system to pick it.
+STATUS_FIELDS = ("active_chunk_id", "plan_remaining", "s", "holding", "n_splices",
+                 "n_rejected", "request_id", "last_splice_late", "last_splice_jump", "policy_timeout")
+# Their indices, for the hot path (module constants need no attribute lookup).
+(_ACTIVE_CHUNK_ID, _PLAN_REMAINING, _S, _HOLDING, _N_SPLICES, _N_REJECTED, _REQUEST_ID, _LAST_SPLICE_LATE,
+ _LAST_SPLICE_JUMP, _POLICY_TIMEOUT) = range(len(STATUS_FIELDS))
+
+
 class ChunkExecutor(LeafSystem):
-    # status = STATUS_FIELDS, then r_0 (n): the reference for the next tick,
-    # repeated from ``reference`` so a log needs no extra system to pick it.
-    STATUS_FIELDS = ("active_chunk_id", "plan_remaining", "s", "holding", "n_splices",
-                     "n_rejected", "request_id", "last_splice_late", "last_splice_jump", "policy_timeout")
+    STATUS_FIELDS = STATUS_FIELDS
     # Plan metadata (the head of the plan group): t0 = time of plan row 0;
     # last = index of the plan's last sample; seen = id of the newest chunk
     # received; trigger = plan index from which the next request goes out
@@ -94,8 +99,7 @@ class ChunkExecutor(LeafSystem):
         self.horizon, self.capacity = cfg.horizon, cfg.capacity
         self.trigger_remaining, self.execute_demo = cfg.trigger_remaining, cfg.execute_demo
         self.predicted_latency, self.deadline = cfg.predicted_latency, cfg.deadline
-        self.on_invalid_chunk, self.mode = cfg.on_invalid_chunk, cfg.mode
-        self.position_limits = cfg.position_limits
+        self.on_invalid_chunk, self.mode, self.position_limits = cfg.on_invalid_chunk, cfg.mode, cfg.position_limits
         self.initial_q = q0 = cfg.initial_q
         # Plan rows: capacity, plus N + 1 rows of padding that repeat the last
         # sample, so the horizon is always one contiguous slice.
@@ -112,16 +116,13 @@ class ChunkExecutor(LeafSystem):
         self._chunk_id = self.DeclareVectorInputPort("chunk_id", 1)
         plan0, ref0, req0, status0 = self._initial_state(q0)
         # The plan, [meta (M) | s (rows) | q (rows x n)], is one numpy array
-        # held as abstract state and updated *in place* by the tick. Why not a
-        # discrete state group: Drake copies a leaf's whole discrete state into
-        # and out of every discrete update, and the plan (~5k values) made
-        # those copies ~20% of the LagPlant loop's instructions (callgrind;
-        # ~6% of its wall time, memcpy being cheap per instruction). In place
-        # is safe here: nothing else reads the plan (no output or cache entry
-        # depends on it, the outputs are the small groups below), updates are
-        # never rolled back in a discrete-only loop, and every context has its
-        # own array (a Context clone deep-copies it). One array, so the hot
-        # path pays per pybind call (~1.5 us each here), not per byte.
+        # held as abstract state and updated *in place* by the tick: Drake
+        # copies a leaf's whole discrete state into and out of every discrete
+        # update, and the plan (~5k values) made those copies a fifth of the
+        # LagPlant loop's instructions (callgrind). In place is safe: nothing
+        # else reads the plan (the outputs are the small groups below),
+        # updates are never rolled back in a discrete-only loop, and a Context
+        # clone deep-copies it. One array: the hot path pays per pybind call.
         self._plan = self.DeclareAbstractState(AbstractValue.Make(plan0))
         self._ref = self.DeclareDiscreteState(ref0)
         self._req = self.DeclareDiscreteState(req0)
@@ -148,7 +149,7 @@ class ChunkExecutor(LeafSystem):
         ref = np.tile(q0, self.horizon + 1)
         req = np.zeros(RequestLayout.size(n))
         status = np.concatenate([np.zeros(len(self.STATUS_FIELDS)), q0])
-        status[self.STATUS_FIELDS.index("holding")] = 1.0
+        status[_HOLDING] = 1.0
         return np.concatenate([meta, plan_s, plan_q]), ref, req, status
 
     def _views(self, x):
@@ -187,19 +188,17 @@ class ChunkExecutor(LeafSystem):
 
     # ------------------------------------------------------------------ tick
     def _tick(self, context, discrete_state):
-        # Hot path (every servo tick). Each pybind call costs ~2-3 us here and
-        # each numpy slice ~1 us (a scalar ~0.1-0.2 us), so the common case is
-        # four pybind calls, two slice copies and a few scalars: the horizon
-        # is one contiguous slice (the plan is padded), the metadata is read
-        # in one go, the plan index is counted (the clock is read only when a
-        # chunk arrives or a request goes out), the constants come from one
-        # tuple, and the tick at which the next request goes out is found once
-        # per chunk (``_update_trigger``) rather than tested every tick.
+        # Hot path (every servo tick): a pybind call costs more than a numpy
+        # slice, a slice more than a scalar, so the common case is four pybind
+        # calls, two slice copies and a few scalars: the horizon is one slice
+        # (the plan is padded), the metadata is read in one go, the plan index
+        # is counted (the clock is read only when a chunk arrives or a request
+        # goes out), and the next request's tick is found once per chunk.
         x = context.get_abstract_state(self._plan).get_value()  # updated in place, see __init__
         # A chunk only comes in answer to a request, so the notification is
         # read only while one is outstanding (trigger = +inf; also after a
         # timeout, to reject late answers): an input Eval is ~10k instructions.
-        if x.item(3) == math.inf and self._chunk_id.Eval(context).item(0) > x.item(2) + 0.5:
+        if x.item(self._TRIGGER) == math.inf and self._chunk_id.Eval(context).item(0) > x.item(self._SEEN) + 0.5:
             self._receive(context, discrete_state, x, discrete_state.get_mutable_value(self._status),
                           context.get_time())
         _, last, _, trigger, _, j, deadline = x[:self._M].tolist()
@@ -212,23 +211,24 @@ class ChunkExecutor(LeafSystem):
         ref = discrete_state.get_mutable_value(self._ref)
         ref[:] = x[a:a + window]
         status = discrete_state.get_mutable_value(self._status)
-        status[1] = (last - k) * h  # plan_remaining
-        status[2] = x[s0 + k]  # s
-        status[3] = 1.0 if j >= last else 0.0  # holding
+        status[_PLAN_REMAINING] = (last - k) * h
+        status[_S] = x[s0 + k]
+        status[_HOLDING] = 1.0 if j >= last else 0.0
         status[self._NS:] = ref[:n]  # r_0
         if j >= trigger:  # nothing outstanding and the plan is running out
             self._request(discrete_state, x, context.get_time(), status)
         elif j >= deadline:  # the outstanding request is too old
             x[self._DEADLINE] = math.inf
             x[self._TRIGGER] = math.inf  # no further request: hold (see module doc)
-            status[9] = 1.0  # policy_timeout
+            status[_POLICY_TIMEOUT] = 1.0
 
     def _update_trigger(self, x, status, s_from: float | None = None) -> None:
         """Set the plan index from which the next request goes out
         (``chunk_plan.trigger_index``), or +inf while a request is
         outstanding; ``s_from``: the new chunk's demonstration start."""
         meta = x[:self._M]
-        if meta[self._ANSWERED] < status[6] - 0.5 or status[9] > 0.5:  # outstanding, or timed out
+        # A request outstanding, or timed out:
+        if meta[self._ANSWERED] < status[_REQUEST_ID] - 0.5 or status[_POLICY_TIMEOUT] > 0.5:
             meta[self._TRIGGER] = math.inf
             return
         meta[self._TRIGGER] = trigger_index(int(meta[self._LAST]), x[self._s0:self._q0], self.period, self._inv_h,
@@ -240,9 +240,9 @@ class ChunkExecutor(LeafSystem):
         t0, last = float(meta[self._T0]), int(meta[self._LAST])
         js, t_start = request_tick(self.mode, t, t0, h, self.predicted_latency)
         row = min(js, last)
-        status[6] += 1.0
+        status[_REQUEST_ID] += 1.0
         req = discrete_state.get_mutable_value(self._req)
-        req[RequestLayout.REQUEST_ID] = status[6]
+        req[RequestLayout.REQUEST_ID] = status[_REQUEST_ID]
         req[RequestLayout.T_REQUEST] = t
         req[RequestLayout.T_START] = t_start
         req[RequestLayout.S_START] = plan_s[row]
@@ -260,7 +260,7 @@ class ChunkExecutor(LeafSystem):
         record = {"chunk_id": new_id, "t_received": t}
         if tc is not None:
             meta[self._ANSWERED] = max(meta[self._ANSWERED], tc.chunk.request_id)
-            if meta[self._ANSWERED] >= status[6] - 0.5:
+            if meta[self._ANSWERED] >= status[_REQUEST_ID] - 0.5:
                 meta[self._DEADLINE] = math.inf  # the outstanding request is answered
             record.update(request_id=tc.chunk.request_id, t_request=tc.chunk.t_request,
                           t_answer=tc.chunk.t_answer, t_start=tc.chunk.t_start, timed_chunk=tc)
@@ -269,19 +269,19 @@ class ChunkExecutor(LeafSystem):
                 raise InvalidChunkError(f"the server announced chunk {new_id} but sent none")
             if tc.chunk_id != new_id:
                 raise InvalidChunkError(f"the server announced chunk {new_id} but sent chunk {tc.chunk_id}")
-            if status[9] > 0.5:
+            if status[_POLICY_TIMEOUT] > 0.5:
                 raise InvalidChunkError(f"chunk {new_id} came after the policy deadline "
                                         f"({self.deadline} s) had passed: holding")
             self.validate(tc)
             record.update(self._splice(x, tc, t_next))
-            status[0] = new_id
-            status[4] += 1.0
-            status[7] = record["late"]
-            status[8] = record["jump"]
+            status[_ACTIVE_CHUNK_ID] = new_id
+            status[_N_SPLICES] += 1.0
+            status[_LAST_SPLICE_LATE] = record["late"]
+            status[_LAST_SPLICE_JUMP] = record["jump"]
             record["rejected"] = ""
         except InvalidChunkError as e:
             record["rejected"] = str(e)
-            status[5] += 1.0
+            status[_N_REJECTED] += 1.0
             self._update_trigger(x, status)
             self._log_list(context).append(record)
             if self.on_invalid_chunk == "raise":
