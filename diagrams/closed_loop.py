@@ -31,13 +31,11 @@ from pydrake.systems.primitives import ConstantVectorSource, VectorLogSink
 
 from rtvla.diagrams.scenario import Scenario, ScenarioError, validate
 from rtvla.models import arm
-from rtvla.models.demo_path import generate_demo_path
+from rtvla.diagrams.chunk_models import chunk_model, latency as policy_latency
 from rtvla.models.arm_kinematics import ToolKinematics
-from rtvla.models.scripted_policy import ScriptedPathPolicy
-from rtvla.models.surrogate_vla import SurrogateVla, SurrogateVlaParams
 from rtvla.models.tasks import get_task
 from rtvla.systems.plant.arm_plant import ArmPlant
-from rtvla.systems.server.async_policy import AsyncPolicy, InferenceLatency
+from rtvla.systems.server.async_policy import AsyncPolicy
 from rtvla.systems.client.chunk_executor import ChunkExecutor
 from rtvla.systems.sensing.delayed_camera import DelayedCamera
 from rtvla.systems.client.lag_mpc import LagMpc
@@ -161,23 +159,12 @@ def build(s: Scenario, record_command_inputs: bool = False) -> ClosedLoop:
     object_vector = np.concatenate([objects[o] for o in task.object_names]) if task else np.zeros(0)
     camera = b.AddNamedSystem("camera", DelayedCamera(n + object_vector.size, s.camera.fps, s.delays.t_camera,
                                                        s.delays.t_readout, s.camera.phase))
-    if task:
-        kin = ToolKinematics()
-        model = SurrogateVla(task, q0, s.policy.horizon, s.policy.dt_demo,
-                             SurrogateVlaParams(s.policy.perception_noise, s.policy.memory, s.policy.tail_drift),
-                             seed=s.seed, kinematics=kin)
-    else:
-        path = generate_demo_path(s.seed, q0, duration=s.duration * s.speed.factor + s.policy.horizon * s.policy.dt_demo,
-                                  amplitude=s.demo.amplitude, move_time=s.demo.move_time,
-                                  dwell_time=s.demo.dwell_time, kind=s.demo.kind,
-                                  lower=limits.lower, upper=limits.upper)
-        model = ScriptedPathPolicy(path, s.policy.horizon, s.policy.dt_demo)
-    lat = s.policy.latency
+    kin = ToolKinematics() if task else None
+    model = chunk_model(s, q0, kin)  # the surrogate, the scripted follower, or a remote server
     align = (dict(t_camera=s.delays.t_camera, t_readout=s.delays.t_readout, t_proprio=s.delays.t_proprio,
                   fps=s.camera.fps) if s.policy.compensate_delays else None)
-    policy = b.AddNamedSystem("policy", AsyncPolicy(
-        model, h, InferenceLatency(lat.kind, lat.mean, lat.spread, lat.minimum), seed=s.seed,
-        align_readings=align))
+    policy = b.AddNamedSystem("policy", AsyncPolicy(model, h, policy_latency(s, model), seed=s.seed,
+                                                    align_readings=align))
     schedule = None
     if task and s.speed.transit_factor > 0:
         schedule = task.speed_schedule(transit=s.speed.transit_factor, other=s.speed.factor)
@@ -337,14 +324,21 @@ def simulate(loop: ClosedLoop, progress: Callable[[float], None] | None = None,
 def run(s: Scenario, progress: Callable[[float], None] | None = None) -> EpisodeResult:
     """Build and simulate one episode of scenario ``s``; return its logs."""
     from rtvla.analysis.summary import summarize
-    from rtvla.diagrams.logs import chunk_table, frame_table, log_frame
+    from rtvla.diagrams.logs import chunk_table, frame_table, log_frame, policy_failures
 
     loop = build(s)
-    sim, wall = simulate(loop, progress)
+    try:
+        sim, wall = simulate(loop, progress)
+    finally:
+        if hasattr(loop.policy.model, "close"):  # a remote policy's connection
+            loop.policy.model.close()
     context = sim.get_context()
     log = log_frame(loop, context)
     splices = loop.executor.splice_log(loop.executor.GetMyContextFromRoot(context))
-    chunks = chunk_table(splices)
+    chunks = policy_failures(chunk_table(splices), loop.policy.failures)
     frames = frame_table(log)
     summary = summarize(log, chunks, s, wall_time=wall)
+    if loop.policy.failures:
+        summary["policy_failures"] = "; ".join(f"request {f['request_id']} at t = {f['t']:.3f} s: {f['kind']}: "
+                                               f"{f['reason']}" for f in loop.policy.failures)
     return EpisodeResult(scenario=s, log=log, chunks=chunks, frames=frames, summary=summary, wall_time=wall)

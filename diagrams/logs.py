@@ -107,6 +107,18 @@ def chunk_table(splice_log: list, episode: int = 0) -> pd.DataFrame:
     return df
 
 
+def policy_failures(chunks: pd.DataFrame, failures: list) -> pd.DataFrame:
+    """``chunks`` with the policy's reason prefixed to the ``rejected`` text of
+    each chunk that answered a request the policy failed (``AsyncPolicy.failures``):
+    the executor rejects such a chunk for its NaN waypoints, and the reason
+    says why they are NaN (the remote answer had no actions, ...)."""
+    for f in failures:
+        rows = (chunks["request_id"] == f["request_id"]) & (chunks["rejected"] != "") if len(chunks) else []
+        if len(chunks) and rows.any():
+            chunks.loc[rows, "rejected"] = f"policy {f['kind']}: {f['reason']} -> " + chunks.loc[rows, "rejected"]
+    return chunks
+
+
 def frame_table(log: pd.DataFrame) -> pd.DataFrame:
     """One row per camera exposure, from the log's ``camera.*`` columns."""
     cols = [c for c in log.columns if c.startswith("camera.")]

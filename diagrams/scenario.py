@@ -108,7 +108,13 @@ class CameraConfig:
 
 @dataclass
 class LatencyConfig:
-    """Inference latency distribution (see ``InferenceLatency``), in seconds."""
+    """Inference latency distribution (see ``InferenceLatency``), in seconds.
+
+    ``kind: measured`` (with ``policy.kind: remote`` only; ``latency: measured``
+    is short for it): the simulation waits for each real answer and charges its
+    measured wall-clock round trip as the latency, so the episode depends on
+    the machine and is not repeatable. Any other kind: the answer's content is
+    used and its timing modelled."""
 
     kind: str = "uniform"
     mean: float = 0.05
@@ -123,7 +129,12 @@ class PolicyConfig:
     Args:
         kind: ``scripted`` -- follows a generated demonstration path exactly
             (no task); ``surrogate`` -- the surrogate VLA on the scenario's
-            task (``rtvla.models.surrogate_vla``).
+            task (``rtvla.models.surrogate_vla``); ``remote`` -- a policy
+            server speaking openpi's websocket protocol at ``url``
+            (``rtvla.models.remote_policy``; with or without a task).
+        url: ``ws://HOST:PORT`` of the server, ``remote`` only.
+        timeout: ``remote`` only: wall-clock seconds to wait for one answer;
+            none by then is an unanswered request (a policy timeout).
         horizon: H, waypoints per chunk (DESIGN §5: 50).
         dt_demo: the demonstration step (s). 25 ms, so that the retimer's
             step bounds [8, 25] ms of DESIGN §5 span 1x to 3x.
@@ -136,6 +147,8 @@ class PolicyConfig:
     """
 
     kind: str = "scripted"
+    url: str = ""
+    timeout: float = 10.0
     horizon: int = 50
     dt_demo: float = 0.025
     latency: LatencyConfig = field(default_factory=LatencyConfig)
@@ -489,6 +502,9 @@ def _check_keys(schema, data: dict, prefix: str, source: str) -> bool:
             raise ScenarioError(f"{source}: unknown key {where!r}; valid keys"
                                 f"{' under ' + repr(prefix[:-1]) if prefix else ''}: {', '.join(names)}")
         t = hints[key]
+        if dataclasses.is_dataclass(t) and isinstance(value, str) and "kind" in {f.name for f in dataclasses.fields(t)}:
+            data[key] = value = {"kind": value}  # `latency: measured` is short for `latency: {kind: measured}`
+            changed = True
         if dataclasses.is_dataclass(t):
             if not isinstance(value, dict):
                 raise ScenarioError(f"{source}: {where} must be a mapping, got {value!r}")
@@ -585,7 +601,7 @@ def validate(s: Scenario, num_joints: typing.Optional[int] = None) -> None:
     _require(s.executor.capacity == 0 or s.executor.capacity >= 2, "executor.capacity",
              "must be 0 (automatic) or >= 2 ticks", s.executor.capacity)
     _one_of(s, "plant.kind", ("arm", "lag"))
-    _one_of(s, "policy.kind", ("scripted", "surrogate"))
+    _one_of(s, "policy.kind", ("scripted", "surrogate", "remote"))
     from rtvla.models.tasks import tasks as _tasks
 
     _one_of(s, "task.name", [""] + sorted(_tasks()))
@@ -593,12 +609,20 @@ def validate(s: Scenario, num_joints: typing.Optional[int] = None) -> None:
     _nonnegative(s, "speed.transit_factor")
     _require(s.speed.transit_factor == 0 or bool(s.task.name), "speed.transit_factor",
              "needs a task (its phases say where transit is)", s.speed.transit_factor)
-    _require((s.policy.kind == "surrogate") == bool(s.task.name), "policy.kind",
-             "must be 'surrogate' with a task and 'scripted' without one", s.policy.kind)
+    _require(s.policy.kind == "remote" or (s.policy.kind == "surrogate") == bool(s.task.name), "policy.kind",
+             "must be 'surrogate' with a task and 'scripted' without one (or 'remote')", s.policy.kind)
+    if s.policy.kind == "remote":
+        _require(bool(re.fullmatch(r"wss?://[^\s/]+(/\S*)?", s.policy.url)), "policy.url",
+                 "must be ws://HOST:PORT for policy.kind remote", s.policy.url)
+        _positive(s, "policy.timeout")
+    else:
+        _require(not s.policy.url, "policy.url", "is for policy.kind remote only", s.policy.url)
     _nonnegative(s, "policy.perception_noise")
     _nonnegative(s, "policy.tail_drift")
     _require(0 <= s.policy.memory < 1, "policy.memory", "must be in [0, 1)", s.policy.memory)
-    _one_of(s, "policy.latency.kind", ("constant", "uniform", "normal"))
+    _one_of(s, "policy.latency.kind", ("constant", "uniform", "normal", "measured"))
+    _require(s.policy.latency.kind != "measured" or s.policy.kind == "remote", "policy.latency.kind",
+             "'measured' needs policy.kind remote (a real answer to time)", s.policy.latency.kind)
     _one_of(s, "demo.kind", DEMO_KINDS)
     _one_of(s, "retimer.method", sorted(RETIMING_METHODS))
     _positive(s, "retimer.dt_min")

@@ -4,6 +4,8 @@ Commands:
 
 - ``rtvla simulate --scenario NAME [--set YAML] --out DIR``: run one closed-loop
   episode and write its logs (see README, "Output files").
+- ``rtvla serve --scenario NAME [--host H --port P]``: serve the scenario's chunk
+  model over openpi's websocket policy protocol.
 - ``rtvla scenarios [NAME]``: list the named scenarios, or print one resolved.
 - ``rtvla calibrate led|sway ...``: estimate the delays from a calibration
   recording and write a YAML of delays that a scenario accepts.
@@ -132,6 +134,28 @@ def _simulate(args) -> int:
     print(f"  chunks spliced {s['n_chunks']}, rejected {s['n_rejected_chunks']}, inferences {s['n_inferences']}")
     for name, path in paths.items():
         print(f"  wrote {name:<8} {path}")
+    return 0
+
+
+def _serve(args) -> int:
+    from rtvla.diagrams.policy_server import PolicyServer
+
+    scenario = load_scenario(args.scenario, args.set)
+    try:
+        server = PolicyServer(scenario, args.host, args.port, max_connections=args.max_connections,
+                              lifetime=args.lifetime)
+    except OSError as e:
+        print(f"rtvla serve: error: cannot listen on {args.host}:{args.port}: {e}", file=sys.stderr)
+        return 2
+    m = server.metadata
+    print(f"rtvla serve: {m['policy']} policy of scenario {scenario.name} (seed {scenario.seed}, H = {m['horizon']}, "
+          f"action_dim = {m['action_dim']}) on {server.url}", flush=True)
+    try:
+        server.serve_forever()
+    except KeyboardInterrupt:
+        pass
+    print(f"rtvla serve: stopped after {server.connections} connection(s), {server.inferences} inference(s)",
+          flush=True)
     return 0
 
 
@@ -396,6 +420,23 @@ def make_parser() -> argparse.ArgumentParser:
     sim.add_argument("--out", required=True, metavar="DIR", help="output folder (created if needed)")
     sim.add_argument("--quiet", action="store_true", help="no progress bar")
     sim.set_defaults(func=_simulate)
+    srv = sub.add_parser(
+        "serve", help="serve a scenario's chunk model over openpi's websocket policy protocol",
+        description="Serve the scenario's chunk model (the surrogate VLA on its task, or the scripted "
+                    "follower without one) as an openpi policy server: msgpack over a websocket, the metadata "
+                    "first, then one {actions: (H, n)} answer per observation. Observation keys and the "
+                    "action layout: README, 'Real policies'. openpi-client's WebsocketClientPolicy and "
+                    "scenarios with policy: {kind: remote, url: ws://HOST:PORT} are its clients.")
+    srv.add_argument("--scenario", default="default", help="a named scenario or a scenario YAML file")
+    srv.add_argument("--set", metavar="YAML", default=None, help="overrides as YAML text")
+    srv.add_argument("--host", default="127.0.0.1",
+                     help="address to listen on (default 127.0.0.1, this machine only; 0.0.0.0: every interface)")
+    srv.add_argument("--port", type=int, default=8000, help="port (default 8000, openpi's; 0: any free port)")
+    srv.add_argument("--max-connections", type=int, default=0, metavar="N",
+                     help="stop after N connections have closed (default 0: never)")
+    srv.add_argument("--lifetime", type=float, default=0.0, metavar="S",
+                     help="stop after S seconds of wall-clock time (default 0: never)")
+    srv.set_defaults(func=_serve)
     sc = sub.add_parser("scenarios", help="list the named scenarios, or print one resolved",
                         description="Without NAME: list the named scenarios. With NAME: print it as "
                                     "resolved YAML (every field, defaults included), after --set.")

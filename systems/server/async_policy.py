@@ -15,7 +15,14 @@ The chunk model is a plain object (see ``rtvla.models.scripted_policy``)::
     model.make_chunk(s_start, q_start, frame_content, reading) -> (H, n) array
 
 so a scripted path follower, a surrogate VLA, or a client for a real policy
-server plug in without touching the timing.
+server (``rtvla.models.remote_policy``) plug in without touching the timing.
+A model that raises ``rtvla.models.policy_errors.NoAnswer`` leaves the
+request unanswered (the executor's deadline makes it a policy timeout); one
+that raises ``BadAnswer`` gets a chunk of NaN waypoints published, which the
+executor rejects. Either is recorded in ``failures`` with its reason.
+``latency`` is anything with ``draw(seed, request_id) -> s``, drawn after the
+model answered (``rtvla.models.remote_policy.MeasuredLatency`` charges the
+measured round trip).
 
 Timing: the request issued by the executor's update at tick ``t_k`` is seen
 here at ``t_{k+1}`` and a chunk published at tick ``t_j`` is seen by the
@@ -59,6 +66,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
 from rtvla.models.arguments import positive_finite
+from rtvla.models.policy_errors import BadAnswer, NoAnswer
 from rtvla.systems.messages import ActionChunk, RequestLayout
 
 _EPS = 1e-9
@@ -122,6 +130,9 @@ class AsyncPolicy(LeafSystem):
         self.period = positive_finite(period, "AsyncPolicy: period")
         self.latency = latency
         self.seed = int(seed)
+        # Requests the model could not answer (``rtvla.models.policy_errors``), in order:
+        # {request_id, t, kind, reason}. Kept here, not in the context, like the model's own state.
+        self.failures: list[dict] = []
 
         self._frame = self.DeclareAbstractInputPort("frame", AbstractValue.Make(None))
         self._reading = self.DeclareVectorInputPort("joint_reading", 1 + n)
@@ -228,9 +239,17 @@ class AsyncPolicy(LeafSystem):
             reading = self.aligned_reading(context, frame, reading)
         s_start = float(request[L.S_START])
         q_start = np.asarray(request[L.Q_START:])
-        waypoints = np.asarray(self.model.make_chunk(
-            s_start=s_start, q_start=q_start,
-            frame_content=None if frame is None else frame.content, reading=reading), dtype=float)
+        try:
+            waypoints = np.asarray(self.model.make_chunk(
+                s_start=s_start, q_start=q_start,
+                frame_content=None if frame is None else frame.content, reading=reading), dtype=float)
+        except NoAnswer as e:  # never published: the executor's deadline makes it a policy timeout
+            self.failures.append({"request_id": request_id, "t": t, "kind": "no answer", "reason": str(e)})
+            status[1], status[2], status[3], status[4], status[5] = 1.0, request_id, status[3] + 1.0, math.inf, math.inf
+            return
+        except BadAnswer as e:  # published as a non-finite chunk, which the executor rejects
+            self.failures.append({"request_id": request_id, "t": t, "kind": "bad answer", "reason": str(e)})
+            waypoints = np.full((self.horizon, self.num_joints), math.nan)
         if waypoints.shape != (self.horizon, self.num_joints):
             raise ValueError(
                 f"AsyncPolicy: the chunk model returned waypoints of shape {waypoints.shape}, "
