@@ -37,6 +37,7 @@ Args:
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 
@@ -67,12 +68,15 @@ class RemotePolicy:
         self.timeout = float(timeout)
         self.last_round_trip = math.nan  # s, wall clock, of the last answered request
         self.last_server_timing = {}
+        self._ws = None
+        self._stack = contextlib.ExitStack()  # the connection is a context manager; close() exits it
         try:
             # As openpi-client connects: no compression, no message size limit.
-            self._ws = websockets.sync.client.connect(url, compression=None, max_size=None,
-                                                      open_timeout=connect_timeout)
+            self._ws = self._stack.enter_context(websockets.sync.client.connect(
+                url, compression=None, max_size=None, open_timeout=connect_timeout))
             first = self._ws.recv(timeout=connect_timeout)
         except (OSError, TimeoutError, websockets.exceptions.WebSocketException) as e:
+            self.close()
             raise RemotePolicyError(f"RemotePolicy: cannot connect to {url}: {type(e).__name__}: {e}") from None
         try:
             self.metadata = unpackb(first) if isinstance(first, bytes) else None
@@ -90,9 +94,8 @@ class RemotePolicy:
                                         f"expects {want} (policy.horizon / the arm's joints)")
 
     def close(self) -> None:
-        if self._ws is not None:
-            self._ws.close()
-            self._ws = None
+        self._ws = None
+        self._stack.close()
 
     def observation(self, s_start, q_start, frame_content, reading) -> dict:
         """The observation map sent for one request (keys: module docstring)."""
