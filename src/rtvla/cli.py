@@ -6,6 +6,7 @@ Commands:
   episode and write its logs (see README, "Output files").
 - ``rtvla serve --scenario NAME [--host H --port P]``: serve the scenario's chunk
   model over openpi's websocket policy protocol.
+- ``rtvla trace RUN_DIR --rrd FILE``: a rerun recording of a simulated episode.
 - ``rtvla scenarios [NAME]``: list the named scenarios, or print one resolved.
 - ``rtvla calibrate led|sway ...``: estimate the delays from a calibration
   recording and write a YAML of delays that a scenario accepts.
@@ -97,6 +98,9 @@ def _simulate(args) -> int:
 
     scenario = load_scenario(args.scenario, args.set)
     _output_folder(args.out)
+    if args.rrd:
+        _output_file(args.rrd, "--rrd")
+        _check_rerun()
     progress = None
     bar = None
     if not args.quiet:
@@ -134,6 +138,35 @@ def _simulate(args) -> int:
     print(f"  chunks spliced {s['n_chunks']}, rejected {s['n_rejected_chunks']}, inferences {s['n_inferences']}")
     for name, path in paths.items():
         print(f"  wrote {name:<8} {path}")
+    if args.rrd:
+        from rtvla.analysis.rerun_recording import write_rrd
+
+        write_rrd(result.log, result.chunks, result.frames, args.rrd, summary=s, name=scenario.name)
+        print(f"  wrote rrd      {args.rrd} (open it with: rerun {args.rrd})")
+    return 0
+
+
+def _check_rerun() -> None:
+    """Before a run: a recording is asked for, so rerun-sdk must be there."""
+    from rtvla.analysis.rerun_recording import RerunMissing, _rerun
+
+    try:
+        _rerun()
+    except RerunMissing as e:
+        raise OutputPathError(f"--rrd: {e}") from None
+
+
+def _trace(args) -> int:
+    from rtvla.analysis.rerun_recording import trace_run_dir
+
+    _output_file(args.rrd, "--rrd")
+    _check_rerun()
+    try:
+        counts = trace_run_dir(args.run_dir, args.rrd)
+    except FileNotFoundError as e:
+        raise OutputPathError(f"rtvla trace: {e}") from None
+    print(f"  wrote rrd {args.rrd}: {len(counts)} entities, {sum(counts.values())} samples "
+          f"(open it with: rerun {args.rrd})")
     return 0
 
 
@@ -419,7 +452,18 @@ def make_parser() -> argparse.ArgumentParser:
                      help="overrides as YAML text, e.g. \"{plant: {kind: lag}, speed: {factor: 3.0}}\"")
     sim.add_argument("--out", required=True, metavar="DIR", help="output folder (created if needed)")
     sim.add_argument("--quiet", action="store_true", help="no progress bar")
+    sim.add_argument("--rrd", metavar="FILE", default=None,
+                     help="also write a rerun recording of the episode (needs pip install \"rtvla[viz]\")")
     sim.set_defaults(func=_simulate)
+    tr = sub.add_parser(
+        "trace", help="a rerun recording (.rrd) of a run folder written by rtvla simulate",
+        description="Write the episode in RUN_DIR (log.parquet, chunks.parquet, frames.parquet) as one rerun "
+                    "recording on the simulation's time line: true, reported and commanded joints, the "
+                    "reference, every chunk as it arrives, splices, speed factors, inference spans, camera "
+                    "frames. Needs pip install \"rtvla[viz]\". Entities: analysis/rerun_recording.py.")
+    tr.add_argument("run_dir", metavar="RUN_DIR", help="a folder written by rtvla simulate --out")
+    tr.add_argument("--rrd", required=True, metavar="FILE", help="the recording to write")
+    tr.set_defaults(func=_trace)
     srv = sub.add_parser(
         "serve", help="serve a scenario's chunk model over openpi's websocket policy protocol",
         description="Serve the scenario's chunk model (the surrogate VLA on its task, or the scripted "
