@@ -35,6 +35,7 @@ At the end (also after a partial run) ``sweep`` writes ``out/episodes.parquet``
 from __future__ import annotations
 
 import datetime
+import functools
 import itertools
 import json
 import os
@@ -323,7 +324,8 @@ class SweepResult:
 
 
 def sweep(grid: SweepGrid, out, jobs: int | None = None, max_tasks_per_child: int = 4, shard=None,
-          progress: bool = True, figures: bool = False) -> SweepResult:
+          progress: bool = True, figures: bool = False, backend: str = "local",
+          address: str | None = None) -> SweepResult:
     """Run every episode of ``grid`` that the store under ``out`` lacks, storing
     each as it finishes, then write the combined tables.
 
@@ -339,14 +341,31 @@ def sweep(grid: SweepGrid, out, jobs: int | None = None, max_tasks_per_child: in
             leaves them ambiguous (e.g. no ``rtc`` among several modes), the
             reason is in ``SweepResult.figure_error`` (draw them with
             ``rtvla figures OUT --where ...``).
+        backend: ``local`` (a process pool) or ``ray`` (Ray tasks,
+            ``rtvla.analysis.ray_backend``): the same store and rows.
+        address: ``ray`` only: an existing cluster's address (default: a
+            local Ray of ``jobs`` CPUs).
 
     Returns:
         A ``SweepResult``. If the run is interrupted or an episode raises, the
         tables are still written for what is in the store, then the exception
         propagates.
     """
-    jobs = (os.cpu_count() or 1) if jobs is None else jobs
-    check_workers(jobs, max_tasks_per_child)
+    if backend not in ("local", "ray"):
+        raise RolloutError(f"backend must be 'local' or 'ray', got {backend!r}")
+    if address and backend != "ray":
+        raise RolloutError("an address is for backend 'ray'")
+    if backend == "ray":
+        from rtvla.analysis.ray_backend import check_installed, run_specs_ray
+
+        check_installed()
+        runner = functools.partial(run_specs_ray, address=address)
+        if jobs is None and not address:
+            jobs = os.cpu_count() or 1
+    else:
+        runner = run_specs
+        jobs = (os.cpu_count() or 1) if jobs is None else jobs
+    check_workers(jobs or 1, max_tasks_per_child)
     # Every grid point is built once here, so that a bad value fails before
     # any worker starts, naming the field.
     for point in grid.points():
@@ -359,7 +378,7 @@ def sweep(grid: SweepGrid, out, jobs: int | None = None, max_tasks_per_child: in
     n_run = 0
     result = None
     try:
-        for spec, row in run_specs(todo, jobs, max_tasks_per_child, on_row=store.put, progress=progress,
+        for spec, row in runner(todo, jobs, max_tasks_per_child, on_row=store.put, progress=progress,
                                    desc="sweep", done_before=len(specs) - len(todo)):
             done[spec.key_id()] = row
             n_run += 1

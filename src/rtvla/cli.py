@@ -358,7 +358,7 @@ def _sweep(args) -> int:
     _output_folder(args.out)
     try:
         result = sweep(grid, args.out, jobs=args.jobs, max_tasks_per_child=args.max_tasks_per_child, shard=shard,
-                       progress=not args.quiet, figures=args.figures)
+                       progress=not args.quiet, figures=args.figures, backend=args.backend, address=args.address)
     except KeyboardInterrupt:
         print(f"rtvla sweep: interrupted; the finished episodes are in {args.out}/episodes: rerun the same "
               f"command to resume", file=sys.stderr)
@@ -598,6 +598,13 @@ def make_parser() -> argparse.ArgumentParser:
                     help="also write the figures into DIR/figures/; where this grid cannot be drawn as it is "
                          "(e.g. several values of an axis the figures do not plot) the sweep still succeeds and "
                          "a warning says why")
+    sw.add_argument("--backend", choices=("local", "ray"), default="local",
+                    help="local: worker processes on this machine (default); ray: Ray tasks, on a local Ray of "
+                         "--jobs CPUs or the cluster at --address (needs pip install \"rtvla[ray]\"); the same "
+                         "store, so either back-end resumes the other's sweep")
+    sw.add_argument("--address", default=None, metavar="ADDR",
+                    help="--backend ray: an existing Ray cluster (auto, HOST:6379 or ray://HOST:10001); its nodes "
+                         "need rtvla installed; --jobs then defaults to the cluster's CPUs")
     _add_episode_args(sw)
     sw.add_argument("--out", required=True, metavar="DIR", help="the sweep's folder; rerun with it to resume")
     sw.set_defaults(func=_sweep)
