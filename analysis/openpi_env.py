@@ -18,6 +18,8 @@ import sys
 from pathlib import Path
 
 VERSION = "0.1.2"
+# Scripts run by that venv's interpreter (they import openpi_client, never rtvla).
+SCRIPTS = Path(__file__).parent / "openpi_scripts"
 REQUIREMENTS = (f"openpi-client=={VERSION}", "typing_extensions")
 
 

@@ -14,18 +14,16 @@ import queue
 import subprocess
 import sys
 import threading
-from pathlib import Path
 
 import numpy as np
 import pytest
 
 from rtvla.analysis import openpi_env
-from rtvla.diagrams.chunk_models import initial_q, local_chunk_model, prompt
+from rtvla.analysis.bench_serve import observation_stream, save_stream
+from rtvla.diagrams.chunk_models import initial_q
 from rtvla.diagrams.closed_loop import run
 from rtvla.diagrams.scenario import load_scenario
-from rtvla.models.tasks import get_task
 
-HERE = Path(__file__).parent / "interop"
 
 
 @pytest.fixture(scope="module")
@@ -76,35 +74,14 @@ class Process:
             self.proc.wait(timeout=10)
 
 
-def observation_stream(s, count=50):
-    """``count`` observations of an episode-like stream (the first before any
-    frame) and the in-process model's chunk for each, in order."""
-    model = local_chunk_model(s)
-    task = get_task(s.task.name)
-    objects = task.sample_objects(s.seed)
-    world = np.concatenate([objects[o] for o in task.object_names])
-    q, s_start, stream, expected = initial_q(s), 0.0, [], []
-    for i in range(count):
-        obs = {"observation/state": q.copy(), "plan/s_start": np.float64(s_start), "plan/q_start": q.copy()}
-        frame = None if i == 0 else np.concatenate([q, world])
-        if frame is not None:
-            obs["observation/frame"] = frame
-        chunk = model.make_chunk(s_start, q, frame, np.concatenate([[np.nan], q]))
-        stream.append(obs)
-        expected.append(chunk)
-        q, s_start = chunk[10].copy(), s_start + 10 * s.policy.dt_demo
-    return stream, np.stack(expected)
-
-
 def test_openpi_client_against_rtvla_serve(openpi_python, tmp_path):
     s = load_scenario("fixture")
     stream, expected = observation_stream(s)
-    arrays = {f"{i}/{k}": v for i, obs in enumerate(stream) for k, v in obs.items()}
-    np.savez(tmp_path / "obs.npz", count=len(stream), prompt=prompt(s), **arrays)
+    save_stream(stream, s, tmp_path / "obs.npz")
     with Process([sys.executable, "-m", "rtvla.cli", "serve", "--scenario", "fixture", "--port", "0",
                   "--max-connections", "1", "--lifetime", "300"]) as server:
         url = server.url()
-        client = subprocess.run([str(openpi_python), str(HERE / "openpi_client_run.py"), url,
+        client = subprocess.run([str(openpi_python), str(openpi_env.SCRIPTS / "client_run.py"), url,
                                  str(tmp_path / "obs.npz"), str(tmp_path / "out.npz")],
                                 capture_output=True, text=True, timeout=300)
         assert client.returncode == 0, client.stderr
@@ -122,7 +99,7 @@ def test_openpi_client_against_rtvla_serve(openpi_python, tmp_path):
 def test_openpi_style_server_drives_an_rtvla_episode(openpi_python):
     goal = [0.3, 0.2, -0.4, 0.1, 0.5, -0.2]
     step = 0.004
-    with Process([str(openpi_python), str(HERE / "openpi_style_server.py"), "--horizon", "50", "--action-dim", "6",
+    with Process([str(openpi_python), str(openpi_env.SCRIPTS / "openpi_style_server.py"), "--horizon", "50", "--action-dim", "6",
                   "--step", str(step), "--goal", ",".join(map(str, goal)), "--lifetime", "300"]) as server:
         url = server.url()
         r = run(load_scenario("default", "{plant: {kind: lag}, duration: 2.0, "
