@@ -80,7 +80,7 @@ def write_rrd(log: pd.DataFrame, chunks: pd.DataFrame, frames: pd.DataFrame, pat
         if t.size == 0:
             return
         if points:
-            rec.log(entity, rr.SeriesPoints(markers="circle", marker_sizes=3.0), static=True)
+            rec.log(entity, rr.SeriesPoints(markers="circle", marker_sizes=1.5), static=True)
         rec.send_columns(entity, indexes=[rr.TimeColumn(TIMELINE, duration=t)],
                          columns=rr.Scalars.columns(scalars=values))
         counts[entity] = counts.get(entity, 0) + t.size
