@@ -16,7 +16,12 @@ codec, the round trip (client's wall clock around ``infer``), the server's
 ``infer_ms`` and the protocol's overhead (round trip - server infer_ms).
 Last line, JSON: ``{"count", "local_ms": {"median", "p99"}, "codec_ms",
 "small": {"round_trip_ms", "server_infer_ms", "overhead_ms"}, "image224": {...},
-"load_1min"}``, each ``{"median", "p99"}``.
+"load_1min", "openblas_threads"}``, each ``{"median", "p99"}``.
+
+Run it as ``OPENBLAS_NUM_THREADS=1 python3 -m rtvla.analysis.bench_serve``
+(the server inherits it): the surrogate's matrices are tiny, and on a busy
+machine OpenBLAS's thread pool can make a call several times slower than
+the work it does (``docs/results/serve_roundtrip.md``).
 """
 
 from __future__ import annotations
@@ -143,7 +148,8 @@ def main(argv=None) -> int:
     for name, st in rows:
         print(f"{name:<34}{st['median']:>10.3f}{st['p99']:>10.3f}")
     print(json.dumps({"count": n, "local_ms": stats(local), "codec_ms": stats(codec), "small": small,
-                      f"image{args.image}": big, "load_1min": os.getloadavg()[0]}))
+                      f"image{args.image}": big, "load_1min": os.getloadavg()[0],
+                      "openblas_threads": os.environ.get("OPENBLAS_NUM_THREADS", "default")}))
     return 0
 
 
