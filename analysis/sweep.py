@@ -365,7 +365,7 @@ def sweep(grid: SweepGrid, out, jobs: int | None = None, max_tasks_per_child: in
     else:
         runner = run_specs
         jobs = (os.cpu_count() or 1) if jobs is None else jobs
-    check_workers(jobs or 1, max_tasks_per_child)
+    check_workers(1 if jobs is None else jobs, max_tasks_per_child)  # None: the cluster's CPUs
     # Every grid point is built once here, so that a bad value fails before
     # any worker starts, naming the field.
     for point in grid.points():
