@@ -11,8 +11,8 @@ costs is transport and decoding). Beside it, the same model called in this
 process on the same stream (a local call), and the same call plus the
 codec's pack and unpack of both messages.
 
-Table: median and p99 (ms) per inference of the local call, local call +
-codec, the round trip (client's wall clock around ``infer``), the server's
+Table: median and p99 (ms) per inference of the local call (after a short
+sleep, as a served call: see ``local_calls``), local call + codec, the round trip (client's wall clock around ``infer``), the server's
 ``infer_ms`` and the protocol's overhead (round trip - server infer_ms).
 Last line, JSON: ``{"count", "local_ms": {"median", "p99"}, "codec_ms",
 "small": {"round_trip_ms", "server_infer_ms", "overhead_ms"}, "image224": {...},
@@ -79,11 +79,18 @@ def stats(ms) -> dict:
 
 def local_calls(s, stream, codec: bool, image: int = 0) -> list:
     """ms per in-process call of a fresh model on ``stream`` (with the codec's
-    pack + unpack of the observation and the answer if ``codec``)."""
+    pack + unpack of the observation and the answer if ``codec``).
+
+    Each call follows a 2 ms sleep, as a served call follows the wait for
+    its request: a loop of back-to-back calls is a CPU-bound process, which
+    a busy machine's scheduler time-slices, while a process waking from a
+    wait runs its short burst at once -- on a loaded machine the two differ
+    several-fold for the same work."""
     model = local_chunk_model(s)
     rng = np.random.default_rng(0)
     out = []
     for obs in stream:
+        time.sleep(0.002)
         if image:
             obs = dict(obs, **{"observation/image": rng.integers(0, 256, (image, image, 3), dtype=np.uint8)})
         t = time.perf_counter()
