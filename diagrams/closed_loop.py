@@ -32,15 +32,13 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, VectorLogSink
 
-from rtvla.diagrams.logs import chunk_table, frame_table, log_frame
+from rtvla.diagrams.chunk_models import chunk_model, latency as policy_latency
+from rtvla.diagrams.logs import chunk_table, frame_table, log_frame, policy_failures
 from rtvla.diagrams.plant_path import add_plant_path
 from rtvla.diagrams.scenario import Scenario, ScenarioError, validate
 from rtvla.diagrams.summary import summarize
 from rtvla.models import arm
 from rtvla.models.arm_kinematics import ToolKinematics
-from rtvla.models.demo_path import generate_demo_path
-from rtvla.models.scripted_policy import ScriptedPathPolicy
-from rtvla.models.surrogate_vla import SurrogateVla, SurrogateVlaParams
 from rtvla.models.tasks import get_task
 from rtvla.systems.client.chunk_executor import ChunkExecutor
 from rtvla.systems.client.lag_mpc import LagMpc
@@ -49,7 +47,7 @@ from rtvla.systems.plant.ports import PlantPorts
 from rtvla.systems.plumbing import concatenate, split
 from rtvla.systems.sensing.delayed_camera import DelayedCamera
 from rtvla.systems.sensing.proprio_sensor import SensorPorts, add_proprio_sensor
-from rtvla.systems.server.async_policy import AsyncPolicy, InferenceLatency
+from rtvla.systems.server.async_policy import AsyncPolicy
 from rtvla.systems.server.speed_adapter import SpeedAdapter
 from rtvla.systems.server.temporal_retimer import TemporalRetimer
 from rtvla.systems.world.task_monitor import TaskMonitor
@@ -162,29 +160,14 @@ def _world(s: Scenario) -> _World:
     return _World(task, objects, object_vector, ToolKinematics() if task else None)
 
 
-def _policy_model(s: Scenario, q0, world: _World):
-    """The chunk source: the surrogate VLA on the task, or a scripted demonstration path."""
-    if world.task:
-        return SurrogateVla(world.task, q0, s.policy.horizon, s.policy.dt_demo,
-                            SurrogateVlaParams(s.policy.perception_noise, s.policy.memory, s.policy.tail_drift),
-                            seed=s.seed, kinematics=world.kinematics)
-    limits = arm.joint_limits()
-    path = generate_demo_path(s.seed, q0, duration=s.duration * s.speed.factor + s.policy.horizon * s.policy.dt_demo,
-                              amplitude=s.demo.amplitude, move_time=s.demo.move_time,
-                              dwell_time=s.demo.dwell_time, kind=s.demo.kind,
-                              lower=limits.lower, upper=limits.upper)
-    return ScriptedPathPolicy(path, s.policy.horizon, s.policy.dt_demo)
-
-
 def add_server(b: DiagramBuilder, s: Scenario, model, task) -> _Server:
     """The server side: the policy, the speed adapter and the retimer, wired
     policy -> adapter -> retimer (the frame, the joint reading and the
     request are the caller's to connect)."""
-    lat = s.policy.latency
     align = (dict(t_camera=s.delays.t_camera, t_readout=s.delays.t_readout, t_proprio=s.delays.t_proprio,
                   fps=s.camera.fps) if s.policy.compensate_delays else None)
     policy = b.AddNamedSystem("policy", AsyncPolicy(
-        model, s.servo_period, InferenceLatency(lat.kind, lat.mean, lat.spread, lat.minimum), seed=s.seed,
+        model, s.servo_period, policy_latency(s, model), seed=s.seed,
         align_readings=align))
     schedule = None
     if task and s.speed.transit_factor > 0:
@@ -324,7 +307,7 @@ def build(s: Scenario, record_command_inputs: bool = False) -> ClosedLoop:
     world = _world(s)
     camera = b.AddNamedSystem("camera", DelayedCamera(n + world.object_vector.size, s.camera.fps,
                                                        s.delays.t_camera, s.delays.t_readout, s.camera.phase))
-    server = add_server(b, s, _policy_model(s, q0, world), world.task)
+    server = add_server(b, s, chunk_model(s, q0, world.kinematics), world.task)
     executor = add_executor(b, s, q0)
     command, mpc = add_command(b, s, q0, sample_period)
 
@@ -403,11 +386,18 @@ def simulate(loop: ClosedLoop, progress: Callable[[float], None] | None = None,
 def run(s: Scenario, progress: Callable[[float], None] | None = None) -> EpisodeResult:
     """Build and simulate one episode of scenario ``s``; return its logs."""
     loop = build(s)
-    sim, wall = simulate(loop, progress)
+    try:
+        sim, wall = simulate(loop, progress)
+    finally:
+        if hasattr(loop.policy.model, "close"):  # a remote policy's connection
+            loop.policy.model.close()
     context = sim.get_context()
     log = log_frame(loop, context)
     splices = loop.executor.splice_log(loop.executor.GetMyContextFromRoot(context))
-    chunks = chunk_table(splices)
+    chunks = policy_failures(chunk_table(splices), loop.policy.failures)
     frames = frame_table(log)
     summary = summarize(log, chunks, s, wall_time=wall)
+    if loop.policy.failures:
+        summary["policy_failures"] = "; ".join(f"request {f['request_id']} at t = {f['t']:.3f} s: {f['kind']}: "
+                                               f"{f['reason']}" for f in loop.policy.failures)
     return EpisodeResult(scenario=s, log=log, chunks=chunks, frames=frames, summary=summary, wall_time=wall)

@@ -4,6 +4,9 @@ Commands:
 
 - ``rtvla simulate --scenario NAME [--set YAML] --out DIR``: run one closed-loop
   episode and write its logs (see README, "Output files").
+- ``rtvla serve --scenario NAME [--host H --port P]``: serve the scenario's chunk
+  model over openpi's websocket policy protocol.
+- ``rtvla trace RUN_DIR --rrd FILE``: a rerun recording of a simulated episode.
 - ``rtvla scenarios [NAME]``: list the named scenarios, or print one resolved.
 - ``rtvla calibrate led|sway ...``: estimate the delays from a calibration
   recording and write a YAML of delays that a scenario accepts.
@@ -95,6 +98,9 @@ def _simulate(args) -> int:
 
     scenario = load_scenario(args.scenario, args.set)
     _output_folder(args.out)
+    if args.rrd:
+        _output_file(args.rrd, "--rrd")
+        _check_rerun()
     progress = None
     bar = None
     if not args.quiet:
@@ -132,6 +138,57 @@ def _simulate(args) -> int:
     print(f"  chunks spliced {s['n_chunks']}, rejected {s['n_rejected_chunks']}, inferences {s['n_inferences']}")
     for name, path in paths.items():
         print(f"  wrote {name:<8} {path}")
+    if args.rrd:
+        from rtvla.analysis.rerun_recording import write_rrd
+
+        write_rrd(result.log, result.chunks, result.frames, args.rrd, summary=s, name=scenario.name)
+        print(f"  wrote rrd      {args.rrd} (open it with: rerun {args.rrd})")
+    return 0
+
+
+def _check_rerun() -> None:
+    """Before a run: a recording is asked for, so rerun-sdk must be there."""
+    from rtvla.analysis.rerun_recording import RerunMissing, _rerun
+
+    try:
+        _rerun()
+    except RerunMissing as e:
+        raise OutputPathError(f"--rrd: {e}") from None
+
+
+def _trace(args) -> int:
+    from rtvla.analysis.rerun_recording import trace_run_dir
+
+    _output_file(args.rrd, "--rrd")
+    _check_rerun()
+    try:
+        counts = trace_run_dir(args.run_dir, args.rrd)
+    except FileNotFoundError as e:
+        raise OutputPathError(f"rtvla trace: {e}") from None
+    print(f"  wrote rrd {args.rrd}: {len(counts)} entities, {sum(counts.values())} samples "
+          f"(open it with: rerun {args.rrd})")
+    return 0
+
+
+def _serve(args) -> int:
+    from rtvla.diagrams.policy_server import PolicyServer
+
+    scenario = load_scenario(args.scenario, args.set)
+    try:
+        server = PolicyServer(scenario, args.host, args.port, max_connections=args.max_connections,
+                              lifetime=args.lifetime)
+    except OSError as e:
+        print(f"rtvla serve: error: cannot listen on {args.host}:{args.port}: {e}", file=sys.stderr)
+        return 2
+    m = server.metadata
+    print(f"rtvla serve: {m['policy']} policy of scenario {scenario.name} (seed {scenario.seed}, H = {m['horizon']}, "
+          f"action_dim = {m['action_dim']}) on {server.url}", flush=True)
+    try:
+        server.serve_forever()
+    except KeyboardInterrupt:
+        pass
+    print(f"rtvla serve: stopped after {server.connections} connection(s), {server.inferences} inference(s)",
+          flush=True)
     return 0
 
 
@@ -301,7 +358,7 @@ def _sweep(args) -> int:
     _output_folder(args.out)
     try:
         result = sweep(grid, args.out, jobs=args.jobs, max_tasks_per_child=args.max_tasks_per_child, shard=shard,
-                       progress=not args.quiet, figures=args.figures)
+                       progress=not args.quiet, figures=args.figures, backend=args.backend, address=args.address)
     except KeyboardInterrupt:
         print(f"rtvla sweep: interrupted; the finished episodes are in {args.out}/episodes: rerun the same "
               f"command to resume", file=sys.stderr)
@@ -395,7 +452,35 @@ def make_parser() -> argparse.ArgumentParser:
                      help="overrides as YAML text, e.g. \"{plant: {kind: lag}, speed: {factor: 3.0}}\"")
     sim.add_argument("--out", required=True, metavar="DIR", help="output folder (created if needed)")
     sim.add_argument("--quiet", action="store_true", help="no progress bar")
+    sim.add_argument("--rrd", metavar="FILE", default=None,
+                     help="also write a rerun recording of the episode (needs pip install \"rtvla[viz]\")")
     sim.set_defaults(func=_simulate)
+    tr = sub.add_parser(
+        "trace", help="a rerun recording (.rrd) of a run folder written by rtvla simulate",
+        description="Write the episode in RUN_DIR (log.parquet, chunks.parquet, frames.parquet) as one rerun "
+                    "recording on the simulation's time line: true, reported and commanded joints, the "
+                    "reference, every chunk as it arrives, splices, speed factors, inference spans, camera "
+                    "frames. Needs pip install \"rtvla[viz]\". Entities: analysis/rerun_recording.py.")
+    tr.add_argument("run_dir", metavar="RUN_DIR", help="a folder written by rtvla simulate --out")
+    tr.add_argument("--rrd", required=True, metavar="FILE", help="the recording to write")
+    tr.set_defaults(func=_trace)
+    srv = sub.add_parser(
+        "serve", help="serve a scenario's chunk model over openpi's websocket policy protocol",
+        description="Serve the scenario's chunk model (the surrogate VLA on its task, or the scripted "
+                    "follower without one) as an openpi policy server: msgpack over a websocket, the metadata "
+                    "first, then one {actions: (H, n)} answer per observation. Observation keys and the "
+                    "action layout: README, 'Real policies'. openpi-client's WebsocketClientPolicy and "
+                    "scenarios with policy: {kind: remote, url: ws://HOST:PORT} are its clients.")
+    srv.add_argument("--scenario", default="default", help="a named scenario or a scenario YAML file")
+    srv.add_argument("--set", metavar="YAML", default=None, help="overrides as YAML text")
+    srv.add_argument("--host", default="127.0.0.1",
+                     help="address to listen on (default 127.0.0.1, this machine only; 0.0.0.0: every interface)")
+    srv.add_argument("--port", type=int, default=8000, help="port (default 8000, openpi's; 0: any free port)")
+    srv.add_argument("--max-connections", type=int, default=0, metavar="N",
+                     help="stop after N connections have closed (default 0: never)")
+    srv.add_argument("--lifetime", type=float, default=0.0, metavar="S",
+                     help="stop after S seconds of wall-clock time (default 0: never)")
+    srv.set_defaults(func=_serve)
     sc = sub.add_parser("scenarios", help="list the named scenarios, or print one resolved",
                         description="Without NAME: list the named scenarios. With NAME: print it as "
                                     "resolved YAML (every field, defaults included), after --set.")
@@ -513,6 +598,13 @@ def make_parser() -> argparse.ArgumentParser:
                     help="also write the figures into DIR/figures/; where this grid cannot be drawn as it is "
                          "(e.g. several values of an axis the figures do not plot) the sweep still succeeds and "
                          "a warning says why")
+    sw.add_argument("--backend", choices=("local", "ray"), default="local",
+                    help="local: worker processes on this machine (default); ray: Ray tasks, on a local Ray of "
+                         "--jobs CPUs or the cluster at --address (needs pip install \"rtvla[ray]\"); the same "
+                         "store, so either back-end resumes the other's sweep")
+    sw.add_argument("--address", default=None, metavar="ADDR",
+                    help="--backend ray: an existing Ray cluster (auto, HOST:6379 or ray://HOST:10001); its nodes "
+                         "need rtvla installed; --jobs then defaults to the cluster's CPUs")
     _add_episode_args(sw)
     sw.add_argument("--out", required=True, metavar="DIR", help="the sweep's folder; rerun with it to resume")
     sw.set_defaults(func=_sweep)
