@@ -40,7 +40,7 @@ from typing import Optional
 
 import numpy as np
 from scipy.optimize import least_squares
-from scipy.sparse import lil_matrix
+from threadpoolctl import threadpool_limits
 
 from rtvla.analysis.gap.model import (EFFECTS, ServoModel, command_grid, link_grid, predict_camera,
                                      predict_readings, simulate_grid)
@@ -206,9 +206,12 @@ class FitResult:
     seconds: float
 
 
-def fit_candidate(name: str, base: ServoModel, data: GapData, max_nfev: int = 40, refit: bool = False) -> FitResult:
+def fit_candidate(name: str, base: ServoModel, data: GapData, max_nfev: int = 40, refit: bool = False,
+                  bounds=None) -> FitResult:
     """Fit ``name`` on the training part, the effects already in ``base`` held
-    (``refit``: refitted with it, from their values)."""
+    (``refit``: refitted with it, from their values). ``bounds``: (effect,
+    param) -> (lower, upper) replacing the ``Param``'s search bounds."""
+    bounds = bounds or {}
     t_start = _time.perf_counter()
     n = data.num_joints
     eff = EFFECTS[name]()
@@ -225,7 +228,7 @@ def fit_candidate(name: str, base: ServoModel, data: GapData, max_nfev: int = 40
     for en in fit_names:
         size = 1 if EFFECTS[en].shared else n
         for p in EFFECTS[en].params:
-            lo, hi = p.lower, p.upper
+            lo, hi = bounds.get((en, p.name), (p.lower, p.upper))
             cur = np.asarray(model.effects[en][p.name], dtype=float)[:size] if en in model.effects \
                 else np.full(size, p.init)
             specs.append((en, p.name, lo, hi, size))
@@ -252,24 +255,43 @@ def fit_candidate(name: str, base: ServoModel, data: GapData, max_nfev: int = 40
         z0 = np.concatenate(x0)
         rows = [int(m.sum()) for m in train]
         roff = np.concatenate([[0], np.cumsum(rows)]).astype(int)
-        S = lil_matrix((roff[-1], z0.size), dtype=int)
-        for i, sp in enumerate(specs):
-            for c in range(len(rows)):  # channel c belongs to joint c % n (readings, then camera)
-                if sp[4] == 1:
-                    S[roff[c]:roff[c + 1], offsets[i]] = 1
-                else:
-                    S[roff[c]:roff[c + 1], offsets[i] + c % n] = 1
+        last = {}
+
+        def cached(z):
+            if "z" not in last or not np.array_equal(last["z"], z):
+                last["z"], last["r"] = z.copy(), fun(z)
+            return last["r"]
+
+        def jac(z):
+            # Forward differences, one replay per parameter and not per
+            # (parameter, joint): the joints do not interact, so a step of
+            # every joint's value at once gives each joint's column from its
+            # own rows. The same evaluations as scipy's ``jac_sparsity``
+            # grouping, but a dense Jacobian (a few columns, ~10^4 rows)
+            # solved exactly: scipy's sparse path (lsmr, and building the
+            # sparsity) cost more than the replays on a 25 s log.
+            r0 = cached(z)
+            J = np.zeros((r0.size, z.size))
+            for i, sp in enumerate(specs):
+                cols = np.arange(offsets[i], offsets[i + 1])
+                step = np.where(z[cols] + JAC_STEP > 1.0, -JAC_STEP, JAC_STEP)
+                zp = z.copy()
+                zp[cols] += step
+                d = fun(zp) - r0
+                for c in range(len(rows)):  # channel c belongs to joint c % n (readings, then camera)
+                    k = 0 if sp[4] == 1 else c % n
+                    J[roff[c]:roff[c + 1], cols[k]] = d[roff[c]:roff[c + 1]] / step[k]
+            return J
+
         best = None
         direct = eff.start_values(data, model) + grid_start(name, model, data, skip)
         for z in _starts(z0, specs, offsets, name, direct):
-            # One unknown (a shared parameter alone): dense and exact, since scipy's
-            # sparse trust-region step assumes a 2-D subspace.
-            sparse = dict(jac_sparsity=S) if z0.size > 1 else dict(tr_solver="exact")
-            sol = least_squares(fun, z, bounds=(0.0, 1.0), diff_step=1e-3, x_scale=1.0, max_nfev=max_nfev,
-                                method="trf", **sparse)
+            sol = least_squares(cached, z, jac=jac, bounds=(0.0, 1.0), x_scale=1.0, max_nfev=max_nfev,
+                                method="trf", tr_solver="exact")
             if best is None or sol.cost < best.cost:
                 best = sol
-        fitted = _polish(name, build(best.x), data, skip, alternatives=direct if not refit else ())
+        fitted = _polish(name, build(best.x), data, skip, alternatives=direct if not refit else (),
+                         bounds=bounds)
     else:
         fitted = model
     # restore the order: effects already in the base first
@@ -286,6 +308,7 @@ def fit_candidate(name: str, base: ServoModel, data: GapData, max_nfev: int = 40
 
 
 PENALTY_PER_PARAM = 0.02
+JAC_STEP = 1e-3  # forward-difference step in the scaled parameters ([0, 1] between the bounds)
 
 
 # Passes from coarse to fine: a saturation's limit fitted to within ~0.01 %.
@@ -299,7 +322,7 @@ POLISH_FACTORS = ((0.6, 0.75, 0.87, 0.94, 1.06, 1.15, 1.3, 1.6), (0.97, 0.985, 1
                   (0.9993, 0.9996, 1.0004, 1.0007), (0.9998, 0.9999, 1.0001, 1.0002))
 
 
-def _polish(name: str, model: ServoModel, data: GapData, skip=(), alternatives=()) -> ServoModel:
+def _polish(name: str, model: ServoModel, data: GapData, skip=(), alternatives=(), bounds=None) -> ServoModel:
     """Refine the candidate's ``Param.polish`` parameters (thresholds and
     limits with no useful finite-difference gradient: stiction's breakaway, a
     saturation's limit) by a local search per joint around the least-squares
@@ -335,7 +358,7 @@ def _polish(name: str, model: ServoModel, data: GapData, skip=(), alternatives=(
         best_sse, best = sse(model), cur[p.name].copy()
         for f in factors:
             trial = dict(cur)
-            trial[p.name] = np.clip(cur[p.name] * f, p.lower, p.upper)
+            trial[p.name] = np.clip(cur[p.name] * f, *(bounds or {}).get((name, p.name), (p.lower, p.upper)))
             e = sse(model.with_effect(name, trial))
             better = e < best_sse
             best_sse = np.where(better, e, best_sse)
@@ -407,17 +430,48 @@ def _starts(z0, specs, offsets, name, direct=None):
 
 
 @dataclass
-class GapStep:
-    """One round of the greedy loop."""
+class CandidateSet:
+    """A set of effects added to the nominal model, its parameters fitted
+    together (``joint``; else the last one fitted with the others held, a
+    screening), scored on the held-out part against the nominal model."""
 
-    candidates: list  # FitResult, best first
-    accepted: Optional[FitResult]
-    test_rms_before: float
+    names: tuple  # in the order added
+    model: ServoModel
+    train_rms: float
+    test_rms: float
+    ratio: float  # held-out RMS with the set / without any
+    score: float  # ratio x (1 + penalty per parameter)
+    num_params: int  # of all joints
+    joint: bool
+    parent: frozenset = frozenset()
+    bounds: dict = field(default_factory=dict)  # (effect, param) -> (lower, upper) the fit used
+    widened: list = field(default_factory=list)  # (effect, param) whose search bound was widened and refitted
+
+    @property
+    def name(self) -> str:
+        return "+".join(self.names) or "(none)"
+
+    @property
+    def key(self) -> frozenset:
+        return frozenset(self.names)
+
+    @property
+    def params(self) -> dict:
+        return {k: self.model.effects[k] for k in self.names}
+
+
+@dataclass
+class GapStep:
+    """One size of the search: the sets of that many effects, best first."""
+
+    candidates: list  # CandidateSet, jointly fitted ones first (by score), then screenings (by score)
+    accepted: Optional[CandidateSet]  # the best set of this size that each of its effects earns, or None
+    test_rms_before: float  # the nominal model's held-out RMS
 
 
 @dataclass
 class GapResult:
-    """The whole analysis: the rounds, the final model, residuals before and after."""
+    """The whole analysis: the search, the chosen set, its look-alikes."""
 
     nominal: ServoModel
     final: ServoModel
@@ -426,10 +480,13 @@ class GapResult:
     characterisation: dict = field(default_factory=dict)
     drake: Optional[tuple] = None  # (before, after) Drake re-simulation tables, set by report.write_report
     warnings: list = field(default_factory=list)  # about the log (text), e.g. data.check_joint_range's
+    chosen: Optional[CandidateSet] = None  # None: no effect needed
+    lookalikes: list = field(default_factory=list)  # CandidateSet scoring within LOOKALIKE_MARGIN of the chosen
+    ranking: list = field(default_factory=list)  # the jointly fitted sets that each of their effects earns, best first
 
     @property
     def found(self) -> list:
-        return [s.accepted.name for s in self.steps if s.accepted is not None]
+        return list(self.chosen.names) if self.chosen is not None else []
 
     def table(self, model: ServoModel, part: str = "test") -> dict:
         """Per joint RMS and max of the readings' residual on ``part``, the
@@ -459,38 +516,173 @@ def check_options(min_improvement, max_effects) -> tuple[float, int]:
     return float(min_improvement), whole_number(max_effects, "--max-effects", 1)
 
 
+BEAM_WIDTH = 3  # sets of each size grown further
+SCREEN_EXTRA = 3  # candidates screened on the beam's other members: this many best singles and best on the leader
+REFIT_TOP = 4  # screened sets of each size refitted jointly (all their parameters together)
+LOOKALIKE_MARGIN = 0.10  # another explanation whose score is within 10 % of the chosen one's: too close to call
+
+
+def _set_from_fit(f: FitResult, names: tuple, data: GapData, before: float, joint: bool, parent: frozenset,
+                  bounds=None) -> CandidateSet:
+    n = data.num_joints
+    k = sum(len(EFFECTS[e].params) * (1 if EFFECTS[e].shared else n) for e in names)
+    per_joint = sum(len(EFFECTS[e].params) for e in names)
+    ratio = f.test_rms / before if before > 0 else 1.0
+    return CandidateSet(tuple(names), f.model, f.train_rms, f.test_rms, ratio,
+                        ratio * (1.0 + PENALTY_PER_PARAM * per_joint), k, joint, parent, dict(bounds or {}))
+
+
+def _fit_set(names: tuple, data: GapData, nominal: ServoModel, fitted: dict, before: float, max_nfev: int,
+             bounds=None) -> CandidateSet:
+    """The set ``names`` fitted jointly: grown from its best fitted subset
+    one smaller (the nominal model for a single), all parameters refitted."""
+    if len(names) == 1:
+        f = fit_candidate(names[0], nominal, data, max_nfev=max_nfev, bounds=bounds)
+        return _set_from_fit(f, names, data, before, True, frozenset(), bounds)
+    subs = [fitted[k] for k in (frozenset(names) - {e} for e in names) if k in fitted]
+    parent = min(subs, key=lambda c: c.score) if subs else _fit_set(names[:-1], data, nominal, fitted, before,
+                                                                    max_nfev)
+    last = next(e for e in names if e not in parent.names)
+    f = fit_candidate(last, parent.model, data, max_nfev=max_nfev, refit=True, bounds=bounds)
+    return _set_from_fit(f, parent.names + (last,), data, before, True, parent.key, bounds)
+
+
+def _earned(c: CandidateSet, fitted: dict, min_improvement: float) -> bool:
+    """Does each effect of ``c`` earn its place: without it (the best fit of
+    the rest that was made), the held-out RMS is higher by more than
+    ``min_improvement`` of what remains?"""
+    for e in c.names:
+        sub = fitted.get(c.key - {e})
+        if sub is not None and not c.test_rms <= (1.0 - min_improvement) * sub.test_rms:
+            return False
+    return True
+
+
 def analyse_gap(data: GapData, nominal: ServoModel, candidates=None, min_improvement: float = 0.10,
-                max_effects: int = 3, max_nfev: int = 25) -> GapResult:
-    """The greedy loop (module docstring). ``min_improvement``, ``max_effects``:
-    see ``check_options``."""
+                max_effects: int = 3, max_nfev: int = 25, beam_width: int = BEAM_WIDTH) -> GapResult:
+    """The joint search over sets of effects (``search``); ``min_improvement``,
+    ``max_effects``: see ``check_options``. BLAS runs on one thread: its
+    matrices here are small (a few columns), and on a shared machine its
+    threads cost far more than they give."""
     min_improvement, max_effects = check_options(min_improvement, max_effects)
+    with threadpool_limits(limits=1, user_api="blas"):
+        return search(data, nominal, candidates, min_improvement, max_effects, max_nfev, beam_width)
+
+
+def search(data: GapData, nominal: ServoModel, candidates, min_improvement: float, max_effects: int,
+           max_nfev: int, beam_width: int) -> GapResult:
+    """A beam over sets of effects.
+
+    Size 1: every candidate fitted alone. Size r + 1: each of the
+    ``beam_width`` best sets of size r that each of their effects earns
+    (``_earned``) is grown by one effect, fitted with the set's parameters
+    held (a screening): the leader by every candidate, the others by the
+    ``SCREEN_EXTRA`` best singles, the leader's best additions and the beam's
+    own effects; the ``REFIT_TOP`` best screened sets are then refitted
+    jointly, every parameter of the set together. The search stops at
+    ``max_effects`` or when no set of a size is earned. The answer: among
+    the jointly fitted, earned sets and the empty set (score 1), the lowest
+    score; the sets within ``LOOKALIKE_MARGIN`` of it that are not its
+    subsets or supersets are its look-alikes. A chosen set or look-alike
+    with a parameter at a search bound that is only a search convenience
+    (``Param.widen``) is refitted with the wider bounds first."""
     names = [c for c in (candidates or list(EFFECTS)) if not (EFFECTS[c].needs_gravity and data.gravity is None)
              and not (EFFECTS[c].needs_camera and not data.has_camera)]
-    model = nominal
+    test = data.mask("test")
+    before = pooled_rms(residuals(nominal, data), test)
+    # key -> jointly fitted CandidateSet; the empty set is the nominal model
+    fitted = {frozenset(): CandidateSet((), nominal, pooled_rms(residuals(nominal, data), data.mask("train")),
+                                        before, 1.0, 1.0, 0, True)}
     steps = []
-    for _ in range(max_effects):
-        before = pooled_rms(residuals(model, data), data.mask("test"))
-        left = [c for c in names if c not in model.effects and not _excluded(c, model)]
-        if not left:
+    singles = sorted((_fit_set((c,), data, nominal, fitted, before, max_nfev) for c in names),
+                     key=lambda c: c.score)
+    singles = _tie_break(singles, data)
+    for c in singles:
+        fitted[c.key] = c
+    single_rank = [c.names[0] for c in singles]
+    level = singles
+    for size in range(1, max_effects + 1):
+        earned = [c for c in level if c.joint and _earned(c, fitted, min_improvement)]
+        steps.append(GapStep(level, earned[0] if earned else None, before))
+        if not earned or size == max_effects:
             break
-        fits = sorted((fit_candidate(c, model, data, max_nfev=max_nfev) for c in left), key=lambda f: f.score)
-        if model.effects:
-            # From the second round on, the accepted effects are refitted with
-            # the leading candidates (a first effect fitted alone absorbs part
-            # of a second one); the others keep their screening fit.
-            top = [fit_candidate(f.name, model, data, max_nfev=max_nfev, refit=True) for f in fits[:REFIT_TOP]]
-            fits = sorted(top, key=lambda f: f.score) + fits[REFIT_TOP:]
-        fits = _tie_break(fits, data)
-        best = fits[0]
-        ok = best.ratio <= 1.0 - min_improvement
-        steps.append(GapStep(fits, best if ok else None, before))
-        if not ok:
-            break
-        model = best.model
-    return GapResult(nominal, model, steps, data, characterise(nominal, data))
+        beam = earned[:beam_width]
+        screened = {}
+        for i, parent in enumerate(beam):
+            if i == 0:
+                adds = names
+            else:
+                lead = sorted((c for c in screened.values() if c.parent == beam[0].key), key=lambda c: c.score)
+                adds = (single_rank[:SCREEN_EXTRA] + [c.names[-1] for c in lead[:SCREEN_EXTRA]]
+                        + [e for b in beam for e in b.names])
+            for e in dict.fromkeys(adds):
+                key = parent.key | {e}
+                if e in parent.names or key in screened or key in fitted or _excluded(e, parent.model):
+                    continue
+                f = fit_candidate(e, parent.model, data, max_nfev=max_nfev)
+                screened[key] = _set_from_fit(f, parent.names + (e,), data, before, False, parent.key)
+        ranked = sorted(screened.values(), key=lambda c: c.score)
+        refitted = []
+        for c in ranked[:REFIT_TOP]:
+            f = fit_candidate(c.names[-1], fitted[c.parent].model, data, max_nfev=max_nfev, refit=True)
+            j = _set_from_fit(f, c.names, data, before, True, c.parent)
+            fitted[j.key] = j
+            refitted.append(j)
+        refitted = _tie_break(sorted(refitted, key=lambda c: c.score), data)
+        level = refitted + ranked[REFIT_TOP:]
+    ranking = sorted((c for c in fitted.values() if c.names and _earned(c, fitted, min_improvement)),
+                     key=lambda c: c.score)
+    chosen, lookalikes = _choose(ranking, data, nominal, fitted, before, max_nfev)
+    result = GapResult(nominal, chosen.model if chosen else nominal, steps, data, characterise(nominal, data),
+                       chosen=chosen, lookalikes=lookalikes, ranking=ranking)
+    return result
 
 
-REFIT_TOP = 3  # candidates refitted jointly with the accepted effects in rounds >= 2
+def _choose(ranking: list, data, nominal, fitted, before, max_nfev):
+    """The best earned set and its look-alikes, after widening convenience bounds (``search``)."""
+    if not ranking:
+        return None, []
+    ranking = _tie_break(ranking, data)
+
+    def close(c, best):
+        return (c.score <= best.score * (1.0 + LOOKALIKE_MARGIN) and not c.key <= best.key
+                and not c.key >= best.key)
+
+    best = ranking[0]
+    group = [best] + [c for c in ranking[1:] if close(c, best)]
+    group = [_widened(c, data, nominal, fitted, before, max_nfev) for c in group]
+    group = _tie_break(sorted(group, key=lambda c: c.score), data)
+    best = group[0]
+    return best, [c for c in group[1:] if close(c, best)]
+
+
+def _widened(c: CandidateSet, data, nominal, fitted, before, max_nfev) -> CandidateSet:
+    """``c`` refitted with the wider bounds (``Param.widen``) of every
+    parameter fitted at a search bound that is only a search convenience;
+    ``c`` itself if there is none."""
+    from rtvla.analysis.gap.words import bound_flags
+
+    wide = dict(c.bounds)
+    for e in c.names:
+        for pname, side, _, _ in bound_flags(e, c.model.effects[e], c.bounds):
+            p = next(q for q in EFFECTS[e].params if q.name == pname)
+            lo, hi = wide.get((e, pname), (p.lower, p.upper))
+            if p.widen:
+                lo, hi = (p.widen[0], hi) if side == "lower" else (lo, p.widen[1])
+            if (lo, hi) != wide.get((e, pname), (p.lower, p.upper)):
+                wide[(e, pname)] = (lo, hi)
+    if wide == c.bounds:
+        return c
+    names = c.names
+    parent = fitted.get(c.parent)
+    if parent is None:  # a single: refitted from the nominal model
+        f = fit_candidate(names[0], nominal, data, max_nfev=max_nfev, bounds=wide)
+    else:
+        f = fit_candidate(names[-1], parent.model, data, max_nfev=max_nfev, refit=True, bounds=wide)
+    out = _set_from_fit(f, names, data, before, True, c.parent, wide)
+    out.widened = sorted(set(wide) - set(c.bounds))
+    return out
+
 
 # Tie-break between the two leading candidates (``_tie_break``).
 TIE_SCORE = 0.03  # scores within 3 % of each other: too close to call on the whole held-out part

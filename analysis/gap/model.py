@@ -93,6 +93,9 @@ class Param:
     fmt_unit: str = ""
     starts: tuple = ()  # extra starting points for the fit (a saturation at init may be inactive)
     polish: bool = False  # refined by a local search after the fit (a threshold with no useful gradient)
+    # (lower, upper) refitted with when a fit ends at a bound that is only a
+    # search convenience; a side equal to the bound above is physics. () : both are.
+    widen: tuple = ()
 
 
 class Effect:
@@ -136,7 +139,7 @@ class DeadTime(Effect):
 
     name = "dead_time"
     stage = "reading"
-    params = (Param("d", "s", -0.04, 0.1, 0.0, 1e3, "ms"),)
+    params = (Param("d", "s", -0.04, 0.1, 0.0, 1e3, "ms", widen=(-0.2, 0.3)),)
     grid = {"d": np.linspace(-0.04, 0.1, 36)}
 
 
@@ -147,7 +150,7 @@ class LagTau(Effect):
 
     name = "lag_tau"
     stage = "dynamics"
-    params = (Param("tau", "s", 0.02, 0.6, 0.15, 1e3, "ms"),)
+    params = (Param("tau", "s", 0.02, 0.6, 0.15, 1e3, "ms", widen=(0.004, 3.0)),)
     grid = {"tau": np.geomspace(0.03, 0.5, 12)}
 
 
@@ -158,8 +161,8 @@ class SecondOrder(Effect):
 
     name = "second_order"
     stage = "dynamics"
-    params = (Param("wn", "rad/s", 2.0, 60.0, 12.0, starts=(25.0,)),
-              Param("zeta", "-", 0.05, 1.5, 0.7, starts=(0.3,)))
+    params = (Param("wn", "rad/s", 2.0, 60.0, 12.0, starts=(25.0,), widen=(0.5, 300.0)),
+              Param("zeta", "-", 0.05, 1.5, 0.7, starts=(0.3,), widen=(0.01, 6.0)))
     grid = {"wn": np.geomspace(4.0, 50.0, 7), "zeta": np.array([0.15, 0.3, 0.5, 0.8, 1.2])}
 
 
@@ -169,7 +172,7 @@ class VelocitySaturation(Effect):
 
     name = "velocity_saturation"
     stage = "dynamics"
-    params = (Param("vmax", "rad/s", 0.05, 6.0, 2.0, starts=(1.0, 0.5), polish=True),)
+    params = (Param("vmax", "rad/s", 0.05, 6.0, 2.0, starts=(1.0, 0.5), polish=True, widen=(0.01, 30.0)),)
     grid = {"vmax": np.geomspace(0.1, 5.0, 30)}  # fine: the fit in the limit is jagged
 
 
@@ -180,7 +183,8 @@ class AccelerationSaturation(Effect):
 
     name = "acceleration_saturation"
     stage = "dynamics"
-    params = (Param("amax", "rad/s^2", 0.5, 80.0, 20.0, starts=(8.0, 3.0), polish=True),)
+    params = (Param("amax", "rad/s^2", 0.5, 80.0, 20.0, starts=(8.0, 3.0), polish=True,
+                    widen=(0.1, 400.0)),)
     grid = {"amax": np.geomspace(0.8, 60.0, 40)}  # fine: the fit in the limit is jagged
 
 
@@ -192,7 +196,7 @@ class CoulombFriction(Effect):
 
     name = "coulomb_friction"
     stage = "dynamics"
-    params = (Param("e_c", "rad", 0.0, 0.05, 0.002, 1e3, "mrad"),)
+    params = (Param("e_c", "rad", 0.0, 0.05, 0.002, 1e3, "mrad", widen=(0.0, 0.2)),)
     grid = {"e_c": np.geomspace(0.0005, 0.04, 12)}
 
 
@@ -203,8 +207,8 @@ class Stiction(Effect):
 
     name = "stiction"
     stage = "dynamics"
-    params = (Param("e_s", "rad", 0.0, 0.05, 0.004, 1e3, "mrad", polish=True),
-              Param("e_c", "rad", 0.0, 0.05, 0.001, 1e3, "mrad"))
+    params = (Param("e_s", "rad", 0.0, 0.05, 0.004, 1e3, "mrad", polish=True, widen=(0.0, 0.2)),
+              Param("e_c", "rad", 0.0, 0.05, 0.001, 1e3, "mrad", widen=(0.0, 0.2)))
     # e_c as a fraction of e_s on the grid (e_c <= e_s)
     grid = {"e_s": np.geomspace(0.001, 0.04, 10), "e_c": np.array([0.0, 0.2, 0.4, 0.7])}
     grid_relative = {"e_c": "e_s"}
@@ -217,7 +221,7 @@ class Backlash(Effect):
 
     name = "backlash"
     stage = "output"
-    params = (Param("b", "rad", 0.0, 0.05, 0.003, 1e3, "mrad"),)
+    params = (Param("b", "rad", 0.0, 0.05, 0.003, 1e3, "mrad", widen=(0.0, 0.2)),)
     grid = {"b": np.geomspace(0.0005, 0.04, 12)}
 
 
@@ -229,7 +233,7 @@ class GravitySag(Effect):
     name = "gravity_sag"
     stage = "output"
     needs_gravity = True
-    params = (Param("c", "rad/(N m)", -0.01, 0.01, 0.0, 1e3, "mrad/(N m)"),)
+    params = (Param("c", "rad/(N m)", -0.01, 0.01, 0.0, 1e3, "mrad/(N m)", widen=(-0.05, 0.05)),)
 
 
 class Quantisation(Effect):
@@ -309,7 +313,7 @@ class CameraOffset(Effect):
     stage = "camera"
     shared = True
     needs_camera = True
-    params = (Param("o", "s", -0.1, 0.1, 0.0, 1e3, "ms"),)
+    params = (Param("o", "s", -0.1, 0.1, 0.0, 1e3, "ms", widen=(-0.3, 0.3)),)
     grid = {"o": np.linspace(-0.1, 0.1, 41)}
 
 

@@ -18,8 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from rtvla.analysis.gap.fit import GapResult, residuals
+from rtvla.analysis.gap.fit import LOOKALIKE_MARGIN, GapResult, residuals
 from rtvla.analysis.gap.model import EFFECTS
+from rtvla.analysis.gap.words import bound_flags, describe, equivalences, flag_text
 from rtvla.analysis.plotting import save_figure
 
 
@@ -46,6 +47,67 @@ def _cut_text(ratio: float) -> str:
     """How much a candidate with held-out RMS ratio ``ratio`` cuts what remains."""
     cut = 100 * (1 - ratio)
     return "does not cut it" if float(_pct(cut)) <= 0 else f"cuts it by {_pct(cut)} %"
+
+
+BEST_SETS = 8  # rows of the report's table of the best sets
+
+
+def explain_set(c, nominal) -> list:
+    """Each effect of the set ``c``: its words, fitted values and bound flags (one line each)."""
+    L = []
+    for i, name in enumerate(c.names):
+        flags = bound_flags(name, c.params[name], c.bounds)
+        wide = [p for (e, p) in c.widened if e == name]
+        line = (f"{i + 1}. **{name}** -- {describe(name, c.params[name], nominal)} Fitted: "
+                f"{_fmt_params(name, c.params[name])}.")
+        if wide:
+            line += (f" (The first fit ended at the search bound of {', '.join(wide)}, a search convenience: "
+                     f"refitted with it widened.)")
+        if flags:
+            line += f" **At a bound:** {flag_text(name, flags)}."
+        L.append(line)
+    return L
+
+
+def verdict(result: GapResult) -> list:
+    """The verdict's lines: the chosen set explained, the evidence, its look-alikes, why the search stopped."""
+    c = result.chosen
+    if c is None:
+        best = result.steps[0].candidates[0] if result.steps and result.steps[0].candidates else None
+        return ["**No effect needed**: no set of effects reduces the held-out residual by a significant part"
+                + (f" (the best, {best.name}, {_cut_text(best.ratio)})." if best else ".")]
+    L = explain_set(c, result.nominal)
+    before = result.steps[0].test_rms_before if result.steps else float("nan")
+    fitted = {x.key: x for x in result.ranking}
+    for s in result.steps:
+        fitted.update({x.key: x for x in s.candidates if x.joint})
+    without = []
+    for e in c.names:
+        sub = fitted.get(c.key - {e})
+        if sub is not None and sub.names:
+            without.append(f"without {e} ({sub.name} refitted) {100 * sub.ratio:.1f} %")
+        elif not (c.key - {e}):
+            without.append(f"without it {100.0:.1f} %")
+    L += ["", f"Evidence: with {c.name} (all its parameters fitted together) the held-out RMS is "
+              f"{100 * c.ratio:.1f} % of the nominal model's ({before * 1e3:.3f} mrad)"
+              + (f"; {'; '.join(without)}" if without else "") + "."]
+    for alt in result.lookalikes:
+        eq = equivalences(c.names, alt.names)
+        L += ["", f"**Too close to call**: {alt.name} scores {alt.score:.4f} against {c.score:.4f} for {c.name}, "
+                  f"within {100 * LOOKALIKE_MARGIN:.0f} %: this log cannot tell them apart well. Both are given; "
+                  "`--suggest-excitation FILE` writes a command trajectory that separates them."
+                  + (f" Known equivalence: {'; '.join(eq)}." if eq else ""),
+              f"The alternative, {alt.name}:"] + ["   " + x for x in explain_set(alt, result.nominal)]
+    last = result.steps[-1] if result.steps else None
+    if last is not None and last.accepted is None and last.candidates:
+        grown = [x for x in last.candidates if x.key > c.key]
+        nxt = min(grown or last.candidates, key=lambda x: x.score)
+        cut = 1 - nxt.test_rms / c.test_rms if c.test_rms > 0 else 0.0
+        L.append("")
+        L.append(f"Stopped: the best further candidate ({nxt.name}) " + (
+            "would not cut what remains." if float(_pct(100 * cut)) <= 0 else
+            f"would cut what remains by only {_pct(100 * cut)} %."))
+    return L
 
 
 def held_out_spans(d, t_first: float, t_last: float) -> list:
@@ -137,28 +199,7 @@ def markdown(result: GapResult, source: str = "", scenario_name: str = "", drake
          _split_text(result.data), ""]
     if result.warnings:
         L += ["## Warnings about the log", ""] + [f"- {w}" for w in result.warnings] + [""]
-    L += ["## Verdict", ""]
-    if result.found:
-        for i, name in enumerate(result.found):
-            L.append(f"{i + 1}. **{name}** -- {EFFECTS[name].describe()} Fitted: "
-                     f"{_fmt_params(name, result.final.effects[name])}.")
-        step_of = {s.accepted.name: (i, s) for i, s in enumerate(result.steps) if s.accepted is not None}
-        L += ["", "Evidence: " + "; ".join(
-            f"round {i + 1}: {name} cut the held-out RMS to {100 * s.accepted.ratio:.1f} % of what remained "
-            f"({s.test_rms_before * 1e3:.3f} mrad), runner-up {s.candidates[1].name} to "
-            f"{100 * s.candidates[1].ratio:.1f} %" if len(s.candidates) > 1 else
-            f"round {i + 1}: {name} cut the held-out RMS to {100 * s.accepted.ratio:.1f} %"
-            for name, (i, s) in step_of.items()) + "."]
-        last = result.steps[-1]
-        if last.accepted is None and last.candidates:
-            c = last.candidates[0]
-            L.append(f"Stopped: the best further candidate ({c.name}) " + (
-                "would not cut what remains." if _cut_text(c.ratio) == "does not cut it" else
-                f"would cut what remains by only {_pct(100 * (1 - c.ratio))} %."))
-    else:
-        best = result.steps[0].candidates[0] if result.steps and result.steps[0].candidates else None
-        L.append("**No effect needed**: no candidate reduces the held-out residual by a significant part"
-                 + (f" (the best, {best.name}, {_cut_text(best.ratio)})." if best else "."))
+    L += ["## Verdict", ""] + verdict(result) + [""]
     if drake is not None:
         L += ["", f"## Re-simulated in Drake: `{scenario_name}` before, `{new_name}` (scenario.yaml) after", "",
               "The log's commands through each scenario's plant path (LagPlant"
@@ -169,14 +210,24 @@ def markdown(result: GapResult, source: str = "", scenario_name: str = "", drake
               "Use it: `rtvla simulate --scenario scenario.yaml` (from this folder).", ""]
     L += ["## The replay's fit (numpy, the model the effects were fitted in; held-out, mrad)", ""]
     _table(L, nom, fin, "Replay")
-    L += ["## Rounds (candidates ranked by score = held-out RMS ratio x (1 + 0.02 per parameter))", ""]
-    for i, s in enumerate(result.steps):
-        L += [f"### Round {i + 1}: held-out RMS before {s.test_rms_before * 1e3:.3f} mrad; accepted: "
+    L += ["## The best sets (jointly fitted, each effect earning its place; score = held-out RMS ratio x "
+          "(1 + 0.02 per parameter))", "",
+          "| rank | effects | held-out ratio | score | train RMS (mrad) | at a bound |", "|---|---|---|---|---|---|"]
+    for r, c in enumerate(result.ranking[:BEST_SETS]):
+        flags = "; ".join(f"{e}: {flag_text(e, fl)}" for e in c.names if (fl := bound_flags(e, c.params[e], c.bounds)))
+        L.append(f"| {r + 1} | {c.name} | {c.ratio:.3f} | {c.score:.3f} | {c.train_rms * 1e3:.3f} | {flags or '-'} |")
+    L += ["", "## The search (a beam over sets of effects; joint: all parameters fitted together, screened: the "
+          "last effect fitted with the others held)", ""]
+    for s in result.steps:
+        size = len(s.candidates[0].names) if s.candidates else 0
+        L += [f"### Sets of {size} effect{'s' if size > 1 else ''}: best earned: "
               f"{s.accepted.name if s.accepted else 'none'}", "",
-              "| rank | effect | held-out ratio | score | train RMS (mrad) | parameters |", "|---|---|---|---|---|---|"]
-        for r, f in enumerate(s.candidates):
-            L.append(f"| {r + 1} | {f.name} | {f.ratio:.3f} | {f.score:.3f} | {f.train_rms * 1e3:.3f} | "
-                     f"{_fmt_params(f.name, f.params)} |")
+              "| rank | effects | fit | held-out ratio | score | train RMS (mrad) | parameters |",
+              "|---|---|---|---|---|---|---|"]
+        for r, c in enumerate(s.candidates):
+            params = "; ".join(f"{e}: {_fmt_params(e, c.params[e])}" for e in c.names)
+            L.append(f"| {r + 1} | {c.name} | {'joint' if c.joint else 'screened'} | {c.ratio:.3f} | {c.score:.3f} | "
+                     f"{c.train_rms * 1e3:.3f} | {params} |")
         L.append("")
     L += ["## Where and when the nominal replay disagrees (all samples)", "",
           "| joint | RMS | max | t of max | corr v | corr a | corr direction | corr gravity | RMS near reversals "
