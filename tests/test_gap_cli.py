@@ -128,11 +128,11 @@ def test_report_never_says_minus_zero_percent():
     best = result.steps[-1].candidates[0]
     for ratio, text in ((1.0004, "would not cut what remains."), (0.9996, "would not cut what remains."),
                         (0.95, "would cut what remains by only 5.0 %.")):
-        best.ratio = ratio
+        best.test_rms = ratio * result.chosen.test_rms  # what the further set leaves of what the chosen one left
         md = markdown(result)
         assert f"Stopped: the best further candidate ({best.name}) {text}" in md
         assert "-0.0" not in md
-    result.steps = result.steps[-1:]  # as if nothing had been accepted: "No effect needed"
+    result.steps, result.chosen = result.steps[-1:], None  # as if nothing had been accepted: "No effect needed"
     best.ratio = 1.0004
     assert f"(the best, {best.name}, does not cut it)." in markdown(result)
 

@@ -501,6 +501,12 @@ def simulate_grid(model: ServoModel, y: np.ndarray, q0: np.ndarray, skip=()) -> 
     return out
 
 
+# read_grid's indices per (stamps, delay, grid): the fits replay a log ~1000
+# times with the same stamps, and the indices cost more than the replay. The
+# entry holds its stamps array, so an id is not reused while it is cached.
+_READ_INDEX: dict = {}
+
+
 def read_grid(grid: np.ndarray, t0: float, period: float, stamps, delay, extra: float = 0.0) -> np.ndarray:
     """The piecewise-constant grid value seen at ``stamps - delay`` (one joint:
     ``grid`` (K+1,)): ``q(t) = q[ceil((t - t0) / h)]``, the rest pose before
@@ -513,9 +519,15 @@ def read_grid(grid: np.ndarray, t0: float, period: float, stamps, delay, extra: 
     f = extra / period - m
 
     def at(shift_steps):
-        s = (stamps - delay - t0) / period - shift_steps
-        i = np.ceil(s - 1e-9).astype(int)
-        return grid[np.clip(i, 0, K)]
+        key = (id(stamps), stamps.size, float(delay), float(t0), float(period), int(shift_steps), K)
+        hit = _READ_INDEX.get(key)
+        if hit is None:
+            s = (stamps - delay - t0) / period - shift_steps
+            hit = (stamps, np.clip(np.ceil(s - 1e-9).astype(int), 0, K))
+            if len(_READ_INDEX) >= 512:
+                _READ_INDEX.clear()
+            _READ_INDEX[key] = hit
+        return grid[hit[1]]
 
     if f < 1e-9:
         return at(m)

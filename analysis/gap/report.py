@@ -85,7 +85,7 @@ def verdict(result: GapResult) -> list:
     for e in c.names:
         sub = fitted.get(c.key - {e})
         if sub is not None and sub.names:
-            without.append(f"without {e} ({sub.name} refitted) {100 * sub.ratio:.1f} %")
+            without.append(f"without {e} ({sub.name} alone, refitted) {100 * sub.ratio:.1f} %")
         elif not (c.key - {e}):
             without.append(f"without it {100.0:.1f} %")
     L += ["", f"Evidence: with {c.name} (all its parameters fitted together) the held-out RMS is "

@@ -55,7 +55,7 @@ class SyntheticLog:
 MOVE_TIMES = (0.35, 0.6, 1.0, 2.0)  # s, of the random moves; the first is the fastest
 
 
-def command_path(rng, t, home, amplitude=0.4):
+def command_path(rng, t, home, amplitude=0.4, move_times=MOVE_TIMES):
     """Min-jerk moves of all joints between random poses near ``home``.
 
     Moves in the fastest move time swing every joint over the whole range,
@@ -72,12 +72,12 @@ def command_path(rng, t, home, amplitude=0.4):
     sign = rng.choice([-1.0, 1.0], n)
     low, high = home - sign * amplitude, home + sign * amplitude
     segs = [(t[0], t[0] + 0.3, home, home), (t[0] + 0.3, t[0] + 0.9, home, low),
-            (t[0] + 0.9, t[0] + 1.1, low, low), (t[0] + 1.1, t[0] + 1.1 + MOVE_TIMES[0], low, high)]
+            (t[0] + 0.9, t[0] + 1.1, low, low), (t[0] + 1.1, t[0] + 1.1 + move_times[0], low, high)]
     t_cur, p_cur = segs[-1][1], high
     while t_cur < t[-1]:
-        T = rng.choice(MOVE_TIMES)
+        T = rng.choice(move_times)
         target = home + rng.uniform(-amplitude, amplitude, n)
-        if T == MOVE_TIMES[0]:  # a swing to the far end of the range
+        if T == move_times[0]:  # a swing to the far end of the range
             side = np.where(p_cur >= home, -1.0, 1.0)
             target = home + side * amplitude
         segs.append((t_cur, t_cur + T, p_cur, target))
@@ -99,7 +99,8 @@ def make_log(hidden=(), seed: int = 0, duration: float = 12.0, tau: float = 0.15
              t_proprio: float = 0.05, noise: float = 0.0003, quantum: float = 0.0001, sample: float = 0.005,
              jitter: float = 0.0008, drop_reading: float = 0.01, drop_row: float = 0.005,
              num_joints: int = 6, camera: bool = True, fps: float = 30.0, t_camera: float = 0.055,
-             camera_noise: float = 0.0005, drop_frame: float = 0.02) -> SyntheticLog:
+             camera_noise: float = 0.0005, drop_frame: float = 0.02, commands=None, move_times=None,
+             amplitude: float = 0.4) -> SyntheticLog:
     """A measured-looking log from a truth model with the ``hidden`` effects.
 
     Args:
@@ -112,6 +113,10 @@ def make_log(hidden=(), seed: int = 0, duration: float = 12.0, tau: float = 0.15
             ``t_exp + t_camera`` (+ the hidden ``camera_offset``), each
             joint's link position at ``t_exp`` measured with ``camera_noise``
             (rad); ``drop_frame`` of them lost.
+        commands: (t, q) -- a command trajectory (s from its start, rad;
+            e.g. ``excitation.read_excitation``'s) played instead of the random
+            path, the latest command at each sample; ``move_times``,
+            ``amplitude``: the random path's (default ``MOVE_TIMES``, 0.4 rad).
     """
     from rtvla.models import arm as arm_model
 
@@ -120,7 +125,12 @@ def make_log(hidden=(), seed: int = 0, duration: float = 12.0, tau: float = 0.15
     t = 1.0 + np.cumsum(steps)
     t = t[t < 1.0 + duration]
     home = np.asarray(arm_model.HOME_Q, dtype=float)[:num_joints]
-    cmd = command_path(rng, t, home)
+    if commands is None:
+        cmd = command_path(rng, t, home, amplitude, move_times or MOVE_TIMES)
+    else:
+        tc, qc = (np.asarray(x, dtype=float) for x in commands)
+        idx = np.clip(np.searchsorted(tc, t - t[0] + 1e-9, side="right") - 1, 0, tc.size - 1)
+        cmd = qc[idx][:, :num_joints]
     truth = ServoModel(tau, period, t_proprio)
     for name, values in hidden:
         truth = truth.with_effect(name, {k: np.full(num_joints, v) for k, v in values.items()})

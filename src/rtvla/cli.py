@@ -146,12 +146,35 @@ def _candidates(text):
     return names
 
 
+def _gap_excitation(result, path):
+    """``--suggest-excitation FILE``: the trajectory that separates the chosen set from its look-alikes (or,
+    without any, from the runner-up set; without one either, from the nominal model)."""
+    from rtvla.analysis.gap.excitation import suggest_excitation, write_excitation
+
+    chosen = result.chosen.model if result.chosen is not None else result.nominal
+    others = [c.model for c in result.lookalikes]
+    if not others:
+        rest = [c for c in result.ranking if result.chosen is None or c.key != result.chosen.key]
+        others = [rest[0].model] if rest else [result.nominal] if result.chosen is not None else []
+    if not others:
+        raise ValueError("--suggest-excitation: nothing to separate (no effect needed and no candidate set fitted)")
+    exc = suggest_excitation([chosen] + others, result.data)
+    write_excitation(path, exc)
+    print(f"excitation: the candidates' readings differ by {exc.separation * 1e3:.3f} mrad RMS on it "
+          f"({exc.separation_log * 1e3:.3f} mrad on this log); play it, log it, run rtvla gap on the new log")
+    return path
+
+
 def _gap(args) -> int:
     from rtvla.analysis.gap import run_gap
+    from rtvla.analysis.gap.fit import LOOKALIKE_MARGIN
     from rtvla.analysis.gap.report import write_report
+    from rtvla.analysis.gap.words import bound_flags, flag_text
 
     scenario = load_scenario(args.scenario, args.set)
     _output_folder(args.out)
+    if args.suggest_excitation:
+        _output_file(args.suggest_excitation, "--suggest-excitation")
     try:
         result = run_gap(args.measured, scenario, columns=args.columns, units=args.units,
                          header={"auto": "auto", "yes": True, "no": False}[args.header],
@@ -163,8 +186,22 @@ def _gap(args) -> int:
     for w in result.warnings:
         print(f"rtvla gap: warning: {w}", file=sys.stderr)
     paths = write_report(result, args.out, source=args.measured, scenario=scenario)
+    if args.suggest_excitation:
+        try:
+            paths["excitation"] = _gap_excitation(result, args.suggest_excitation)
+        except ValueError as e:
+            print(f"rtvla gap: error: {e}", file=sys.stderr)
+            return 2
     nom, fin = result.table(result.nominal), result.table(result.final)
     before, after = result.drake
+    for alt in result.lookalikes:
+        print(f"look-alike: {alt.name} scores within {100 * LOOKALIKE_MARGIN:.0f} % of {result.chosen.name} "
+              f"({alt.score:.4f} vs {result.chosen.score:.4f}); gap.md gives both")
+    if result.chosen is not None:
+        for e in result.chosen.names:
+            fl = bound_flags(e, result.chosen.params[e], result.chosen.bounds)
+            if fl:
+                print(f"at a bound: {e}: {flag_text(e, fl)}")
     print(f"found: {', '.join(result.found) or 'no effect needed'}; held-out residual RMS "
           f"{nom['pooled_rms'] * 1e3:.3f} -> {fin['pooled_rms'] * 1e3:.3f} mrad (replay), "
           f"{before['pooled_rms'] * 1e3:.3f} -> {after['pooled_rms'] * 1e3:.3f} mrad (re-simulated in Drake)")
@@ -443,6 +480,9 @@ def make_parser() -> argparse.ArgumentParser:
     gap.add_argument("--max-effects", type=int, default=3, help="at most this many effects, >= 1 (default 3)")
     gap.add_argument("--effects", metavar="A,B", default=None,
                      help="only try these candidate effects (default: the whole library)")
+    gap.add_argument("--suggest-excitation", metavar="FILE", default=None,
+                     help="also write a command trajectory (CSV: time, commanded[j]) chosen so that the best "
+                          "explanations differ most; play it on the arm and analyse the new log")
     gap.set_defaults(func=_gap)
 
     from rtvla.analysis.rollout import MODES
