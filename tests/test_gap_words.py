@@ -74,6 +74,7 @@ def test_a_parameter_within_1_percent_of_its_bound_is_flagged():
 
 def test_known_equivalences_are_named():
     assert "dead time vs a fast extra pole" in " ".join(equivalences(("dead_time",), ("second_order",)))
-    assert "lag time constant vs dead time" in " ".join(equivalences(("lag_tau", "backlash"), ("dead_time", "backlash")))
+    both = equivalences(("lag_tau", "backlash"), ("dead_time", "backlash"))
+    assert "lag time constant vs dead time" in " ".join(both)
     assert "Coulomb friction vs stiction" in " ".join(equivalences(("coulomb_friction",), ("stiction",)))
     assert equivalences(("backlash",), ("gravity_sag",)) == []

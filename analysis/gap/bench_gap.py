@@ -278,8 +278,9 @@ def main(argv=None):
     if pairs:
         apart = sorted(("+".join(r["hidden"]), r["seed"]) for r in pairs if r["separable"] is False)
         print(f"pairs the truth model does not separate (not judged, {len(apart)}): {apart}")
-        print("separable pairs not both named: "
-              f"{[('+'.join(r['hidden']), r['seed'], r['found']) for r in pairs if r['separable'] and not set(r['hidden']) <= set(r['found'])]}")
+        missed = [("+".join(r["hidden"]), r["seed"], r["found"]) for r in pairs
+                  if r["separable"] and not set(r["hidden"]) <= set(r["found"])]
+        print(f"separable pairs not both named: {missed}")
     none = [r for r in rows if r["kind"] == "none"]
     print(f"false alarms: {[(r['seed'], r['found']) for r in none if r['found']]}")
     mism = [r for r in rows if r["kind"] == "mismatch"]

@@ -113,7 +113,8 @@ def suggest_excitation(models, data: GapData, duration: float = 20.0, sample: fl
     options = []
     for frac, T, dwell in itertools.product(AMPLITUDES, MOVE_TIMES, DWELLS):
         amp = frac * half
-        if np.any(MIN_JERK_PEAK_VELOCITY * amp / T > v_peak) or np.any(MIN_JERK_PEAK_ACCELERATION * amp / T ** 2 > a_peak):
+        if (np.any(MIN_JERK_PEAK_VELOCITY * amp / T > v_peak)
+                or np.any(MIN_JERK_PEAK_ACCELERATION * amp / T ** 2 > a_peak)):
             continue
         for kind in ("out+", "out-"):
             options.append((kind, frac, T, dwell))

@@ -518,7 +518,8 @@ def check_options(min_improvement, max_effects) -> tuple[float, int]:
 
 BEAM_WIDTH = 3  # sets of each size grown further
 SCREEN_EXTRA = 3  # candidates screened on the beam's other members: this many best singles and best on the leader
-REFIT_TOP = 4  # screened sets of each size refitted jointly (all their parameters together)
+REFIT_TOP = 3  # screened sets of each size refitted jointly (all their parameters together) ...
+REFIT_PER_PARENT = 2  # ... and the best this many grown from each set of the beam
 LOOKALIKE_MARGIN = 0.10  # another explanation whose score is within 10 % of the chosen one's: too close to call
 
 
@@ -578,8 +579,9 @@ def search(data: GapData, nominal: ServoModel, candidates, min_improvement: floa
     (``_earned``) is grown by one effect, fitted with the set's parameters
     held (a screening): the leader by every candidate, the others by the
     ``SCREEN_EXTRA`` best singles, the leader's best additions and the beam's
-    own effects; the ``REFIT_TOP`` best screened sets are then refitted
-    jointly, every parameter of the set together. The search stops at
+    own effects; the ``REFIT_TOP`` best screened sets and the
+    ``REFIT_PER_PARENT`` best of each parent are then refitted jointly,
+    every parameter of the set together. The search stops at
     ``max_effects`` or when no set of a size is earned. The answer: among
     the jointly fitted, earned sets and the empty set (score 1), the lowest
     score; the sets within ``LOOKALIKE_MARGIN`` of it that are not its
@@ -622,14 +624,20 @@ def search(data: GapData, nominal: ServoModel, candidates, min_improvement: floa
                 f = fit_candidate(e, parent.model, data, max_nfev=max_nfev)
                 screened[key] = _set_from_fit(f, parent.names + (e,), data, before, False, parent.key)
         ranked = sorted(screened.values(), key=lambda c: c.score)
+        # The best screenings overall and the best of each parent: a set
+        # held at its own fit may hide what a joint refit of it with one
+        # more effect shows (a lag fitted alone absorbs part of a dead time).
+        todo = ranked[:REFIT_TOP] + [c for b in beam
+                                     for c in [x for x in ranked if x.parent == b.key][:REFIT_PER_PARENT]]
+        todo = list({c.key: c for c in todo}.values())
         refitted = []
-        for c in ranked[:REFIT_TOP]:
+        for c in todo:
             f = fit_candidate(c.names[-1], fitted[c.parent].model, data, max_nfev=max_nfev, refit=True)
             j = _set_from_fit(f, c.names, data, before, True, c.parent)
             fitted[j.key] = j
             refitted.append(j)
         refitted = _tie_break(sorted(refitted, key=lambda c: c.score), data)
-        level = refitted + ranked[REFIT_TOP:]
+        level = refitted + [c for c in ranked if c.key not in fitted]
     ranking = sorted((c for c in fitted.values() if c.names and _earned(c, fitted, min_improvement)),
                      key=lambda c: c.score)
     chosen, lookalikes = _choose(ranking, data, nominal, fitted, before, max_nfev)

@@ -105,7 +105,8 @@ def describe(name: str, values: dict, nominal=None) -> str:
                          + (f"{ref * 1e3:.1f} ms" if tau0 is not None else "tau"))
         return "A different first-order lag: " + "; ".join(parts) + "."
     if name == "velocity_saturation":
-        return (f"Velocity saturation: the joints cannot move faster than {_range(_vals(values, 'vmax', n), 1, 'rad/s')}"
+        vmax = _range(_vals(values, "vmax", n), 1, "rad/s")
+        return (f"Velocity saturation: the joints cannot move faster than {vmax}"
                 " (a drive's speed limit).")
     if name == "acceleration_saturation":
         return (f"Acceleration (torque) saturation: the joints' velocity cannot change faster than "
@@ -135,7 +136,7 @@ def describe(name: str, values: dict, nominal=None) -> str:
                          + (" (gravity feed-forward too strong)" if kind == "over" else ""))
         return "Gravity sag: " + "; ".join(parts) + "."
     if name == "quantisation":
-        return (f"Encoder quantisation: the readings are multiples of {_range(_vals(values, 'delta', n), 1e3, 'mrad')}.")
+        return f"Encoder quantisation: the readings are multiples of {_range(_vals(values, 'delta', n), 1e3, 'mrad')}."
     if name == "camera_offset":
         o = float(np.ravel(values["o"])[0])
         when = "earlier" if o >= 0 else "later"
