@@ -63,7 +63,8 @@ def problems(verdict: list, chosen, lookalikes) -> list:
             v = {k: np.asarray(x, dtype=float) for k, x in c["params"][name].items()}
             n = next(iter(v.values())).size
             if name == "second_order":
-                said = _groups(line, r"(under|critically|over)-damped")
+                said = {j: w.split()[0].split("-")[0]
+                        for j, w in _groups(line, r"(under-damped|critically damped|over-damped)").items()}
                 for j in range(n):
                     z = v["zeta"][j]
                     want = "critically" if abs(z - 1) < 0.02 else "under" if z < 1 else "over"
@@ -104,10 +105,12 @@ def problems(verdict: list, chosen, lookalikes) -> list:
                 for side, hit in (("lower", x <= lo + 0.01 * (hi - lo)), ("upper", x >= hi - 0.01 * (hi - lo))):
                     if not np.any(hit):
                         continue
-                    m = re.search(rf"{p.name} at its {side} bound \([^)]*\)(?: on (joints? [\d, ]+))?", line)
+                    # the bound's unit may hold parentheses itself: "(-10 mrad/(N m))"
+                    m = re.search(rf"{p.name} at its {side} bound \((?:[^()]|\([^()]*\))*\)(?: on (joints? [\d, ]+))?",
+                                  line)
                     if m is None:
                         out.append(f"{name}.{p.name} at its {side} bound on joints {np.flatnonzero(hit)} unflagged")
-                    elif not eff.shared and _joints(m.group(1) or "") != list(np.flatnonzero(hit)):
+                    elif not eff.shared and _joints(m.group(1) or "") != [int(j) for j in np.flatnonzero(hit)]:
                         out.append(f"{name}.{p.name}: flag names joints {m.group(1)}, pinned {np.flatnonzero(hit)}")
     return out
 
@@ -145,7 +148,7 @@ def test_the_check_catches_contradictions():
     assert problems(good, rec, []) == []
     assert "zeta at its upper bound" in good[0] and "too long by 10 ms" in good[1]
     # the words of before (ringing at zeta 1.5), a dropped flag, a lost sign: each is caught
-    wrong = [good[0].replace("over-damped", "under-damped") + " ringing", good[1]]
+    wrong = [good[0].replace("over-damped", "under-damped") + " ringing at 2 Hz", good[1]]
     assert any("zeta 1.5 but the words say under-damped" in p for p in problems(wrong, rec, []))
     unflagged = [good[0].split(" **At a bound:**")[0], good[1]]
     assert any("unflagged" in p for p in problems(unflagged, rec, []))

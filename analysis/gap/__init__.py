@@ -3,17 +3,20 @@
 Pipeline (``run_gap``): read a measured multi-joint log (``data.read_arm_log``,
 built on ``calibration.readers.read_joint_log``) -> replay its commands through
 the scenario's LagPlant-equivalent servo model (``model.ServoModel``) ->
-characterise the residual (``fit.characterise``) -> fit and rank the
-candidate effects (``model.EFFECTS``) on a training split, scored on the
-held-out part (``fit.analyse_gap``), adding the best while it explains a
-significant part -> the scenario with the effects in its Drake plant path
+characterise the residual (``fit.characterise``) -> search over sets of the
+candidate effects (``model.EFFECTS``), each set's parameters fitted together
+on a training split and scored on the held-out part (``fit.analyse_gap``: a
+beam, bounds widened where they are only search conveniences, look-alikes)
+-> the scenario with the effects in its Drake plant path
 (``resimulate.scenario_with_effects``, ``rtvla.systems.plant.servo_effects``),
 re-simulated in Drake on the held-out data -> report (``report.write_report``).
 
 Modules: ``model`` (replay model, effects), ``data`` (log format and reader),
 ``fit`` (fitting, ranking, stopping), ``synthetic`` (truth logs with hidden
 effects), ``resimulate`` (Drake re-simulation, the new scenario), ``report``
-(markdown, PNG, YAML), ``bench_gap`` (benchmark).
+(markdown, PNG, YAML), ``words`` (the verdict's words from the fitted numbers,
+bound flags, known equivalences), ``excitation`` (a trajectory that separates
+look-alikes), ``bench_gap`` and ``bench_gap_time`` (benchmarks).
 """
 
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Replay, characterise, fit candidate effects, rank them, and add them in turn.
+"""Replay, characterise, fit sets of candidate effects, rank them, choose one.
 
 Split: the log is cut into blocks of 0.8 s; of every five consecutive blocks,
 two spread out (the 2nd and 4th; ``train_fraction`` 0.6) are held out, the
@@ -8,14 +8,13 @@ only early in the log would otherwise be invisible in the held-out part, and
 no model could show a held-out reduction. The replay runs over the whole log
 (the commands are inputs), residuals are scored on each part separately.
 
-Fitting: each candidate effect's parameters (per joint; from the second
-round on together with those of the effects already accepted, refitted from
-their values, since a first effect fitted alone absorbs part of a second
-one) are fitted on
-the training part with ``scipy.optimize.least_squares`` (bounded, in
-parameters scaled to [0, 1], finite differences with a block-diagonal
-Jacobian sparsity since the joints do not interact). Effects that are not
-smooth (quantisation) are estimated directly and left out while others fit.
+Fitting: a candidate effect's parameters (per joint; in a joint fit
+together with those of the other effects of its set, refitted from their
+values, since a first effect fitted alone absorbs part of a second one) are
+fitted on the training part with ``scipy.optimize.least_squares`` (bounded,
+in parameters scaled to [0, 1], forward differences one replay per
+parameter since the joints do not interact). Effects that are not smooth
+(quantisation) are estimated directly and left out while others fit.
 
 Ranking: by the held-out residual RMS ratio (after / before the candidate)
 times ``1 + penalty_per_param * k`` for an effect of k parameters per joint
@@ -25,9 +24,10 @@ added to the ratio, because once an effect explains most of the gap the
 ratios of the close alternatives (Coulomb friction and stiction) are small,
 and an added constant would then outweigh a real difference between them.
 
-Stopping: the best candidate is accepted if it reduces the held-out RMS by at
-least ``min_improvement`` (default 10 %) of what remains; otherwise the
-answer is "no (further) effect needed". At most ``max_effects`` rounds.
+Search (``search``): a beam over sets of effects, up to ``max_effects``;
+a set is accepted only if each of its effects cuts the held-out RMS of the
+rest by at least ``min_improvement`` (default 10 %); the lowest score among
+those wins, else "no effect needed".
 """
 
 from __future__ import annotations

@@ -41,7 +41,8 @@ def _groups(labels) -> list:
 def _range(x, scale: float, unit: str) -> str:
     x = np.asarray(x, dtype=float) * scale
     lo, hi = float(np.min(x)), float(np.max(x))
-    return f"{lo:.3g} {unit}" if math.isclose(lo, hi, rel_tol=0.02, abs_tol=1e-12) else f"{lo:.3g}-{hi:.3g} {unit}"
+    text = f"{lo:.3g} {unit}" if math.isclose(lo, hi, rel_tol=0.02, abs_tol=1e-12) else f"{lo:.3g}-{hi:.3g} {unit}"
+    return text.rstrip()
 
 
 def second_order_regime(wn: float, zeta: float) -> str:
