@@ -196,3 +196,19 @@ def test_check_joint_range_alone():
     camera = ArmLog(t, [np.array([0.0, 0.5])], t, [np.array([0.0, 0.5])], t_camera=t, camera=[np.array([0.0, -20.0])])
     with pytest.raises(ValueError, match=r"camera joint 0 reaches -20 rad at t = 1 s"):
         check_joint_range(camera, [-1.0], [1.0])
+
+
+def test_gap_cli_suggest_excitation_writes_a_trajectory(tmp_path, capsys):
+    from rtvla.analysis.gap.excitation import read_excitation
+
+    path = tmp_path / "excite.csv"
+    rc = main(["gap", str(FIXTURE), "--scenario", "lag", "--out", str(tmp_path / "gap"), "--max-effects", "2",
+               "--effects", "dead_time,lag_tau", "--suggest-excitation", str(path)])
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert "excitation: the candidates' readings differ by" in out and f"wrote excitation {path}" in out
+    t, q = read_excitation(path)
+    assert q.shape[1] == 6 and t[0] == 0.0 and np.all(np.diff(t) > 0) and t[-1] >= 19.0
+    assert main(["gap", str(FIXTURE), "--scenario", "lag", "--out", str(tmp_path / "gap2"),
+                 "--suggest-excitation", str(tmp_path)]) == 2
+    assert "--suggest-excitation" in capsys.readouterr().err

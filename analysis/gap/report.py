@@ -5,10 +5,12 @@
   ``delays.t_camera``), so that ``rtvla simulate --scenario DIR/scenario.yaml``
   and every later simulation use them;
 - ``measured_against.yaml``: the scenario as it was;
-- ``gap.md``: the verdict with the fitted parameters and the evidence, the
+- ``gap.md``: the verdict (each effect in words built from its fitted
+  values, bound flags, look-alikes: ``verdict``) with the evidence, the
   held-out residual per joint (RMS and max) before and after **re-simulated
   in Drake** through both scenarios' plant paths (``resimulate``), the
-  replay's fit, every round's ranking and the characterisation;
+  replay's fit, the best sets, every size's sets of the search and the
+  characterisation;
 - ``gap.png``: the Drake re-simulation's residuals per joint, before and after.
 """
 
