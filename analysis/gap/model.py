@@ -98,6 +98,9 @@ class Param:
     fmt_unit: str = ""
     starts: tuple = ()  # extra starting points for the fit (a saturation at init may be inactive)
     polish: bool = False  # refined by a local search after the fit (a threshold with no useful gradient)
+    # (lower, upper) refitted with when a fit ends at a bound that is only a
+    # search convenience; a side equal to the bound above is physics. () : both are.
+    widen: tuple = ()
 
 
 class Effect:
@@ -141,7 +144,7 @@ class DeadTime(Effect):
 
     name = "dead_time"
     stage = "reading"
-    params = (Param("d", "s", -0.04, 0.1, 0.0, 1e3, "ms"),)
+    params = (Param("d", "s", -0.04, 0.1, 0.0, 1e3, "ms", widen=(-0.2, 0.3)),)
     grid = {"d": np.linspace(-0.04, 0.1, 36)}
 
 
@@ -152,7 +155,7 @@ class LagTau(Effect):
 
     name = "lag_tau"
     stage = "dynamics"
-    params = (Param("tau", "s", 0.02, 0.6, DEFAULT_TAU, 1e3, "ms"),)
+    params = (Param("tau", "s", 0.02, 0.6, DEFAULT_TAU, 1e3, "ms", widen=(0.004, 3.0)),)
     grid = {"tau": np.geomspace(0.03, 0.5, 12)}
 
 
@@ -163,8 +166,8 @@ class SecondOrder(Effect):
 
     name = "second_order"
     stage = "dynamics"
-    params = (Param("wn", "rad/s", 2.0, 60.0, 12.0, starts=(25.0,)),
-              Param("zeta", "-", 0.05, 1.5, 0.7, starts=(0.3,)))
+    params = (Param("wn", "rad/s", 2.0, 60.0, 12.0, starts=(25.0,), widen=(0.5, 300.0)),
+              Param("zeta", "-", 0.05, 1.5, 0.7, starts=(0.3,), widen=(0.01, 6.0)))
     grid = {"wn": np.geomspace(4.0, 50.0, 7), "zeta": np.array([0.15, 0.3, 0.5, 0.8, 1.2])}
 
 
@@ -174,7 +177,7 @@ class VelocitySaturation(Effect):
 
     name = "velocity_saturation"
     stage = "dynamics"
-    params = (Param("vmax", "rad/s", 0.05, 6.0, 2.0, starts=(1.0, 0.5), polish=True),)
+    params = (Param("vmax", "rad/s", 0.05, 6.0, 2.0, starts=(1.0, 0.5), polish=True, widen=(0.01, 30.0)),)
     grid = {"vmax": np.geomspace(0.1, 5.0, 30)}  # fine: the fit in the limit is jagged
 
 
@@ -185,7 +188,8 @@ class AccelerationSaturation(Effect):
 
     name = "acceleration_saturation"
     stage = "dynamics"
-    params = (Param("amax", "rad/s^2", 0.5, 80.0, 20.0, starts=(8.0, 3.0), polish=True),)
+    params = (Param("amax", "rad/s^2", 0.5, 80.0, 20.0, starts=(8.0, 3.0), polish=True,
+                    widen=(0.1, 400.0)),)
     grid = {"amax": np.geomspace(0.8, 60.0, 40)}  # fine: the fit in the limit is jagged
 
 
@@ -197,7 +201,7 @@ class CoulombFriction(Effect):
 
     name = "coulomb_friction"
     stage = "dynamics"
-    params = (Param("e_c", "rad", 0.0, 0.05, 0.002, 1e3, "mrad"),)
+    params = (Param("e_c", "rad", 0.0, 0.05, 0.002, 1e3, "mrad", widen=(0.0, 0.2)),)
     grid = {"e_c": np.geomspace(0.0005, 0.04, 12)}
 
 
@@ -208,8 +212,8 @@ class Stiction(Effect):
 
     name = "stiction"
     stage = "dynamics"
-    params = (Param("e_s", "rad", 0.0, 0.05, 0.004, 1e3, "mrad", polish=True),
-              Param("e_c", "rad", 0.0, 0.05, 0.001, 1e3, "mrad"))
+    params = (Param("e_s", "rad", 0.0, 0.05, 0.004, 1e3, "mrad", polish=True, widen=(0.0, 0.2)),
+              Param("e_c", "rad", 0.0, 0.05, 0.001, 1e3, "mrad", widen=(0.0, 0.2)))
     # e_c as a fraction of e_s on the grid (e_c <= e_s)
     grid = {"e_s": np.geomspace(0.001, 0.04, 10), "e_c": np.array([0.0, 0.2, 0.4, 0.7])}
     grid_relative = {"e_c": "e_s"}
@@ -222,7 +226,7 @@ class Backlash(Effect):
 
     name = "backlash"
     stage = "output"
-    params = (Param("b", "rad", 0.0, 0.05, 0.003, 1e3, "mrad"),)
+    params = (Param("b", "rad", 0.0, 0.05, 0.003, 1e3, "mrad", widen=(0.0, 0.2)),)
     grid = {"b": np.geomspace(0.0005, 0.04, 12)}
 
 
@@ -234,7 +238,7 @@ class GravitySag(Effect):
     name = "gravity_sag"
     stage = "output"
     needs_gravity = True
-    params = (Param("c", "rad/(N m)", -0.01, 0.01, 0.0, 1e3, "mrad/(N m)"),)
+    params = (Param("c", "rad/(N m)", -0.01, 0.01, 0.0, 1e3, "mrad/(N m)", widen=(-0.05, 0.05)),)
 
 
 class Quantisation(Effect):
@@ -297,7 +301,7 @@ class CameraOffset(Effect):
     stage = "camera"
     shared = True
     needs_camera = True
-    params = (Param("o", "s", -0.1, 0.1, 0.0, 1e3, "ms"),)
+    params = (Param("o", "s", -0.1, 0.1, 0.0, 1e3, "ms", widen=(-0.3, 0.3)),)
     grid = {"o": np.linspace(-0.1, 0.1, 41)}
 
 
@@ -449,6 +453,12 @@ def simulate_grid(model: ServoModel, y: np.ndarray, q0: np.ndarray, skip=()) -> 
     return out
 
 
+# read_grid's indices per (stamps, delay, grid): the fits replay a log ~1000
+# times with the same stamps, and the indices cost more than the replay. The
+# entry holds its stamps array, so an id is not reused while it is cached.
+_READ_INDEX: dict = {}
+
+
 def read_grid(grid: np.ndarray, t0: float, period: float, stamps, delay, extra: float = 0.0) -> np.ndarray:
     """The piecewise-constant grid value seen at ``stamps - delay`` (one joint:
     ``grid`` (K+1,)): ``q(t) = q[ceil((t - t0) / h)]``, the rest pose before
@@ -461,9 +471,15 @@ def read_grid(grid: np.ndarray, t0: float, period: float, stamps, delay, extra: 
     m, f = int(m), float(f)
 
     def at(shift_steps):
-        s = (stamps - delay - t0) / period - shift_steps
-        i = np.ceil(s - 1e-9).astype(int)
-        return grid[np.clip(i, 0, K)]
+        key = (id(stamps), stamps.size, float(delay), float(t0), float(period), int(shift_steps), K)
+        hit = _READ_INDEX.get(key)
+        if hit is None:
+            s = (stamps - delay - t0) / period - shift_steps
+            hit = (stamps, np.clip(np.ceil(s - 1e-9).astype(int), 0, K))
+            if len(_READ_INDEX) >= 512:
+                _READ_INDEX.clear()
+            _READ_INDEX[key] = hit
+        return grid[hit[1]]
 
     if f == 0.0:
         return at(m)
