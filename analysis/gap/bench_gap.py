@@ -85,6 +85,7 @@ import numpy as np
 
 from rtvla.analysis.gap.fit import analyse_gap, arm_gravity, pooled_rms, prepare, residuals
 from rtvla.analysis.gap.model import EFFECTS, ServoModel
+from rtvla.analysis.gap.report import verdict
 from rtvla.analysis.gap.synthetic import MAGNITUDES, make_log
 from rtvla.models.servo.lag import DEFAULT_SERVO_PERIOD, DEFAULT_TAU
 
