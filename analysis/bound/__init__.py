@@ -1,0 +1,1 @@
+"""The roofline-style upper-bound analysis of a run (see ``rtvla bound``)."""
