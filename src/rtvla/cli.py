@@ -15,6 +15,8 @@ Commands:
   a resumable grid of episodes; the episode and summary tables.
 - ``rtvla figures TABLE --out DIR``: the failure-distribution and cycle-time
   figures of an episode table.
+- ``rtvla bound RUN_DIR [--out DIR]``: the upper-bound analysis of a run
+  (motion-bound, control-bound, slack; per-phase bounds; figures).
 
 Every command is a thin layer over the library (``rtvla.diagrams``), so what
 it does can be done from Python too.
@@ -334,6 +336,20 @@ def _figures(args) -> int:
     return 0
 
 
+def _bound(args) -> int:
+    from rtvla.analysis.bound.report import RunDirError, bound_run, print_report
+
+    if args.out is not None:
+        _output_folder(args.out)
+    try:
+        result = bound_run(args.run_dir, args.out)
+    except RunDirError as e:
+        print(f"rtvla bound: error: {e}", file=sys.stderr)
+        return 2
+    print_report(result)
+    return 0
+
+
 def _add_episode_args(a) -> None:
     from rtvla.analysis.rollout import MODES, PLANTS
 
@@ -509,6 +525,16 @@ def make_parser() -> argparse.ArgumentParser:
     fg.add_argument("--min-success", type=float, default=0.8,
                     help="success rate a speed needs to be the 'sped up' bar (default 0.8)")
     fg.set_defaults(func=_figures)
+
+    bd = sub.add_parser(
+        "bound", help="upper-bound analysis of a run: motion-bound / control-bound / slack",
+        description="Segment a run (a folder `rtvla simulate` wrote; a folder with only a scenario.yaml, "
+                    "as `rtvla rollout` writes, is re-simulated from it) into motion-bound, control-bound "
+                    "and slack time; per phase the achieved time, the motion bound (Toppra) and the control "
+                    "bound. Writes bound_timeline.png, bound_profile.png, bound_phases.csv, bound_summary.json.")
+    bd.add_argument("run_dir", metavar="RUN_DIR", help="the run's folder")
+    bd.add_argument("--out", metavar="DIR", default=None, help="output folder (default: RUN_DIR)")
+    bd.set_defaults(func=_bound)
     return p
 
 
