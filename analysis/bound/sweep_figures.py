@@ -1,0 +1,189 @@
+"""The sweep figures of the upper-bound analysis.
+
+    python3 -m rtvla.analysis.bound.sweep_figures delay-speed SWEEP_DIR --out PNG --table CSV [--min-success 0.9]
+    python3 -m rtvla.analysis.bound.sweep_figures modes SWEEP_DIR... --out PNG --table CSV
+
+``delay-speed`` (the paper's "delay time vs max speed"): a sweep over
+``--speeds`` and ``--delay-scale`` (``rtvla sweep``); per task and delay scale
+the largest speed whose success rate is at least ``--min-success`` (measured
+points, at the closed-form buried prefix D of that scale), beside the closed
+form: the smallest ``s_control`` over the task's phases
+(``rtvla.analysis.bound.usable_chunk``) as a curve over D, and the
+retimer's cap ``dt_demo / dt_min``.
+
+``modes``: sweeps over ``--modes`` at several inference latencies (one
+folder each, or a ``--grid policy.latency.mean=...`` axis); success rate and
+median cycle time of the successes against the latency, per task and mode.
+
+A sweep still running is read from its ``episodes/*.json`` files. Each
+prints its table and one JSON line with it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import copy
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from rtvla.analysis.bound.usable_chunk import buried_prefix, phase_speed_limits
+from rtvla.analysis.plotting import save_figure
+from rtvla.analysis.rollout import read_table, task_scenarios
+from rtvla.analysis.sweep import rows_table
+from rtvla.diagrams.scenario import apply_overrides, load_scenario
+
+
+def episodes(folder) -> pd.DataFrame:
+    """The episode table of a sweep folder, finished or not."""
+    p = Path(folder)
+    if (p / "episodes.parquet").is_file():
+        return read_table(p)
+    rows = [json.loads(f.read_text())["row"] for f in sorted((p / "episodes").glob("*.json"))]
+    return rows_table(rows)
+
+
+def scaled(scenario, scale: float):
+    """``scenario`` with every delay scaled as ``rtvla sweep --delay-scale`` does."""
+    s = copy.deepcopy(scenario)
+    for name in ("t_camera", "t_readout", "t_proprio"):
+        setattr(s.delays, name, getattr(s.delays, name) * scale)
+    lat = s.policy.latency
+    lat.mean, lat.spread, lat.minimum = lat.mean * scale, lat.spread * scale, lat.minimum * scale
+    return s
+
+
+def _task_scenario(task: str, overrides: str):
+    name = task_scenarios().get(task, task)
+    s = load_scenario(name)
+    return apply_overrides(s, overrides) if overrides else s
+
+
+def delay_speed(folder, min_success: float = 0.9) -> tuple:
+    """``(measured, curves)``: per task and delay scale the largest passing
+    speed (nan: none of the swept speeds); the closed form over delay scales."""
+    table = episodes(folder)
+    manifest = Path(folder) / "sweep.json"
+    overrides = json.loads(manifest.read_text()).get("overrides", "") if manifest.is_file() else ""
+    overrides = "{plant: {kind: lag}" + (", " + overrides.strip()[1:-1] if overrides.strip() else "") + "}"
+    rows, curves = [], []
+    for task, g in table.groupby("task"):
+        base = _task_scenario(task, overrides)
+        for scale, h in g.groupby("delay_scale"):
+            rate = h.groupby("speed")["success"].agg(["mean", "size"])
+            passing = rate.index[rate["mean"] >= min_success]
+            sc = scaled(base, float(scale))
+            rows.append({"task": task, "delay_scale": float(scale), "buried_prefix": buried_prefix(sc),
+                         "max_speed": float(passing.max()) if len(passing) else float("nan"),
+                         "speeds_swept": ",".join(f"{v:g}" for v in rate.index),
+                         "success_rates": ",".join(f"{v:.2f}" for v in rate["mean"]),
+                         "episodes_per_point": int(rate["size"].min()),
+                         "closed_form": float(phase_speed_limits(sc)["s_control"].min())})
+        for scale in np.linspace(0.25, 3.0, 23):
+            sc = scaled(base, float(scale))
+            curves.append({"task": task, "delay_scale": float(scale), "buried_prefix": buried_prefix(sc),
+                           "closed_form": float(phase_speed_limits(sc)["s_control"].min()),
+                           "retimer_cap": sc.policy.dt_demo / sc.retimer.dt_min
+                           if sc.retimer.method != "uniform" else float("nan")})
+    return pd.DataFrame(rows), pd.DataFrame(curves)
+
+
+def delay_speed_figure(measured, curves, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 5))
+    for i, (task, c) in enumerate(curves.groupby("task")):
+        color = f"C{i}"
+        ax.plot(c["buried_prefix"], c["closed_form"], color=color, label=f"{task}: closed form (usable chunk > 0)")
+        m = measured[measured["task"] == task]
+        ax.plot(m["buried_prefix"], m["max_speed"], "o", color=color, ms=8, label=f"{task}: measured (>= 90 %)")
+    cap = curves["retimer_cap"].dropna()
+    if len(cap):
+        ax.axhline(float(cap.iloc[0]), color="k", ls=":", lw=1, label="retimer cap dt_demo / dt_min")
+    ax.set_xlabel("total delay D: exposure to the chunk acting (s)")
+    ax.set_ylabel("largest speed-up")
+    ax.set_ylim(0, min(10.0, float(np.nanmax(curves["closed_form"])) * 1.05))
+    ax.legend(fontsize=7)
+    ax.set_title("delay time vs max speed")
+    return save_figure(fig, path)
+
+
+def modes(folders) -> pd.DataFrame:
+    table = pd.concat([episodes(f) for f in folders], ignore_index=True)
+    lat = "policy.latency.mean"
+    if lat not in table.columns:
+        # One folder per latency: read it from the folder's seed-0 scenario.
+        vals = []
+        for f in folders:
+            n = len(episodes(f))
+            s = load_scenario(str(next((Path(f) / "scenarios").glob("*.yaml")))) \
+                if (Path(f) / "scenarios").is_dir() else None
+            if s is None:
+                raw = json.loads((Path(f) / "sweep.json").read_text())["overrides"]
+                s = apply_overrides(load_scenario("default"), raw)
+            vals += [s.policy.latency.mean] * n
+        table[lat] = vals
+    g = table.groupby(["task", "mode", lat])
+    out = g.agg(episodes=("success", "size"), success_rate=("success", "mean"),
+                median_cycle_time=("cycle_time", "median")).reset_index()
+    return out.rename(columns={lat: "latency"})
+
+
+def modes_figure(table, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    tasks = sorted(table["task"].unique())
+    fig, axes = plt.subplots(2, len(tasks), figsize=(5 * len(tasks), 6), squeeze=False, sharex=True)
+    for j, task in enumerate(tasks):
+        for mode, g in table[table["task"] == task].groupby("mode"):
+            g = g.sort_values("latency")
+            axes[0, j].plot(g["latency"], g["success_rate"], "o-", label=mode)
+            axes[1, j].plot(g["latency"], g["median_cycle_time"], "o-", label=mode)
+        axes[0, j].set_title(task)
+        axes[0, j].set_ylim(-0.05, 1.05)
+        axes[1, j].set_xlabel("inference latency (s)")
+    axes[0, 0].set_ylabel("success rate")
+    axes[1, 0].set_ylabel("median cycle time of successes (s)")
+    axes[0, 0].legend()
+    return save_figure(fig, path)
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    sub = p.add_subparsers(dest="what", required=True)
+    a = sub.add_parser("delay-speed")
+    a.add_argument("folder")
+    a.add_argument("--out", required=True)
+    a.add_argument("--table", required=True)
+    a.add_argument("--min-success", type=float, default=0.9)
+    b = sub.add_parser("modes")
+    b.add_argument("folders", nargs="+")
+    b.add_argument("--out", required=True)
+    b.add_argument("--table", required=True)
+    args = p.parse_args(argv)
+    pd.set_option("display.width", 200)
+    if args.what == "delay-speed":
+        measured, curves = delay_speed(args.folder, args.min_success)
+        measured.to_csv(args.table, index=False)
+        delay_speed_figure(measured, curves, args.out)
+        print(measured.round(3).to_string(index=False))
+        print(json.dumps(measured.round(4).to_dict(orient="records")))
+    else:
+        table = modes(args.folders)
+        table.to_csv(args.table, index=False)
+        modes_figure(table, args.out)
+        print(table.round(3).to_string(index=False))
+        print(json.dumps(table.round(4).to_dict(orient="records")))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
