@@ -15,7 +15,7 @@ retimer's cap ``dt_demo / dt_min``.
 folder each, or a ``--grid policy.latency.mean=...`` axis); success rate and
 median cycle time of the successes against the latency, per task and mode.
 
-A sweep still running is read from its ``episodes/*.json`` files. Each
+A sweep folder is read from its ``episodes/*.json`` files (running or not). Each
 prints its table and one JSON line with it.
 """
 
@@ -37,9 +37,11 @@ from rtvla.diagrams.scenario import apply_overrides, load_scenario
 
 
 def episodes(folder) -> pd.DataFrame:
-    """The episode table of a sweep folder, finished or not."""
+    """Every episode stored in a sweep folder (``episodes/*.json``: also those
+    of earlier runs into it with other ``--seeds``, and of one still running);
+    an episode table file or a rollout folder as it is."""
     p = Path(folder)
-    if (p / "episodes.parquet").is_file():
+    if not (p / "episodes").is_dir():
         return read_table(p)
     rows = [json.loads(f.read_text())["row"] for f in sorted((p / "episodes").glob("*.json"))]
     return rows_table(rows)
