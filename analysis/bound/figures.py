@@ -92,12 +92,18 @@ def profile_figure(seg, scenario, path, title: str = ""):
     t = seg["time"].to_numpy(float)
     prof = {k: seg[[c for c in seg.columns if c.startswith(f"{k}[")]].to_numpy(float) for k in ("v", "a", "j")}
     fig, axes = plt.subplots(3, 1, figsize=(13, 7), sharex=True)
-    _profile_axes(axes, t, prof, motion_limits(scenario, prof["v"].shape[1]))
-    for ax, k in zip(axes, "vaj"):
+    limits = motion_limits(scenario, prof["v"].shape[1])
+    _profile_axes(axes, t, prof, limits)
+    for ax, k, lim in zip(axes, "vaj", (limits.velocity, limits.acceleration, limits.jerk)):
         m = float(np.nanmax(np.abs(prof[k]))) if prof[k].size else 1.0
-        ax.set_ylim(-1.2 * m, 1.2 * m)  # the limits (dotted) may lie far outside the motion
+        # Show the smallest limit (dotted) unless the motion stays far below it.
+        ax.set_ylim(*(np.array([-1.1, 1.1]) * (float(lim.min()) if m > 0.3 * lim.min() else 1.2 * m)))
     axes[0].legend(fontsize=7, ncol=6, loc="upper right")
-    axes[0].set_title((title + ": " if title else "") + "joint profiles (dotted: the smallest limit)")
+    lims = ", ".join(f"{name} {lo:g}-{hi:g}" for name, lo, hi in
+                     (("v", limits.velocity.min(), limits.velocity.max()),
+                      ("a", limits.acceleration.min(), limits.acceleration.max()),
+                      ("j", limits.jerk.min(), limits.jerk.max())))
+    axes[0].set_title((title + ": " if title else "") + f"joint profiles (limits {lims}; dotted where in view)")
     axes[-1].set_xlabel("time (s)")
     return save_figure(fig, path)
 
