@@ -164,3 +164,17 @@ def test_motion_limits_follow_the_scenario():
     s = load_scenario("default", "{retimer: {v_max: [1.0], a_max: [2.0]}}")
     lim = motion_limits(s)
     assert np.all(lim.velocity == 1.0) and np.all(lim.acceleration == 2.0)
+
+
+def test_tool_speed_limit_is_a_property_of_the_task_not_of_the_speed_run():
+    from rtvla.analysis.bound.segment import tool_speed_limit
+
+    est = []
+    for speed, duration in ((1.0, 9.5), (1.5, 6.5)):
+        s = load_scenario("latch", f"{{duration: {duration}, plant: {{kind: lag}}, speed: {{factor: {speed}}}}}")
+        est.append(tool_speed_limit(run(s).log, s))
+    # place_piece0 allows 0.15 m/s, about 2.5x the demonstration's peak tool speed.
+    assert 2.0 < est[0] < 3.0
+    assert abs(est[1] / est[0] - 1) < 0.1  # the arm tracks a little differently at each speed
+    s = load_scenario("default", "{duration: 1.0, plant: {kind: lag}}")
+    assert tool_speed_limit(run(s).log, s) == float("inf")

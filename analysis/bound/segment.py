@@ -120,6 +120,29 @@ def tool_limit_ratio(q, h: float, phase_index, task) -> np.ndarray:
     return out
 
 
+def tool_speed_limit(log: pd.DataFrame, scenario) -> float:
+    """The largest uniform speed-up at which the tool would keep within every
+    phase's ``max_speed`` and ``max_accel`` (the task's own motion limits),
+    from a run at ``speed.factor`` (no transit schedule): tool speed scales
+    with the speed-up, its acceleration with its square. inf without a task or limits."""
+    if not scenario.task.name or scenario.speed.transit_factor > 0:
+        return math.inf
+    task = get_task(scenario.task.name)
+    h = scenario.servo_period
+    log = log[log["time"] <= run_end(log) + 1e-9]
+    q = _cols(log, "plant.q")
+    s = log["executor.s"].to_numpy(float)
+    idx = np.minimum(np.searchsorted(task.phase_ends(), s, side="right"), len(task.phases) - 1)
+    kin = ToolKinematics()
+    prof = profiles(np.array([kin.position(qi) for qi in q]), h)
+    speed, acc = np.linalg.norm(prof["v"], axis=1), np.linalg.norm(prof["a"], axis=1)
+    lim_v = np.array([p.max_speed or math.inf for p in task.phases])[idx]
+    lim_a = np.array([p.max_accel or math.inf for p in task.phases])[idx]
+    with np.errstate(divide="ignore"):
+        out = min(float(np.min(lim_v / speed)), float(np.min(np.sqrt(lim_a / acc))))
+    return out * scenario.speed.factor
+
+
 def run_end(log: pd.DataFrame) -> float:
     """The time the task was judged (success or failure), else the log's end."""
     t = log["time"].to_numpy(float)

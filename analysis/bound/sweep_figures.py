@@ -9,7 +9,8 @@ the largest speed whose success rate is at least ``--min-success`` (measured
 points, at the closed-form buried prefix D of that scale), beside the closed
 form: the smallest ``s_control`` over the task's phases
 (``rtvla.analysis.bound.usable_chunk``) as a curve over D, and the
-retimer's cap ``dt_demo / dt_min``.
+retimer's cap ``dt_demo / dt_min``; with ``--runs`` (runs without a transit
+schedule), each task's tool-limit bound (``segment.tool_speed_limit``).
 
 ``modes``: sweeps over ``--modes`` at several inference latencies (one
 folder each, or a ``--grid policy.latency.mean=...`` axis); success rate and
@@ -29,6 +30,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from rtvla.analysis.bound.report import load_run
+from rtvla.analysis.bound.segment import tool_speed_limit
 from rtvla.analysis.bound.usable_chunk import buried_prefix, phase_speed_limits
 from rtvla.analysis.plotting import save_figure
 from rtvla.analysis.rollout import read_table, task_scenarios
@@ -92,7 +95,18 @@ def delay_speed(folder, min_success: float = 0.9) -> tuple:
     return pd.DataFrame(rows), pd.DataFrame(curves)
 
 
-def delay_speed_figure(measured, curves, path):
+def tool_limits(run_dirs) -> dict:
+    """``{task: largest speed-up the task's tool limits allow}`` from runs
+    without a transit schedule (``rtvla.analysis.bound.segment.tool_speed_limit``)."""
+    out = {}
+    for d in run_dirs:
+        scenario, log, _, _ = load_run(d)
+        if scenario.task.name:
+            out[scenario.task.name] = min(out.get(scenario.task.name, np.inf), tool_speed_limit(log, scenario))
+    return out
+
+
+def delay_speed_figure(measured, curves, path, tool: dict | None = None):
     import matplotlib
 
     matplotlib.use("Agg")
@@ -104,6 +118,8 @@ def delay_speed_figure(measured, curves, path):
         ax.plot(c["buried_prefix"], c["closed_form"], color=color, label=f"{task}: closed form (usable chunk > 0)")
         m = measured[measured["task"] == task]
         ax.plot(m["buried_prefix"], m["max_speed"], "o", color=color, ms=8, label=f"{task}: measured (>= 90 %)")
+        if tool and task in tool:
+            ax.axhline(tool[task], color=color, ls="--", lw=1, label=f"{task}: tool speed limits (task)")
     cap = curves["retimer_cap"].dropna()
     if len(cap):
         ax.axhline(float(cap.iloc[0]), color="k", ls=":", lw=1, label="retimer cap dt_demo / dt_min")
@@ -166,6 +182,8 @@ def main(argv=None) -> int:
     a.add_argument("--out", required=True)
     a.add_argument("--table", required=True)
     a.add_argument("--min-success", type=float, default=0.9)
+    a.add_argument("--runs", nargs="*", default=(), metavar="RUN_DIR",
+                   help="runs without a transit schedule, one per task: draw the task's tool-limit bound")
     b = sub.add_parser("modes")
     b.add_argument("folders", nargs="+")
     b.add_argument("--out", required=True)
@@ -174,8 +192,10 @@ def main(argv=None) -> int:
     pd.set_option("display.width", 200)
     if args.what == "delay-speed":
         measured, curves = delay_speed(args.folder, args.min_success)
+        tool = tool_limits(args.runs)
+        measured["tool_limit"] = [tool.get(t, np.nan) for t in measured["task"]]
         measured.to_csv(args.table, index=False)
-        delay_speed_figure(measured, curves, args.out)
+        delay_speed_figure(measured, curves, args.out, tool)
         print(measured.round(3).to_string(index=False))
         print(json.dumps(measured.round(4).to_dict(orient="records")))
     else:
