@@ -28,6 +28,7 @@ from rtvla.analysis.bound.figures import profile_figure, timeline_figure
 from rtvla.analysis.bound.segment import CLASSES, class_times, phase_table, segment_run
 from rtvla.analysis.bound.usable_chunk import (kind_limits, measured_usable_chunk, phase_speed_limits,
                                                usable_chunk)
+from rtvla.diagrams.closed_loop import run
 from rtvla.diagrams.logs import json_safe
 from rtvla.diagrams.scenario import load_scenario
 
@@ -50,8 +51,6 @@ def load_run(run_dir) -> tuple:
     if all((d / f"{n}.parquet").is_file() for n in names):
         log, chunks, frames = (pd.read_parquet(d / f"{n}.parquet") for n in names)
         return scenario, log, chunks, frames
-    from rtvla.diagrams.closed_loop import run  # only for a folder without logs
-
     r = run(scenario)
     return scenario, r.log, r.chunks, r.frames
 

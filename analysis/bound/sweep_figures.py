@@ -23,7 +23,6 @@ prints its table and one JSON line with it.
 from __future__ import annotations
 
 import argparse
-import copy
 import json
 from pathlib import Path
 
@@ -34,9 +33,8 @@ from rtvla.analysis.bound.report import load_run
 from rtvla.analysis.bound.segment import tool_speed_limit
 from rtvla.analysis.bound.usable_chunk import buried_prefix, phase_speed_limits
 from rtvla.analysis.plotting import save_figure
-from rtvla.analysis.rollout import read_table, task_scenarios
+from rtvla.analysis.rollout import EpisodeSpec, build_scenario, read_table
 from rtvla.analysis.sweep import rows_table
-from rtvla.diagrams.scenario import apply_overrides, load_scenario
 
 
 def episodes(folder) -> pd.DataFrame:
@@ -50,20 +48,9 @@ def episodes(folder) -> pd.DataFrame:
     return rows_table(rows)
 
 
-def scaled(scenario, scale: float):
-    """``scenario`` with every delay scaled as ``rtvla sweep --delay-scale`` does."""
-    s = copy.deepcopy(scenario)
-    for name in ("t_camera", "t_readout", "t_proprio"):
-        setattr(s.delays, name, getattr(s.delays, name) * scale)
-    lat = s.policy.latency
-    lat.mean, lat.spread, lat.minimum = lat.mean * scale, lat.spread * scale, lat.minimum * scale
-    return s
-
-
-def _task_scenario(task: str, overrides: str):
-    name = task_scenarios().get(task, task)
-    s = load_scenario(name)
-    return apply_overrides(s, overrides) if overrides else s
+def point_scenario(task: str, delay_scale: float, overrides: str, mode: str = "rtc", plant: str = "lag"):
+    """The scenario of a sweep point (speed 1, seed 0), exactly as ``rtvla sweep`` builds it."""
+    return build_scenario(EpisodeSpec(task, 1.0, mode, 0, plant, float(delay_scale), (), overrides))
 
 
 def delay_speed(folder, min_success: float = 0.9) -> tuple:
@@ -72,14 +59,13 @@ def delay_speed(folder, min_success: float = 0.9) -> tuple:
     table = episodes(folder)
     manifest = Path(folder) / "sweep.json"
     overrides = json.loads(manifest.read_text()).get("overrides", "") if manifest.is_file() else ""
-    overrides = "{plant: {kind: lag}" + (", " + overrides.strip()[1:-1] if overrides.strip() else "") + "}"
+    plant = str(table["plant"].iloc[0]) if "plant" in table else "lag"
     rows, curves = [], []
     for task, g in table.groupby("task"):
-        base = _task_scenario(task, overrides)
         for scale, h in g.groupby("delay_scale"):
             rate = h.groupby("speed")["success"].agg(["mean", "size"])
             passing = rate.index[rate["mean"] >= min_success]
-            sc = scaled(base, float(scale))
+            sc = point_scenario(task, scale, overrides, plant=plant)
             rows.append({"task": task, "delay_scale": float(scale), "buried_prefix": buried_prefix(sc),
                          "max_speed": float(passing.max()) if len(passing) else float("nan"),
                          "speeds_swept": ",".join(f"{v:g}" for v in rate.index),
@@ -87,7 +73,7 @@ def delay_speed(folder, min_success: float = 0.9) -> tuple:
                          "episodes_per_point": int(rate["size"].min()),
                          "closed_form": float(phase_speed_limits(sc)["s_control"].min())})
         for scale in np.linspace(0.25, 3.0, 23):
-            sc = scaled(base, float(scale))
+            sc = point_scenario(task, scale, overrides, plant=plant)
             curves.append({"task": task, "delay_scale": float(scale), "buried_prefix": buried_prefix(sc),
                            "closed_form": float(phase_speed_limits(sc)["s_control"].min()),
                            "retimer_cap": sc.policy.dt_demo / sc.retimer.dt_min
@@ -135,16 +121,12 @@ def modes(folders) -> pd.DataFrame:
     table = pd.concat([episodes(f) for f in folders], ignore_index=True)
     lat = "policy.latency.mean"
     if lat not in table.columns:
-        # One folder per latency: read it from the folder's seed-0 scenario.
+        # One folder per latency (a --set of its own): the latency of the folder's scenario.
         vals = []
         for f in folders:
-            n = len(episodes(f))
-            s = load_scenario(str(next((Path(f) / "scenarios").glob("*.yaml")))) \
-                if (Path(f) / "scenarios").is_dir() else None
-            if s is None:
-                raw = json.loads((Path(f) / "sweep.json").read_text())["overrides"]
-                s = apply_overrides(load_scenario("default"), raw)
-            vals += [s.policy.latency.mean] * n
+            ep = episodes(f)
+            raw = json.loads((Path(f) / "sweep.json").read_text())["overrides"]
+            vals += [point_scenario(ep["task"].iloc[0], 1.0, raw).policy.latency.mean] * len(ep)
         table[lat] = vals
     g = table.groupby(["task", "mode", lat])
     out = g.agg(episodes=("success", "size"), success_rate=("success", "mean"),

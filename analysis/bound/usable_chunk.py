@@ -68,6 +68,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 import pandas as pd
+from scipy.stats import norm
 
 from rtvla.models import arm
 from rtvla.models.arm_kinematics import ToolKinematics
@@ -130,8 +131,6 @@ def _latency_samples(lat) -> np.ndarray:
     elif lat.kind == "uniform":
         x = lat.mean + lat.spread * (2 * u - 1)
     else:
-        from scipy.stats import norm
-
         x = np.minimum(lat.mean + lat.spread * norm.ppf(u), lat.mean + 4 * lat.spread)
     return np.maximum(x, lat.minimum)
 

@@ -48,13 +48,14 @@ for task in latch_best shirt_best15 fixture_best; do rtvla bound $R/${task}_s0 -
 rtvla sweep --task all --speeds 1.5,2,2.5,3 --delay-scale 0.5,1,2 --episodes 6 --plant lag --jobs 1 --quiet \
   --set "{$CHAIN}" --out $RUNS/delay_speed
 python3 -m rtvla.analysis.bound.sweep_figures delay-speed $RUNS/delay_speed --out docs/figures/delay_vs_max_speed.png \
-  --table docs/results/bound_delay_speed.csv
+  --table docs/results/bound_delay_speed.csv --runs $R/latch_u1_s0 $R/fixture_u1_s0 $R/shirt_u1_s0
 
-# 5. Sweeps: executor modes over inference latency at 1x (the client's estimate = latency + 20 ms).
-for seeds in 0 1; do
+# 5. Sweeps: executor modes over inference latency at 1x (the client's estimate = latency + 20 ms),
+#    task by task, seed 0 (what the time left allowed).
+for task in latch fixture shirt; do
   for lat in 0.0 0.2 0.45; do
     pred=$(python3 -c "print($lat + 0.02)")
-    rtvla sweep --task all --speeds 1 --modes sync,naive,rtc --seeds $seeds --plant lag --jobs 1 --quiet \
+    rtvla sweep --task $task --speeds 1 --modes sync,naive,rtc --seeds 0 --plant lag --jobs 1 --quiet \
       --set "{retimer: {method: accel_sqp}, command: {kind: mpc}, policy: {compensate_delays: true, latency: {mean: $lat, spread: 0.0}}, executor: {predicted_latency: $pred}}" \
       --out $RUNS/modes_lat$lat
   done
