@@ -7,18 +7,15 @@ import pytest
 
 from rtvla.analysis.bound.usable_chunk import (buried_prefix, kind_limits, max_speed, measured_usable_chunk,
                                                phase_speed_limits, reliable_horizon, usable_chunk)
+from rtvla.analysis.rollout import EpisodeSpec, build_scenario
 from rtvla.diagrams.closed_loop import run
 from rtvla.diagrams.scenario import load_scenario
 
 
 def _scaled(scale: float, mode: str = "rtc"):
-    s = load_scenario("latch", "{duration: 5.0, plant: {kind: lag}, policy: {tail_drift: 0.02}, "
-                      f"executor: {{mode: {mode}}}}}")
-    for name in ("t_camera", "t_readout", "t_proprio"):
-        setattr(s.delays, name, getattr(s.delays, name) * scale)
-    lat = s.policy.latency
-    lat.mean, lat.spread, lat.minimum = lat.mean * scale, lat.spread * scale, lat.minimum * scale
-    return s
+    """The latch task, 5 s, with every delay scaled as ``rtvla sweep --delay-scale`` does."""
+    return build_scenario(EpisodeSpec("latch", 1.0, mode, 0, "lag", scale, (),
+                                      "{duration: 5.0, policy: {tail_drift: 0.02}}"))
 
 
 @pytest.mark.parametrize("scale", [0.5, 1.0, 2.0, 3.0])
