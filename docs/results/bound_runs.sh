@@ -32,7 +32,8 @@ for w in "lim15:$LIM" "del05:$DEL" "dtmin:$DT"; do
   rtvla simulate --scenario shirt --quiet --set "{plant: {kind: lag}, $set_, speed: {factor: 1.5, transit_factor: 4.0}, seed: 0}" --out $RUNS/runs/shirt_best15_${name}_s0
 done
 
-# 3. Tables from the runs.
+# 3. Tables from the runs (and the closed form alone).
+python3 -m rtvla.analysis.bound.study kinds --set "{$CHAIN}" --out docs/results/bound_kind_limits.csv
 R=$RUNS/runs
 python3 -m rtvla.analysis.bound.study whatif $R/latch_best_s0=$R/latch_best_lim15_s0 $R/latch_best_s0=$R/latch_best_del05_s0 \
   $R/latch_best_s0=$R/latch_best_dtmin_s0 $R/fixture_best_s0=$R/fixture_best_lim15_s0 $R/fixture_best_s0=$R/fixture_best_del05_s0 \
