@@ -71,7 +71,9 @@ def delay_speed(folder, min_success: float = 0.9) -> tuple:
                          "speeds_swept": ",".join(f"{v:g}" for v in rate.index),
                          "success_rates": ",".join(f"{v:.2f}" for v in rate["mean"]),
                          "episodes_per_point": int(rate["size"].min()),
-                         "closed_form": float(phase_speed_limits(sc)["s_control"].min())})
+                         "closed_form": float(phase_speed_limits(sc)["s_control"].min()),
+                         "retimer_cap": sc.policy.dt_demo / sc.retimer.dt_min
+                         if sc.retimer.method != "uniform" else float("nan")})
         for scale in np.linspace(0.25, 3.0, 23):
             sc = point_scenario(task, scale, overrides, plant=plant)
             curves.append({"task": task, "delay_scale": float(scale), "buried_prefix": buried_prefix(sc),
@@ -106,6 +108,11 @@ def delay_speed_figure(measured, curves, path, tool: dict | None = None):
         ax.plot(m["buried_prefix"], m["max_speed"], "o", color=color, ms=8, label=f"{task}: measured (>= 90 %)")
         if tool and task in tool:
             ax.axhline(tool[task], color=color, ls="--", lw=1, label=f"{task}: tool speed limits (task)")
+            # The roofline: the smallest of the bounds.
+            roof = np.minimum(c["closed_form"], tool[task])
+            if c["retimer_cap"].notna().any():
+                roof = np.minimum(roof, c["retimer_cap"])
+            ax.plot(c["buried_prefix"], roof, color=color, lw=4, alpha=0.3, label=f"{task}: smallest bound")
     cap = curves["retimer_cap"].dropna()
     if len(cap):
         ax.axhline(float(cap.iloc[0]), color="k", ls=":", lw=1, label="retimer cap dt_demo / dt_min")
@@ -176,6 +183,7 @@ def main(argv=None) -> int:
         measured, curves = delay_speed(args.folder, args.min_success)
         tool = tool_limits(args.runs)
         measured["tool_limit"] = [tool.get(t, np.nan) for t in measured["task"]]
+        measured["smallest_bound"] = measured[["closed_form", "tool_limit", "retimer_cap"]].min(axis=1)
         measured.to_csv(args.table, index=False)
         delay_speed_figure(measured, curves, args.out, tool)
         print(measured.round(3).to_string(index=False))
