@@ -106,6 +106,11 @@ def delay_speed_figure(measured, curves, path, tool: dict | None = None):
         ax.plot(c["buried_prefix"], c["closed_form"], color=color, label=f"{task}: closed form (usable chunk > 0)")
         m = measured[measured["task"] == task]
         ax.plot(m["buried_prefix"], m["max_speed"], "o", color=color, ms=8, label=f"{task}: measured (>= 90 %)")
+        below = m[m["max_speed"].isna()]  # no swept speed passed: below the slowest
+        if len(below):
+            lowest = [min(float(v) for v in sp.split(",")) for sp in below["speeds_swept"]]
+            ax.plot(below["buried_prefix"], lowest, "v", color=color, ms=9, mfc="none",
+                    label=f"{task}: below the slowest swept speed")
         if tool and task in tool:
             ax.axhline(tool[task], color=color, ls="--", lw=1, label=f"{task}: tool speed limits (task)")
             # The roofline: the smallest of the bounds.
