@@ -104,7 +104,8 @@ def delay_speed_figure(measured, curves, path, tool: dict | None = None):
     for i, (task, c) in enumerate(curves.groupby("task")):
         color = f"C{i}"
         ax.plot(c["buried_prefix"], c["closed_form"], color=color, label=f"{task}: closed form (usable chunk > 0)")
-        m = measured[measured["task"] == task]
+        m = measured[measured["task"] == task].copy()
+        m["buried_prefix"] += 0.004 * (i - 1)  # side by side where tasks share a point
         ax.plot(m["buried_prefix"], m["max_speed"], "o", color=color, ms=8, label=f"{task}: measured (>= 90 %)")
         below = m[m["max_speed"].isna()]  # no swept speed passed: below the slowest
         if len(below):
