@@ -39,3 +39,23 @@ def test_cli_writes_table_and_json(tmp_path, capsys):
                  "--table", str(tmp_path / "t.csv")]) == 0
     rows = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
     assert len(rows) == 2 and len(pd.read_csv(tmp_path / "t.csv")) == 2
+
+
+def test_modes_table_counts_a_timeout_at_its_pace(tmp_path):
+    from rtvla.analysis.bound.sweep_figures import modes, modes_figure
+
+    rows = []
+    for lat in (0.0, 0.3):
+        for mode in ("sync", "rtc"):
+            slow = mode == "sync" and lat > 0
+            rows.append({"task": "pick_and_latch", "speed": 1.0, "mode": mode, "seed": 0, "policy.latency.mean": lat,
+                         "success": not slow, "outcome": "failure" if slow else "success",
+                         "cycle_time": np.nan if slow else 50.0, "failure_cause": "timeout" if slow else "",
+                         "failure_time": 76.0 if slow else np.nan, "failure_progress": 0.8 if slow else np.nan})
+    path = tmp_path / "episodes.csv"
+    pd.DataFrame(rows).to_csv(path, index=False)
+    table = modes([path]).set_index(["mode", "latency"])
+    assert table.loc[("sync", 0.3), "success_rate"] == 0.0
+    assert table.loc[("sync", 0.3), "median_pace"] == 95.0  # 76 s for 80 % of the task
+    assert table.loc[("rtc", 0.3), "median_pace"] == 50.0
+    assert modes_figure(table.reset_index(), tmp_path / "m.png").stat().st_size > 0

@@ -13,8 +13,10 @@ retimer's cap ``dt_demo / dt_min``; with ``--runs`` (runs without a transit
 schedule), each task's tool-limit bound (``segment.tool_speed_limit``).
 
 ``modes``: sweeps over ``--modes`` at several inference latencies (one
-folder each, or a ``--grid policy.latency.mean=...`` axis); success rate and
-median cycle time of the successes against the latency, per task and mode.
+folder each, or a ``--grid policy.latency.mean=...`` axis); success rate,
+the median cycle time of the successes and the median time the task takes
+(a timeout counted at its pace: time over the share of the task done)
+against the latency, per task and mode.
 
 A sweep folder is read from its ``episodes/*.json`` files (running or not). Each
 prints its table and one JSON line with it.
@@ -141,9 +143,17 @@ def modes(folders) -> pd.DataFrame:
             raw = json.loads((Path(f) / "sweep.json").read_text())["overrides"]
             vals += [point_scenario(ep["task"].iloc[0], 1.0, raw).policy.latency.mean] * len(ep)
         table[lat] = vals
+    # The pace of an episode: its cycle time, or for one stopped by the task's
+    # time limit the time it would have needed at the pace it had (time over
+    # the share of the task done): sync loses time, and a time limit turns
+    # that into a failure.
+    timeout = table["failure_cause"] == "timeout"
+    table["pace"] = np.where(table["success"].astype(bool), table["cycle_time"],
+                             np.where(timeout, table["failure_time"] / table["failure_progress"], np.nan))
     g = table.groupby(["task", "mode", lat])
     out = g.agg(episodes=("success", "size"), success_rate=("success", "mean"),
-                median_cycle_time=("cycle_time", "median")).reset_index()
+                median_cycle_time=("cycle_time", "median"), timeouts=("failure_cause", lambda c: int((c == "timeout").sum())),
+                median_pace=("pace", "median")).reset_index()
     return out.rename(columns={lat: "latency"})
 
 
@@ -159,12 +169,12 @@ def modes_figure(table, path):
         for mode, g in table[table["task"] == task].groupby("mode"):
             g = g.sort_values("latency")
             axes[0, j].plot(g["latency"], g["success_rate"], "o-", label=mode)
-            axes[1, j].plot(g["latency"], g["median_cycle_time"], "o-", label=mode)
+            axes[1, j].plot(g["latency"], g["median_pace"], "o-", label=mode)
         axes[0, j].set_title(task)
         axes[0, j].set_ylim(-0.05, 1.05)
         axes[1, j].set_xlabel("inference latency (s)")
     axes[0, 0].set_ylabel("success rate")
-    axes[1, 0].set_ylabel("median cycle time of successes (s)")
+    axes[1, 0].set_ylabel("median time for the task (s)\n(timeouts: at their pace)")
     axes[0, 0].legend()
     return save_figure(fig, path)
 
