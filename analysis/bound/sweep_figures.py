@@ -166,10 +166,11 @@ def modes_figure(table, path):
     tasks = sorted(table["task"].unique())
     fig, axes = plt.subplots(2, len(tasks), figsize=(5 * len(tasks), 6), squeeze=False, sharex=True)
     for j, task in enumerate(tasks):
-        for mode, g in table[table["task"] == task].groupby("mode"):
+        for k, (mode, g) in enumerate(table[table["task"] == task].groupby("mode")):
             g = g.sort_values("latency")
-            axes[0, j].plot(g["latency"], g["success_rate"], "o-", label=mode)
-            axes[1, j].plot(g["latency"], g["median_pace"], "o-", label=mode)
+            style = dict(marker="osv^"[k % 4], ls=("-", "--", ":", "-.")[k % 4], ms=7 - k, label=mode)
+            axes[0, j].plot(g["latency"], g["success_rate"] + 0.015 * (k - 1), **style)  # apart where equal
+            axes[1, j].plot(g["latency"], g["median_pace"], **style)
         axes[0, j].set_title(task)
         axes[0, j].set_ylim(-0.05, 1.05)
         axes[1, j].set_xlabel("inference latency (s)")
