@@ -10,6 +10,15 @@ kind; a bar over the band is the fraction of the episodes that failed in that
 phase, coloured by the kind; ticks under it mark each failure's exact place
 (the table's ``failure_progress``).
 
+Episodes run with interventions (``task.interventions``: a failure is
+counted and the episode goes on) show every failure, not only the first:
+each intervention is one failure at its phase and place (the table's
+``intervention_phases`` / ``intervention_progress``), so every bottleneck a
+speed meets is drawn, including those behind an earlier one; an episode
+without an intervention that failed (a timeout) counts its one failure. At
+most one intervention happens per phase, so a bar is still a share of the
+episodes.
+
 ``failure_distribution_data`` computes what is drawn (tested);
 ``plot_failure_distribution`` draws one task; the CLI entry is
 ``rtvla figures`` (``rtvla.analysis.figures``).
@@ -23,7 +32,7 @@ import numpy as np
 import pandas as pd
 
 from rtvla.analysis.plotting import save_figure
-from rtvla.analysis.rollout import RolloutError, resolve_task
+from rtvla.analysis.rollout import RolloutError, intervention_list, resolve_task
 
 # One colour per phase kind (rtvla.models.tasks.KINDS); the bottleneck kinds warm.
 KIND_COLOURS = {"transit": "#7f9fbf", "approach": "#9fbfa0", "release": "#b0a0c8",
@@ -60,16 +69,18 @@ def failure_distribution_data(table: pd.DataFrame, task: str, speeds=(1.0, 2.0, 
         ``(per_phase, failures)``: ``per_phase`` has one row per speed and
         phase (``speed``, the ``phase_bands`` columns, ``episodes`` at that
         speed, ``failures`` in that phase, ``rate`` = failures / episodes);
-        ``failures`` one row per failed episode (``speed``, ``seed``,
-        ``failure_phase``, ``failure_kind``, ``failure_progress``).
+        ``failures`` one row per failure (``speed``, ``seed``,
+        ``failure_phase``, ``failure_kind``, ``failure_progress``): one per
+        failed episode, or one per intervention where the table has them.
     """
     name = resolve_task(task)[0]
     bands = phase_bands(name)
     rows, fails = [], []
     of_task = table[table["task"] == name]
+    kinds = dict(zip(bands["phase"], bands["kind"]))
     for speed in speeds:
         at = _at_speed(of_task, speed)
-        failed = at[at["outcome"] == "failure"]
+        failed = _every_failure(at[at["outcome"] == "failure"], kinds)
         counts = failed["failure_phase"].value_counts()
         unknown = set(counts.index) - set(bands["phase"])
         if unknown:
@@ -82,6 +93,22 @@ def failure_distribution_data(table: pd.DataFrame, task: str, speeds=(1.0, 2.0, 
                                                        "failure_progress"]])
     failures = pd.concat(fails, ignore_index=True) if fails else pd.DataFrame()
     return pd.DataFrame(rows), failures
+
+
+def _every_failure(failed: pd.DataFrame, kinds: dict) -> pd.DataFrame:
+    """One row per failure of the failed episodes: each intervention of an
+    episode that has them, else the episode's one (first) failure."""
+    if "n_interventions" not in failed.columns or not (failed["n_interventions"] > 0).any():
+        return failed
+    rows = []
+    for r in failed.to_dict("records"):
+        phases = intervention_list(r, "intervention_phases")
+        if not phases:
+            rows.append(r)
+            continue
+        for phase, place in zip(phases, intervention_list(r, "intervention_progress")):
+            rows.append(dict(r, failure_phase=phase, failure_kind=kinds.get(phase, ""), failure_progress=place))
+    return pd.DataFrame(rows, columns=failed.columns)
 
 
 def plot_failure_distribution(table: pd.DataFrame, task: str, path, speeds=(1.0, 2.0, 3.0), title: str = "") -> Path:
@@ -114,7 +141,9 @@ def plot_failure_distribution(table: pd.DataFrame, task: str, path, speeds=(1.0,
         nf = int(rows["failures"].sum()) if len(rows) else 0
         ax.set_ylim(-0.12 * top * 1.15, top * 1.15)
         ax.set_ylabel(f"{speed:g}x\nfailed")
-        ax.text(0.995, 0.92, f"{nf}/{n} episodes failed" if n else "no episodes", transform=ax.transAxes,
+        several = bool(len(f)) and bool((f.groupby("seed").size() > 1).any())  # interventions: several per episode
+        label = f"{nf} failures in {n} episodes (every intervention)" if several else f"{nf}/{n} episodes failed"
+        ax.text(0.995, 0.92, label if n else "no episodes", transform=ax.transAxes,
                 ha="right", va="top", fontsize=8)
         # The worst phase, named, so the bottleneck can be read off the figure.
         worst = rows.loc[rows["failures"].idxmax()] if nf else None

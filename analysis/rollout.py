@@ -30,6 +30,14 @@ The row (``EpisodeSpec`` fields first, then the outcome):
   ``failure_progress`` (the plan's demonstration time when the task failed
   over the task's demonstration time, in [0, 1]: where in the task it
   failed, comparable across speeds; nan without a failure);
+- ``completed`` (every phase passed, with or without interventions),
+  ``n_interventions``, ``intervention_phases``, ``intervention_causes``,
+  ``intervention_times`` (s) and ``intervention_progress`` (each as the
+  first failure's ``failure_progress``): one entry per intervention, joined
+  by ``;`` (text, so a CSV holds them too; ``""`` without any; see
+  ``intervention_list``), ``intervention_cost`` (s), ``episode_time`` (s,
+  when completed: the time plus the interventions' cost); with
+  ``task.interventions`` off these are False/0/""/0/nan except on success;
 - ``cycle_time`` (s, when it succeeded), ``progress`` (fraction of phases
   passed), ``n_chunks``, ``n_inferences``, ``wall_time`` (s of computer
   time), and every other scalar of the summary (``rtvla.analysis.summary``):
@@ -77,7 +85,11 @@ RESERVED_FIELDS = {"speed.factor": "speed", "seed": "seed", "plant.kind": "plant
                    "executor.mode": "mode"}
 ROW_COLUMNS = ("task", "speed", "mode", "plant", "delay_scale", "seed", "success", "outcome", "failure_time",
                "failure_phase", "failure_phase_index", "failure_kind", "failure_precise", "failure_cause",
-               "failure_progress", "cycle_time", "progress", "n_chunks", "n_inferences", "wall_time")
+               "failure_progress", "completed", "n_interventions", "intervention_phases", "intervention_causes",
+               "intervention_times", "intervention_progress", "intervention_cost", "episode_time",
+               "cycle_time", "progress", "n_chunks", "n_inferences", "wall_time")
+# The separator of the intervention_* columns' entries (no phase name or cause contains it).
+LIST_SEPARATOR = ";"
 
 
 class RolloutError(ScenarioError):
@@ -397,6 +409,10 @@ def episode_row(spec: EpisodeSpec, summary: dict, log: pd.DataFrame | None = Non
         at = log[log["time"] <= summary["failure_time"] + 1e-9]
         if len(at):
             progress_at_failure = float(np.clip(at["executor.s"].iloc[-1] / task.demo_time, 0.0, 1.0))
+    records = summary.get("interventions") or []
+    if records:
+        # The first failure is the first intervention: its place is where the monitor recorded it.
+        progress_at_failure = records[0]["progress"]
     row = dict(spec.key())
     row.update({
         "success": bool(summary.get("success", False)),
@@ -408,6 +424,14 @@ def episode_row(spec: EpisodeSpec, summary: dict, log: pd.DataFrame | None = Non
         "failure_precise": bool(task.phases[index].precise) if index >= 0 else False,
         "failure_cause": summary.get("failure_cause", "") if failed else "",
         "failure_progress": progress_at_failure,
+        "completed": bool(summary.get("completed", summary.get("success", False))),
+        "n_interventions": len(records),
+        "intervention_phases": LIST_SEPARATOR.join(r["phase"] for r in records),
+        "intervention_causes": LIST_SEPARATOR.join(r["cause"] for r in records),
+        "intervention_times": LIST_SEPARATOR.join(f"{r['time']:.3f}" for r in records),
+        "intervention_progress": LIST_SEPARATOR.join(f"{r['progress']:.5f}" for r in records),
+        "intervention_cost": float(summary.get("intervention_cost", 0.0)),
+        "episode_time": float(summary.get("episode_time", summary.get("cycle_time", float("nan")))),
         "cycle_time": float(summary.get("cycle_time", float("nan"))),
         "progress": float(summary.get("progress", float("nan"))),
         "n_chunks": int(summary["n_chunks"]),
@@ -420,6 +444,14 @@ def episode_row(spec: EpisodeSpec, summary: dict, log: pd.DataFrame | None = Non
             if v is not None:
                 row[k] = v
     return row
+
+
+def intervention_list(row, column: str) -> list:
+    """The entries of an ``intervention_*`` column of an episode row (numbers
+    for ``intervention_times`` / ``intervention_progress``)."""
+    text = row[column] if column in row and isinstance(row[column], str) else ""
+    items = [x for x in text.split(LIST_SEPARATOR) if x]
+    return [float(x) for x in items] if column in ("intervention_times", "intervention_progress") else items
 
 
 def run_episode(spec: EpisodeSpec) -> dict:
@@ -608,6 +640,11 @@ def describe(table: pd.DataFrame) -> str:
         lines.append("failures by cause: " + ", ".join(f"{k} {v}" for k, v in by_cause.items()))
         top = failed["failure_phase"].value_counts().head(3)
         lines.append("most failed phases: " + ", ".join(f"{k} {v}" for k, v in top.items()))
+    if "n_interventions" in table.columns and (table["n_interventions"] > 0).any():
+        phases = [p for r in table.to_dict("records") for p in intervention_list(r, "intervention_phases")]
+        top = collections.Counter(phases).most_common(3)
+        lines.append(f"interventions: {int(table['n_interventions'].sum())} in {len(table)} episodes "
+                     f"({int(table['completed'].sum())} completed); most: " + ", ".join(f"{k} {v}" for k, v in top))
     running = int((table["outcome"] == "running").sum())
     if running:
         lines.append(f"not judged before the time limit (outcome running): {running}")
@@ -670,9 +707,11 @@ def read_table(path) -> pd.DataFrame:
         raise RolloutError(f"episode table {str(p)!r} cannot be read as {p.suffix[1:]}: "
                            f"{str(e).strip() or type(e).__name__}") from None
     if p.suffix == ".csv":
-        for c in ("failure_phase", "failure_kind", "failure_cause"):
+        for c in ("failure_phase", "failure_kind", "failure_cause", "intervention_phases", "intervention_causes",
+                  "intervention_times", "intervention_progress"):
             if c in table.columns:
-                table[c] = table[c].fillna("").astype(str)
+                # An all-empty text column reads as float nan: back to text.
+                table[c] = table[c].astype(object).where(table[c].notna(), "").astype(str)
     missing = [c for c in ("task", "speed", "success", "outcome") if c not in table.columns]
     if missing:
         raise RolloutError(f"episode table {str(path)!r} lacks the column(s) {missing}")

@@ -15,6 +15,18 @@
   ``failure`` or ``running`` if the episode ended first), ``cycle_time`` (s,
   when it succeeded), ``failure_time`` (s), ``failure_phase`` (name),
   ``failure_cause``, ``progress`` (fraction of phases passed).
+- with a task, interventions (``task.interventions``, the monitor counts a
+  failure and the episode goes on): ``n_interventions``; ``interventions``,
+  one record per intervention (``time`` s, ``phase``, ``phase_index``,
+  ``cause``, ``s`` the plan's demonstration time, ``progress`` = s over the
+  task's demonstration time); ``completed`` (every phase passed, with or
+  without interventions); ``intervention_cost`` (s) = ``n_interventions`` x
+  ``task.intervention_time``; ``episode_time`` (s, when completed): the time
+  the last phase was passed plus that cost -- the episode's time on the
+  operator's clock. ``success`` stays "done with no failure": an episode
+  with an intervention is an ``outcome`` ``failure`` whose ``failure_*``
+  fields name its first one. Without interventions ``completed`` =
+  ``success``, ``episode_time`` = ``cycle_time`` and the count is 0.
 - ``n_chunks`` (chunks spliced into the plan), ``n_rejected_chunks``,
   ``n_inferences`` (inferences the policy started), ``mean_latency`` (s, mean
   request-to-answer time of the spliced chunks), ``max_splice_late`` (s).
@@ -79,17 +91,23 @@ def splice_steps(log: pd.DataFrame, chunks: pd.DataFrame, period: float) -> tupl
     return splice, inside
 
 
-def task_outcome(log: pd.DataFrame, scenario) -> dict:
-    """The task monitor's verdict from the log's ``monitor.*`` columns."""
+def task_outcome(log: pd.DataFrame, scenario, interventions: list | None = None) -> dict:
+    """The task monitor's verdict from the log's ``monitor.*`` columns, and
+    the monitor's intervention records (``TaskMonitor.intervention_records``)."""
     from rtvla.models.tasks import get_task
     from rtvla.systems.world.task_monitor import CAUSES
 
     task = get_task(scenario.task.name)
     last = log.iloc[-1]
-    outcome = {1.0: "success", -1.0: "failure"}.get(float(last["monitor.outcome"]), "running")
+    judged = {1.0: "success", -1.0: "failure"}.get(float(last["monitor.outcome"]), "running")
+    records = [dict(r, progress=float(np.clip(r["s"] / task.demo_time, 0.0, 1.0))) for r in interventions or []]
+    completed = judged == "success"
+    # An intervention is a failure the episode went on from.
+    outcome = "failure" if records and judged != "running" else judged
     done = log.index[log["monitor.outcome"] != 0]
     t_done = float(log.loc[done[0], "time"]) if len(done) else float("nan")
-    failed = outcome == "failure"
+    failed = outcome == "failure" or bool(records)
+    cost = len(records) * float(scenario.task.intervention_time)
     return {
         "task": task.name,
         "success": outcome == "success",
@@ -99,10 +117,18 @@ def task_outcome(log: pd.DataFrame, scenario) -> dict:
         "failure_phase": task.phases[int(last["monitor.failure_phase"])].name if failed else "",
         "failure_cause": CAUSES[int(last["monitor.failure_cause"])] if failed else "",
         "progress": float(last["monitor.progress"]),
+        "completed": completed,
+        "n_interventions": len(records),
+        "interventions": records,
+        "intervention_cost": cost,
+        "episode_time": t_done + cost if completed else float("nan"),
     }
 
 
-def summarize(log: pd.DataFrame, chunks: pd.DataFrame, scenario, wall_time: float = float("nan")) -> dict:
+def summarize(log: pd.DataFrame, chunks: pd.DataFrame, scenario, wall_time: float = float("nan"),
+              interventions: list | None = None) -> dict:
+    """The headline figures (module docstring); ``interventions``: the task
+    monitor's records (``TaskMonitor.intervention_records``), if it made any."""
     t = log["time"].to_numpy()
     h = scenario.servo_period
     q = _cols(log, "plant.q")
@@ -114,7 +140,7 @@ def summarize(log: pd.DataFrame, chunks: pd.DataFrame, scenario, wall_time: floa
     spliced = chunks[(chunks["rejected"] == "") & (chunks["step"] == 0)] if len(chunks) else chunks
     rejected = chunks[chunks["rejected"] != ""].drop_duplicates("chunk_id") if len(chunks) else chunks
     duration = float(t[-1] - t[0]) if len(t) else 0.0
-    out = task_outcome(log, scenario) if scenario.task.name else {}
+    out = task_outcome(log, scenario, interventions) if scenario.task.name else {}
     splice_step, chunk_step = splice_steps(log, chunks, h)
     timed_out = log.index[log["executor.policy_timeout"] > 0.5]
     return out | {

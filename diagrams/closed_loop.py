@@ -205,7 +205,8 @@ def build(s: Scenario, record_command_inputs: bool = False) -> ClosedLoop:
         b.Connect(objs.get_output_port(), world.get_input_port(1))
         b.Connect(world.get_output_port(), camera.GetInputPort("world"))
         time_limit = s.task.time_limit_factor * task.demo_time / s.speed.factor + 2.0
-        monitor = b.AddNamedSystem("monitor", TaskMonitor(task, objects, h, time_limit, kinematics=kin))
+        monitor = b.AddNamedSystem("monitor", TaskMonitor(task, objects, h, time_limit, kinematics=kin,
+                                                          interventions=s.task.interventions))
         b.Connect(plant.GetOutputPort("q"), monitor.GetInputPort("q"))
         b.Connect(plant.GetOutputPort("v"), monitor.GetInputPort("v"))
         fields = ChunkExecutor.STATUS_FIELDS
@@ -346,5 +347,6 @@ def run(s: Scenario, progress: Callable[[float], None] | None = None) -> Episode
     splices = loop.executor.splice_log(loop.executor.GetMyContextFromRoot(context))
     chunks = chunk_table(splices)
     frames = frame_table(log)
-    summary = summarize(log, chunks, s, wall_time=wall)
+    records = loop.monitor.intervention_records(loop.monitor.GetMyContextFromRoot(context)) if loop.monitor else None
+    summary = summarize(log, chunks, s, wall_time=wall, interventions=records)
     return EpisodeResult(scenario=s, log=log, chunks=chunks, frames=frames, summary=summary, wall_time=wall)

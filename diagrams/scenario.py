@@ -24,6 +24,8 @@ from pathlib import Path
 
 from pydrake.common.yaml import yaml_dump, yaml_dump_typed, yaml_load, yaml_load_typed
 
+from rtvla.models.tasks import INTERVENTION_TIME
+
 
 class ScenarioError(ValueError):
     """A scenario value, key or name that cannot be used."""
@@ -328,10 +330,18 @@ class TaskConfig:
             then follows a generated demonstration path.
         time_limit_factor: the episode times out after this many times the
             demonstration's duration at the scenario's speed, plus 2 s.
+        interventions: a failure (tolerance missed, contact too fast) is
+            counted and the episode goes on from that phase's goal, as when
+            a person steps in (``rtvla.systems.world.task_monitor``); false:
+            the first failure ends the episode.
+        intervention_time: what one intervention costs on the episode's
+            clock (s; default ``rtvla.models.tasks.INTERVENTION_TIME``, which says why).
     """
 
     name: str = ""
     time_limit_factor: float = 1.5
+    interventions: bool = False
+    intervention_time: float = INTERVENTION_TIME
 
 
 @dataclass
@@ -555,6 +565,7 @@ def validate(s: Scenario, num_joints: typing.Optional[int] = None) -> None:
 
     _one_of(s, "task.name", [""] + sorted(_tasks()))
     _positive(s, "task.time_limit_factor")
+    _nonnegative(s, "task.intervention_time")
     _nonnegative(s, "speed.transit_factor")
     _require(s.speed.transit_factor == 0 or bool(s.task.name), "speed.transit_factor",
              "needs a task (its phases say where transit is)", s.speed.transit_factor)

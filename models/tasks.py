@@ -187,6 +187,12 @@ def validate_task(task: Task) -> None:
 # demonstration is slower by DEMO_PACE (the paper: demonstrations are slow,
 # the robot should run 2-4x faster than them, near human speed).
 DEMO_PACE = 2.2
+# What one intervention costs (s), booked on the episode's clock when a
+# failure is counted and the episode goes on (``task.interventions``): the
+# person sees the failure, stops the robot, puts the part where the phase
+# should have put it and restarts -- our estimate of a few seconds each, 10 s
+# in all; the paper gives no figure. Scenario default: ``task.intervention_time``.
+INTERVENTION_TIME = 10.0
 # Transit goals are waypoints of free motion, not placements: only a gross
 # miss (a collision, a wrong object) counts.
 TRANSIT_TOL = 0.05

@@ -164,3 +164,61 @@ def test_monitor_needs_every_object():
     task, objs = small_task()
     with pytest.raises(ValueError, match=r"no position given for objects \['b'\]"):
         TaskMonitor(task, {"a": objs["a"]}, 0.004, 10.0, kinematics=KIN)
+
+
+# ------------------------------------------------------------- interventions
+
+class InterventionHarness(MonitorHarness):
+    def __init__(self, time_limit=10.0):
+        self.task, self.objs = small_task()
+        self.goals = self.task.goals(self.objs)
+        self.qg = [KIN.inverse(g) for g in self.goals]
+        self.m = TaskMonitor(self.task, self.objs, 0.004, time_limit, kinematics=KIN, interventions=True)
+        self.sim = Simulator(self.m)
+        self.c = self.sim.get_mutable_context()
+        self.set(self.qg[0], 0.0)
+        self.m.GetInputPort("v").FixValue(self.c, np.zeros(6))
+        self.m.GetInputPort("policy_timeout").FixValue(self.c, [0.0])
+
+
+def test_interventions_count_every_failure_and_the_episode_goes_on_to_success():
+    h = InterventionHarness()
+    q_near = KIN.inverse(h.goals[1] + [0.0, 0.0, 0.01])  # 10 mm above press_b's goal, ~32 mm from go_a's: a miss
+    h.set(q_near, 1.01)
+    st = h.run(0.02)
+    assert st["outcome"] == 0 and st["interventions"] == 1 and int(st["phase"]) == 1
+    # press_b too fast: counted once, then not checked again in that phase, not even at its end.
+    h.set(q_near, 1.3)
+    h.run(0.04)
+    h.set(KIN.inverse(h.goals[1] + [0.0, 0.0, 0.005]), 1.31)  # 5 mm in 4 ms (the tick at 0.04): 1.25 m/s > 0.05
+    h.run(0.06)
+    h.set(q_near, 1.32)  # faster still, and 10 mm off its goal when press_b ends
+    st = h.run(0.08)
+    assert st["outcome"] == 0 and st["interventions"] == 2
+    h.set(q_near, 2.01)
+    st = h.run(0.10)
+    assert st["interventions"] == 2 and int(st["phase"]) == 2
+    h.set(h.qg[2], 3.1)  # back_a reached: the task is done, with two interventions
+    st = h.run(0.12)
+    assert st["outcome"] == 1 and st["interventions"] == 2
+    # failure_* hold the first failure; the records hold every one, in order.
+    assert int(st["failure_phase"]) == 0 and CAUSES[int(st["failure_cause"])] == "tolerance missed"
+    recs = h.m.intervention_records(h.c)
+    assert [(r["phase"], r["cause"]) for r in recs] == [("go_a", "tolerance missed"), ("press_b", "contact too fast")]
+    assert recs[0]["time"] == pytest.approx(0.0, abs=0.0041) and recs[0]["s"] == pytest.approx(1.01)
+    assert recs[1]["time"] == pytest.approx(0.04, abs=0.0041) and recs[1]["s"] == pytest.approx(1.31)
+
+
+def test_without_interventions_the_same_miss_ends_the_episode_and_records_nothing():
+    h = MonitorHarness()
+    h.set(KIN.inverse(h.goals[0] + np.array([0.0, 0.0, 0.01])), 1.01)
+    st = h.run(0.02)
+    assert st["outcome"] == -1 and st["interventions"] == 0 and h.m.intervention_records(h.c) == []
+
+
+def test_interventions_do_not_outlive_the_time_limit():
+    h = InterventionHarness(time_limit=0.1)
+    h.set(KIN.inverse(h.goals[0] + np.array([0.0, 0.0, 0.01])), 1.01)
+    st = h.run(0.2)
+    assert st["outcome"] == -1 and st["interventions"] == 1
+    assert CAUSES[int(st["failure_cause"])] == "tolerance missed"  # the first failure; the episode ended on timeout

@@ -6,7 +6,8 @@ demonstration time ``s``) through the task's phases; when the plan leaves a
 phase, it checks the true tool position against that phase's goal (the true
 object position plus the phase's offset); while a phase with a contact limit
 runs, it checks the true tool speed and acceleration. The first violation
-ends the episode as a failure, with its time, phase and cause:
+ends the episode as a failure, with its time, phase and cause (or, with
+``interventions``, is an intervention and the episode goes on; below):
 
 - ``tolerance missed``: the tool was farther than the phase's tolerance from
   its goal when the phase ended;
@@ -14,6 +15,18 @@ ends the episode as a failure, with its time, phase and cause:
   ``max_accel`` during the phase;
 - ``timeout``: the task was not done by ``time_limit``;
 - ``policy timeout``: the executor reported that the policy missed its deadline.
+
+Interventions (``interventions=True``), as the paper's operator did: a
+``tolerance missed`` or ``contact too fast`` is recorded (time, phase,
+cause, the plan's demonstration time) and counted, and the episode goes on
+from that phase's goal: a person puts the part where the phase should have
+put it, so the phase counts as reached and is not checked again (a contact
+phase that went too fast is not checked for the rest of it). The arm itself
+is not moved: in these tasks a phase's goal depends on the objects only, and
+the next phase approaches its own goal from wherever the arm is, as after a
+phase passed within its tolerance. The time a person's fix costs is booked
+by the summary (``task.intervention_time``), not simulated. A timeout or a
+policy timeout still ends the episode: no fix of a part helps those.
 
 Ports:
 
@@ -25,7 +38,11 @@ Ports:
   (fraction of phases passed), ``failure_time`` (s), ``failure_phase``
   (index), ``failure_cause`` (index into ``CAUSES``), ``error`` (the last
   checked tool distance from its goal, m), ``peak_speed`` (largest tool speed
-  in a speed-limited phase so far, m/s).
+  in a speed-limited phase so far, m/s), ``interventions`` (how many so far;
+  the ``failure_*`` fields hold the first).
+- output ``interventions`` (state output, 4 P): one row per intervention,
+  ``[time (s), phase index, cause index, demonstration time s (s)]``, nan
+  rows after the last (``intervention_records`` reads them).
 
 The tool's speed is the finite difference of its position over the servo
 period (forward kinematics every tick of a limited phase only; elsewhere
@@ -37,6 +54,7 @@ Args:
     period: servo period h (s).
     time_limit: when the episode times out (s).
     kinematics: a ``ToolKinematics`` (one is made if not given).
+    interventions: count failures and go on instead of stopping (above).
 """
 
 from __future__ import annotations
@@ -54,9 +72,11 @@ RUNNING, SUCCESS, FAILURE = 0.0, 1.0, -1.0
 
 class TaskMonitor(LeafSystem):
     STATUS_FIELDS = ("outcome", "phase", "progress", "failure_time", "failure_phase", "failure_cause",
-                     "error", "peak_speed")
+                     "error", "peak_speed", "interventions")
+    INTERVENTION_FIELDS = ("time", "phase", "cause", "s")
 
-    def __init__(self, task, objects: dict, period: float, time_limit: float, kinematics=None, num_joints=6):
+    def __init__(self, task, objects: dict, period: float, time_limit: float, kinematics=None, num_joints=6,
+                 interventions: bool = False):
         super().__init__()
         if not (np.isfinite(time_limit) and time_limit > 0):
             raise ValueError(f"TaskMonitor: time_limit must be > 0 s, got {time_limit!r}")
@@ -71,6 +91,7 @@ class TaskMonitor(LeafSystem):
         self.time_limit = float(time_limit)
         self.kin = kinematics or ToolKinematics()
         self._limited = np.array([p.max_speed is not None or p.max_accel is not None for p in task.phases])
+        self.interventions = bool(interventions)
         n = int(num_joints)
         self._q = self.DeclareVectorInputPort("q", n)
         self._v = self.DeclareVectorInputPort("v", n)
@@ -79,16 +100,35 @@ class TaskMonitor(LeafSystem):
         status0 = np.zeros(len(self.STATUS_FIELDS))
         status0[3:6] = [np.nan, -1, 0]
         self._status = self.DeclareDiscreteState(status0)
-        # Tool velocity memory for the acceleration check: [valid, vx, vy, vz, px, py, pz].
-        self._mem = self.DeclareDiscreteState(np.zeros(7))
+        # Tool velocity memory for the acceleration check: [valid, vx, vy, vz, px, py, pz], then
+        # whether the running phase was fixed by an intervention (no more checks in it).
+        self._mem = self.DeclareDiscreteState(np.zeros(8))
+        # At most one intervention per phase: after one, the phase is not checked again.
+        self._records = self.DeclareDiscreteState(np.full(len(self.INTERVENTION_FIELDS) * len(task.phases), np.nan))
         self.DeclareStateOutputPort("status", self._status)
+        self.DeclareStateOutputPort("interventions", self._records)
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._tick)
 
-    def _fail(self, st, t, phase, cause, error=None):
-        st[0] = FAILURE
-        st[3], st[4], st[5] = t, phase, CAUSES.index(cause)
+    def _fail(self, st, t, phase, cause, error=None, discrete_state=None, s=math.nan):
+        """Record a failure; returns True if the episode goes on (an intervention)."""
         if error is not None:
             st[6] = error
+        if st[8] == 0:  # the first failure is the one the failure_* fields hold
+            st[3], st[4], st[5] = t, phase, CAUSES.index(cause)
+        if self.interventions and discrete_state is not None:
+            k, w = int(st[8]), len(self.INTERVENTION_FIELDS)
+            discrete_state.get_mutable_value(self._records)[k * w:(k + 1) * w] = (t, phase, CAUSES.index(cause), s)
+            st[8] += 1
+            return True
+        st[0] = FAILURE
+        return False
+
+    def intervention_records(self, context) -> list:
+        """The interventions so far: ``[{time, phase (name), phase_index, cause, s}]``, in order."""
+        st = self.GetOutputPort("status").Eval(context)
+        rows = self.GetOutputPort("interventions").Eval(context).reshape(-1, len(self.INTERVENTION_FIELDS))
+        return [{"time": float(r[0]), "phase": self.task.phases[int(r[1])].name, "phase_index": int(r[1]),
+                 "cause": CAUSES[int(r[2])], "s": float(r[3])} for r in rows[:int(st[8])]]
 
     def _tick(self, context, discrete_state):
         st = discrete_state.get_mutable_value(self._status)
@@ -101,23 +141,28 @@ class TaskMonitor(LeafSystem):
         new = cur if s < self._ends_list[cur] else int(np.searchsorted(self.ends, s, side="right"))
         if new > cur:
             pos = self.kin.position(self._q.Eval(context))
-            # Every phase the plan has left must have reached its goal.
+            mem = discrete_state.get_mutable_value(self._mem)
+            # Every phase the plan has left must have reached its goal (one an
+            # intervention fixed has: the person put it there).
             for p in range(cur, new):
+                if p == cur and mem[7] > 0.5:
+                    continue
                 d = pos - self.goals[p]
                 err = math.sqrt(d.dot(d))  # = np.linalg.norm, without its ~2 us of wrapper
                 st[6] = err
                 if err > self.task.phases[p].tolerance:
-                    self._fail(st, t, p, "tolerance missed", err)
-                    return
+                    if not self._fail(st, t, p, "tolerance missed", err, discrete_state, s):
+                        return
             st[1] = min(new, len(self.ends) - 1)
             st[2] = new / len(self.ends)
-            discrete_state.get_mutable_value(self._mem)[0] = 0.0
+            mem[0] = 0.0
+            mem[7] = 0.0
             if new >= len(self.ends):
                 st[0] = SUCCESS
                 return
             cur = new
-        if self._limited[cur]:
-            self._check_contact(context, discrete_state, st, t, cur)
+        if self._limited[cur] and discrete_state.get_value(self._mem)[7] < 0.5:
+            self._check_contact(context, discrete_state, st, t, cur, s)
             if st[0] != RUNNING:
                 return
         if self._timeout.Eval(context).item(0) > 0.5:
@@ -125,7 +170,7 @@ class TaskMonitor(LeafSystem):
         elif t >= self.time_limit:
             self._fail(st, t, cur, "timeout")
 
-    def _check_contact(self, context, discrete_state, st, t, p):
+    def _check_contact(self, context, discrete_state, st, t, p, s):
         phase = self.task.phases[p]
         mem = discrete_state.get_mutable_value(self._mem)
         pos = self.kin.position(self._q.Eval(context))
@@ -134,16 +179,20 @@ class TaskMonitor(LeafSystem):
             speed = math.sqrt(vel.dot(vel))  # = np.linalg.norm (its 1-D formula), cheaper per tick
             st[7] = max(st[7], speed)
             if phase.max_speed is not None and speed > phase.max_speed:
-                self._fail(st, t, p, "contact too fast")
+                self._contact_failed(st, t, p, mem, discrete_state, s)
                 return
             if phase.max_accel is not None and mem[0] > 1.5:
                 dv = vel - mem[1:4]
                 acc = math.sqrt(dv.dot(dv)) / self.period
                 if acc > phase.max_accel:
-                    self._fail(st, t, p, "contact too fast")
+                    self._contact_failed(st, t, p, mem, discrete_state, s)
                     return
             mem[1:4] = vel
             mem[0] = 2.0
         else:
             mem[0] = 1.0
         mem[4:7] = pos
+
+    def _contact_failed(self, st, t, p, mem, discrete_state, s):
+        if self._fail(st, t, p, "contact too fast", None, discrete_state, s):
+            mem[7] = 1.0  # fixed by the person: the rest of the phase is not checked
