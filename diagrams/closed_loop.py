@@ -30,6 +30,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, VectorLogSink
 
 from rtvla.diagrams.scenario import Scenario, ScenarioError, validate
+from rtvla.diagrams.throttle_wiring import add_throttle
 from rtvla.models import arm
 from rtvla.models.demo_path import generate_demo_path
 from rtvla.models.arm_kinematics import ToolKinematics
@@ -227,7 +228,12 @@ def build(s: Scenario, record_command_inputs: bool = False) -> ClosedLoop:
     b.Connect(executor.GetOutputPort("request"), policy.GetInputPort("request"))
     b.Connect(policy.GetOutputPort("chunk"), adapter.GetInputPort("chunk"))
     b.Connect(policy.GetOutputPort("chunk"), retimer.GetInputPort("chunk"))
-    b.Connect(adapter.GetOutputPort("speed_factors"), retimer.GetInputPort("speed_factors"))
+    speed_factors, throttle = adapter.GetOutputPort("speed_factors"), None
+    if s.throttle.kind:  # a person's throttle on the adapter's factors, under speed.cap
+        speed_factors, throttle = add_throttle(b, s, task, objects, plant.GetOutputPort("q"),
+                                               pick.GetOutputPort("s") if task else None, speed_factors,
+                                               kin if task else None)
+    b.Connect(speed_factors, retimer.GetInputPort("speed_factors"))
     # Client.
     b.Connect(retimer.GetOutputPort("timed_chunk"), executor.GetInputPort("timed_chunk"))
     b.Connect(policy.GetOutputPort("chunk_id"), executor.GetInputPort("chunk_id"))
@@ -259,6 +265,8 @@ def build(s: Scenario, record_command_inputs: bool = False) -> ClosedLoop:
                         + _indexed("command.code", n) + _indexed("command.q_estimate", n)))
     if monitor is not None:
         signals.append((monitor.GetOutputPort("status"), [f"monitor.{f}" for f in TaskMonitor.STATUS_FIELDS]))
+    if throttle is not None:
+        signals.append((throttle, ["throttle.value"]))
     mux = b.AddNamedSystem("log_mux", concatenate([port.size() for port, _ in signals]))
     columns: list[str] = []
     for i, (port, names) in enumerate(signals):
@@ -318,6 +326,8 @@ def simulate(loop: ClosedLoop, progress: Callable[[float], None] | None = None,
     """
     sim = Simulator(loop.diagram)
     loop.set_initial_state(sim.get_mutable_context())
+    if loop.scenario.realtime_rate > 0:  # paced to the wall clock (a person at the throttle)
+        sim.set_target_realtime_rate(loop.scenario.realtime_rate)
     t_end = loop.scenario.duration
     start = _time.perf_counter()
     sim.Initialize()

@@ -164,10 +164,44 @@ class SpeedConfig:
     transit_factor: with a task, > 0 runs its transit phases at this factor
         instead (a phase-scheduled baseline: ``SpeedAdapter(schedule=...)``
         from the demonstration's phase annotations); 0 = ``factor`` everywhere.
+    cap: the absolute cap on the speed-up over the demonstration (the paper:
+        3x or 4x, for safety), applied after a throttle (``throttle``).
     """
 
     factor: float = 1.0
     transit_factor: float = 0.0
+    cap: float = 4.0
+
+
+@dataclass
+class ThrottleConfig:
+    """A throttle on the speed model's prediction (paper, section 5.2;
+    ``rtvla.systems.server.speed_throttle``).
+
+    Args:
+        kind: ``""`` -- none; ``operator`` -- a simulated person watching the
+            robot (``rtvla.systems.world.throttle_operator``, who needs a
+            task); ``keyboard`` -- a person at this terminal
+            (``rtvla.systems.world.keyboard_throttle``; needs
+            ``realtime_rate`` > 0).
+        bound: the throttle changes the speed by at most this factor either
+            way relative to the model's prediction (> 1).
+        reaction_mean, reaction_spread: the operator's reaction time (s):
+            uniform in mean +- spread, drawn per decision (seeded by ``seed``).
+        period: how often the operator (or the key reader) acts (s).
+        lever: the operator's memory: one lever position in [-1, 1] per step
+            of the task (``rtvla.models.operator.OperatorMemory``); empty =
+            a person new to the task (all 0).
+        lead: the operator's lead distance (m).
+    """
+
+    kind: str = ""
+    bound: float = 1.5
+    reaction_mean: float = 0.3
+    reaction_spread: float = 0.1
+    period: float = 0.02
+    lever: list[float] = field(default_factory=list)
+    lead: float = 0.02
 
 
 @dataclass
@@ -354,6 +388,9 @@ class Scenario:
         seed: seeds everything random (demonstration path, latencies).
         servo_period: h, the client's clock (s); DESIGN §5: 4 ms (250 Hz).
         initial_q: the arm's rest pose at t = 0 (rad); empty = the arm's home pose.
+        realtime_rate: pace the simulation to the wall clock at this rate
+            (1 = real time, Drake's ``Simulator.set_target_realtime_rate``);
+            0 = as fast as it goes.
     """
 
     name: str = "default"
@@ -361,6 +398,7 @@ class Scenario:
     seed: int = 0
     servo_period: float = 0.004
     initial_q: list[float] = field(default_factory=list)
+    realtime_rate: float = 0.0
     plant: PlantConfig = field(default_factory=PlantConfig)
     delays: DelaysConfig = field(default_factory=DelaysConfig)
     camera: CameraConfig = field(default_factory=CameraConfig)
@@ -371,6 +409,7 @@ class Scenario:
     executor: ExecutorConfig = field(default_factory=ExecutorConfig)
     command: CommandConfig = field(default_factory=CommandConfig)
     task: TaskConfig = field(default_factory=TaskConfig)
+    throttle: ThrottleConfig = field(default_factory=ThrottleConfig)
 
 
 # ------------------------------------------------------------------ loading
@@ -567,6 +606,26 @@ def validate(s: Scenario, num_joints: typing.Optional[int] = None) -> None:
     _positive(s, "task.time_limit_factor")
     _nonnegative(s, "task.intervention_time")
     _nonnegative(s, "speed.transit_factor")
+    _positive(s, "speed.cap")
+    _nonnegative(s, "realtime_rate")
+    _one_of(s, "throttle.kind", ("", "operator", "keyboard"))
+    _require(math.isfinite(s.throttle.bound) and s.throttle.bound > 1, "throttle.bound",
+             "must be a finite number > 1", s.throttle.bound)
+    _positive(s, "throttle.period")
+    _nonnegative(s, "throttle.reaction_spread")
+    _nonnegative(s, "throttle.lead")
+    _require(s.throttle.reaction_spread < s.throttle.reaction_mean, "throttle.reaction_spread",
+             f"must be below throttle.reaction_mean ({s.throttle.reaction_mean} s)", s.throttle.reaction_spread)
+    _require(s.throttle.kind != "operator" or bool(s.task.name), "throttle.kind",
+             "'operator' needs a task (the person watches its steps)", s.throttle.kind)
+    _require(s.throttle.kind != "keyboard" or s.realtime_rate > 0, "throttle.kind",
+             "'keyboard' needs realtime_rate > 0 (a person drives at the wall clock's pace)", s.throttle.kind)
+    _require(all(math.isfinite(x) and -1 <= x <= 1 for x in s.throttle.lever), "throttle.lever",
+             "entries must be in [-1, 1]", s.throttle.lever)
+    if s.throttle.lever and s.task.name:
+        n_steps = len(_tasks()[s.task.name].phases)
+        _require(len(s.throttle.lever) == n_steps, "throttle.lever",
+                 f"must have one entry per step of task {s.task.name!r} ({n_steps}), or none", s.throttle.lever)
     _require(s.speed.transit_factor == 0 or bool(s.task.name), "speed.transit_factor",
              "needs a task (its phases say where transit is)", s.speed.transit_factor)
     _require((s.policy.kind == "surrogate") == bool(s.task.name), "policy.kind",
