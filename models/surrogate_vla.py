@@ -108,6 +108,18 @@ class SurrogateVla:
         self._move = np.array([p.duration - p.dwell for p in task.phases])
         self.reset()
 
+    @property
+    def perceived_size(self) -> int:
+        """Length of ``perceived()``: 3 K."""
+        return 3 * len(self._names)
+
+    def perceived(self) -> np.ndarray:
+        """(3 K,) the believed object positions (m) the last chunk was planned
+        from, in ``task.object_names`` order; nan before the first frame."""
+        if self.belief is None:
+            return np.full(self.perceived_size, np.nan)
+        return self.belief.reshape(-1).copy()
+
     def reset(self) -> None:
         """Forget everything (a new episode)."""
         self.belief = None          # (K, 3) believed object positions

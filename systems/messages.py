@@ -112,6 +112,11 @@ class ActionChunk:
         t_answer: when the policy published the chunk (s).
         frame_index / frame_stamp: the camera frame the policy saw (-1 / nan if none).
         reading_stamp: stamp of the joint reading the policy saw (s).
+        reading: (1 + n) that reading, ``[stamp, q]`` (s, rad), read-only;
+            empty if not recorded.
+        perceived: the object positions the policy perceived in that frame
+            (3 K, m, in the task's object order, perception noise included),
+            read-only; empty if the chunk model does not report them.
     """
 
     chunk_id: int
@@ -125,9 +130,15 @@ class ActionChunk:
     frame_index: int = -1
     frame_stamp: float = float("nan")
     reading_stamp: float = float("nan")
+    reading: np.ndarray | None = None
+    perceived: np.ndarray | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "waypoints", _frozen_array(self.waypoints, "ActionChunk.waypoints", 2))
+        # None (the default: a numpy array cannot be a dataclass default) is "not recorded".
+        for name in ("reading", "perceived"):
+            v = getattr(self, name)
+            object.__setattr__(self, name, _frozen_array(np.zeros(0) if v is None else v, f"ActionChunk.{name}", 1))
 
     @property
     def horizon(self) -> int:

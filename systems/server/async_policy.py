@@ -15,7 +15,12 @@ The chunk model is a plain object (see ``rtvla.models.scripted_policy``)::
     model.make_chunk(s_start, q_start, frame_content, reading) -> (H, n) array
 
 so a scripted path follower, a surrogate VLA, or a client for a real policy
-server plug in without touching the timing.
+server plug in without touching the timing. A model that can say what it
+perceived in the frame (the surrogate VLA: object positions with their
+perception noise) also has ``model.perceived_size`` and
+``model.perceived() -> (perceived_size,)``, called right after
+``make_chunk``; each chunk carries that and the joint reading it was made
+from (``ActionChunk.perceived`` / ``reading``), for the speed adapter.
 
 Timing: the request issued by the executor's update at tick ``t_k`` is seen
 here at ``t_{k+1}`` and a chunk published at tick ``t_j`` is seen by the
@@ -128,7 +133,10 @@ class AsyncPolicy(LeafSystem):
         self._request = self.DeclareVectorInputPort("request", RequestLayout.size(n))
         self._status = self.DeclareDiscreteState(np.zeros(len(self.STATUS_FIELDS)))
         self._chunk_id = self.DeclareDiscreteState(1)
-        self._size = P = _M + H * n  # one stored chunk: metadata, then the waypoints
+        # What the model perceived in the frame (see the module docstring); 0 if it cannot say.
+        self.perceived_size = int(getattr(model, "perceived_size", 0))
+        # One stored chunk: metadata, the waypoints, the reading, what was perceived.
+        self._size = P = _M + H * n + 1 + n + self.perceived_size
         # Delay compensation (paper, section 3.2): pair each frame with the
         # joint reading of its true exposure, from a short history of readings.
         self.align = None
@@ -241,7 +249,11 @@ class AsyncPolicy(LeafSystem):
         pending[:_M] = meta
         # Non-finite values are passed on as they are: rejecting a bad chunk is
         # the executor's job (it keeps the plan it has), as on a real client.
-        pending[_M:] = waypoints.reshape(-1)
+        w_end = _M + self.horizon * self.num_joints
+        pending[_M:w_end] = waypoints.reshape(-1)
+        pending[w_end:w_end + 1 + self.num_joints] = reading
+        if self.perceived_size:
+            pending[w_end + 1 + self.num_joints:] = self.model.perceived()
         status[1] = 1.0
         status[2] = request_id
         status[3] += 1.0
@@ -259,9 +271,11 @@ class AsyncPolicy(LeafSystem):
 
 def chunk_from_vector(x: np.ndarray, horizon: int, num_joints: int, dt_demo: float) -> ActionChunk:
     meta = dict(zip(_META, x[:_M].tolist()))  # Python floats in one conversion, not one per field
+    w_end = _M + horizon * num_joints
     return ActionChunk(
         chunk_id=int(round(meta["chunk_id"])), request_id=int(round(meta["request_id"])),
-        waypoints=x[_M:].reshape(horizon, num_joints), dt_demo=dt_demo,
+        waypoints=x[_M:w_end].reshape(horizon, num_joints), dt_demo=dt_demo,
+        reading=x[w_end:w_end + 1 + num_joints], perceived=x[w_end + 1 + num_joints:],
         s_start=meta["s_start"], t_start=meta["t_start"], t_request=meta["t_request"], t_answer=meta["t_answer"],
         frame_index=int(round(meta["frame_index"])), frame_stamp=meta["frame_stamp"],
         reading_stamp=meta["reading_stamp"])
