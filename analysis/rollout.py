@@ -452,7 +452,8 @@ def _exit_with_parent(parent_pid: int) -> None:
 def run_specs(specs: Iterable[EpisodeSpec], jobs: int = 2, max_tasks_per_child: int = 4,
               on_row: Callable[[EpisodeSpec, dict], None] | None = None,
               progress: bool = True, desc: str = "episodes",
-              done_before: int = 0) -> Iterator[tuple[EpisodeSpec, dict]]:
+              done_before: int = 0, worker: Callable[[EpisodeSpec], dict] | None = None
+              ) -> Iterator[tuple[EpisodeSpec, dict]]:
     """Run ``specs`` in ``jobs`` worker processes; yield ``(spec, row)`` as each
     episode finishes (in finishing order), after calling ``on_row(spec, row)``.
 
@@ -467,6 +468,9 @@ def run_specs(specs: Iterable[EpisodeSpec], jobs: int = 2, max_tasks_per_child: 
         desc: the bar's label.
         done_before: episodes of the same job finished earlier (a resumed
             sweep): the bar counts them as done.
+        worker: runs one episode in a worker and returns its row (default
+            ``run_episode``); a picklable module-level callable, e.g. a
+            ``functools.partial`` of one.
 
     An episode that raises stops the run: the episodes still running are
     waited for (and reported through ``on_row``), no new one starts, then the
@@ -501,7 +505,7 @@ def run_specs(specs: Iterable[EpisodeSpec], jobs: int = 2, max_tasks_per_child: 
             try:
                 while todo and stop is None and in_flight < workers:
                     spec = todo.popleft()
-                    pool.apply_async(run_episode, (spec,),
+                    pool.apply_async(worker or run_episode, (spec,),
                                      callback=lambda row, s=spec: finished.put((s, row, None)),
                                      error_callback=lambda e, s=spec: finished.put((s, None, e)))
                     in_flight += 1

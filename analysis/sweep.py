@@ -323,7 +323,7 @@ class SweepResult:
 
 
 def sweep(grid: SweepGrid, out, jobs: int | None = None, max_tasks_per_child: int = 4, shard=None,
-          progress: bool = True, figures: bool = False) -> SweepResult:
+          progress: bool = True, figures: bool = False, worker=None) -> SweepResult:
     """Run every episode of ``grid`` that the store under ``out`` lacks, storing
     each as it finishes, then write the combined tables.
 
@@ -339,6 +339,8 @@ def sweep(grid: SweepGrid, out, jobs: int | None = None, max_tasks_per_child: in
             leaves them ambiguous (e.g. no ``rtc`` among several modes), the
             reason is in ``SweepResult.figure_error`` (draw them with
             ``rtvla figures OUT --where ...``).
+        worker: runs one episode (``run_specs``'s ``worker``); e.g. one that
+            also records each chunk (``rtvla.analysis.speed_dataset``).
 
     Returns:
         A ``SweepResult``. If the run is interrupted or an episode raises, the
@@ -360,7 +362,7 @@ def sweep(grid: SweepGrid, out, jobs: int | None = None, max_tasks_per_child: in
     result = None
     try:
         for spec, row in run_specs(todo, jobs, max_tasks_per_child, on_row=store.put, progress=progress,
-                                   desc="sweep", done_before=len(specs) - len(todo)):
+                                   desc="sweep", done_before=len(specs) - len(todo), worker=worker):
             done[spec.key_id()] = row
             n_run += 1
     finally:

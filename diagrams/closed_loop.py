@@ -296,6 +296,7 @@ class EpisodeResult:
         frames: one row per camera exposure.
         summary: headline figures (see ``rtvla.analysis.summary``).
         wall_time: seconds of computer time the simulation took.
+        splices: the executor's records of every chunk received (``splice_log``).
     """
 
     scenario: Scenario
@@ -304,6 +305,7 @@ class EpisodeResult:
     frames: "object"
     summary: dict
     wall_time: float
+    splices: list = None
 
 
 def simulate(loop: ClosedLoop, progress: Callable[[float], None] | None = None,
@@ -347,4 +349,5 @@ def run(s: Scenario, progress: Callable[[float], None] | None = None) -> Episode
     chunks = chunk_table(splices)
     frames = frame_table(log)
     summary = summarize(log, chunks, s, wall_time=wall)
-    return EpisodeResult(scenario=s, log=log, chunks=chunks, frames=frames, summary=summary, wall_time=wall)
+    return EpisodeResult(scenario=s, log=log, chunks=chunks, frames=frames, summary=summary, wall_time=wall,
+                         splices=splices)

@@ -276,8 +276,15 @@ def _sweep(args) -> int:
     shard = parse_shard(args.shard) if args.shard else None
     _output_folder(args.out)
     try:
+        worker = None
+        if args.chunks:
+            import functools
+
+            from rtvla.analysis.speed_dataset import record_episode
+
+            worker = functools.partial(record_episode, chunk_dir=os.path.join(args.out, "chunks"))
         result = sweep(grid, args.out, jobs=args.jobs, max_tasks_per_child=args.max_tasks_per_child, shard=shard,
-                       progress=not args.quiet, figures=args.figures)
+                       progress=not args.quiet, figures=args.figures, worker=worker)
     except KeyboardInterrupt:
         print(f"rtvla sweep: interrupted; the finished episodes are in {args.out}/episodes: rerun the same "
               f"command to resume", file=sys.stderr)
@@ -490,6 +497,9 @@ def make_parser() -> argparse.ArgumentParser:
                          "(e.g. several values of an axis the figures do not plot) the sweep still succeeds and "
                          "a warning says why")
     _add_episode_args(sw)
+    sw.add_argument("--chunks", action="store_true",
+                    help="also write every chunk's speed-model features and outcome to OUT/chunks/ "
+                         "(the speed models' data, rtvla.analysis.speed_dataset)")
     sw.add_argument("--out", required=True, metavar="DIR", help="the sweep's folder; rerun with it to resume")
     sw.set_defaults(func=_sweep)
 
