@@ -305,6 +305,7 @@ class EpisodeResult:
         frames: one row per camera exposure.
         summary: headline figures (see ``rtvla.analysis.summary``).
         wall_time: seconds of computer time the simulation took.
+        splices: the executor's records of every chunk received (``splice_log``).
     """
 
     scenario: Scenario
@@ -313,6 +314,7 @@ class EpisodeResult:
     frames: "object"
     summary: dict
     wall_time: float
+    splices: list = None
 
 
 def simulate(loop: ClosedLoop, progress: Callable[[float], None] | None = None,
@@ -359,4 +361,5 @@ def run(s: Scenario, progress: Callable[[float], None] | None = None) -> Episode
     frames = frame_table(log)
     records = loop.monitor.intervention_records(loop.monitor.GetMyContextFromRoot(context)) if loop.monitor else None
     summary = summarize(log, chunks, s, wall_time=wall, interventions=records)
-    return EpisodeResult(scenario=s, log=log, chunks=chunks, frames=frames, summary=summary, wall_time=wall)
+    return EpisodeResult(scenario=s, log=log, chunks=chunks, frames=frames, summary=summary, wall_time=wall,
+                         splices=splices)
