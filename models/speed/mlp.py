@@ -1,0 +1,82 @@
+"""The small network both speed models use: standardise, two tanh layers, one output.
+
+``SpeedMlp(num_inputs, hidden, mean, std)``: ``forward(x)`` maps (N,
+num_inputs) to (N,) -- a log speed factor for the regression model, a
+failure logit for the failure-rate model. ``mean``/``std`` (from the
+training inputs) are buffers, so they travel in the state dict and a loaded
+model standardises exactly as the trained one did.
+
+``fit(net, x, y, loss, epochs, lr, weight_decay, seed)``: full-batch Adam
+(the datasets are a few tens of thousands of rows: one batch is fast and
+leaves no sampling order to seed), deterministic for a seed on CPU.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+
+class SpeedMlp(torch.nn.Module):
+    def __init__(self, num_inputs: int, hidden=(32, 32), mean=None, std=None):
+        super().__init__()
+        layers, width = [], int(num_inputs)
+        for h in hidden:
+            layers += [torch.nn.Linear(width, int(h)), torch.nn.Tanh()]
+            width = int(h)
+        layers.append(torch.nn.Linear(width, 1))
+        self.body = torch.nn.Sequential(*layers)
+        m = torch.zeros(num_inputs) if mean is None else torch.as_tensor(np.asarray(mean), dtype=torch.float32)
+        s = torch.ones(num_inputs) if std is None else torch.as_tensor(np.asarray(std), dtype=torch.float32)
+        self.register_buffer("mean", m.clone())
+        self.register_buffer("std", s.clone())
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.body((x - self.mean) / self.std)[:, 0]
+
+
+def standardisation(x: np.ndarray) -> tuple:
+    """(mean, std) per column of ``x``; a constant column gets std 1."""
+    x = np.asarray(x, float)
+    mean = x.mean(axis=0)
+    std = x.std(axis=0)
+    return mean, np.where(std > 1e-9, std, 1.0)
+
+
+def fit(net: SpeedMlp, x: np.ndarray, y: np.ndarray, loss, epochs: int, lr: float, weight_decay: float,
+        seed: int, sample_weight: np.ndarray | None = None, progress: bool = False) -> list:
+    """Train ``net`` in place on (x, y); return the loss per epoch.
+
+    ``loss(output, target, weight)`` -> scalar tensor. The network's initial
+    weights are drawn from ``torch.Generator`` seeded with ``seed`` (not the
+    global RNG), so the result depends on the seed alone."""
+    from tqdm import tqdm
+
+    g = torch.Generator().manual_seed(int(seed))
+    with torch.no_grad():
+        for p in net.body.parameters():
+            if p.ndim == 2:
+                bound = 1.0 / np.sqrt(p.shape[1])
+                p.copy_(torch.rand(p.shape, generator=g) * 2 * bound - bound)
+            else:
+                p.zero_()
+    xt = torch.as_tensor(np.asarray(x), dtype=torch.float32)
+    yt = torch.as_tensor(np.asarray(y), dtype=torch.float32)
+    wt = None if sample_weight is None else torch.as_tensor(np.asarray(sample_weight), dtype=torch.float32)
+    opt = torch.optim.Adam(net.body.parameters(), lr=lr, weight_decay=weight_decay)
+    history = []
+    # One thread: for matrices this small, torch's threads only contend
+    # (50x slower with 2 on a loaded 2-core machine); restored after.
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        for _ in tqdm(range(int(epochs)), desc="training", unit="epoch", disable=not progress, leave=False):
+            opt.zero_grad()
+            value = loss(net(xt), yt, wt)
+            value.backward()
+            opt.step()
+            history.append(float(value.detach()))
+    finally:
+        torch.set_num_threads(threads)
+    net.eval()
+    return history
