@@ -181,7 +181,14 @@ def build(s: Scenario, record_command_inputs: bool = False) -> ClosedLoop:
     schedule = None
     if task and s.speed.transit_factor > 0:
         schedule = task.speed_schedule(transit=s.speed.transit_factor, other=s.speed.factor)
-    adapter = b.AddNamedSystem("speed_adapter", SpeedAdapter(s.speed.factor, schedule=schedule))
+    speed_model = None
+    if s.speed.kind == "learned":
+        # Here, not at the top: it imports torch (~1.5 s), which no other run needs.
+        from rtvla.models.speed.load import load_speed_model, shipped_model_path
+
+        speed_model = load_speed_model(s.speed.model or shipped_model_path(task.name))
+    adapter = b.AddNamedSystem("speed_adapter", SpeedAdapter(s.speed.factor, schedule=schedule, model=speed_model,
+                                                             cap=s.speed.cap, kinematics=kin if task else None))
     retimer = b.AddNamedSystem("retimer", TemporalRetimer(s.retimer.method, limits=s.retimer.limits(),
                                                           **s.retimer.options()))
     executor = b.AddNamedSystem("executor", ChunkExecutor(

@@ -162,10 +162,20 @@ class SpeedConfig:
     transit_factor: with a task, > 0 runs its transit phases at this factor
         instead (a phase-scheduled baseline: ``SpeedAdapter(schedule=...)``
         from the demonstration's phase annotations); 0 = ``factor`` everywhere.
+    kind: ``constant`` (``factor``, or the schedule) or ``learned``: a speed
+        model decides each chunk's factor, times ``factor``
+        (``rtvla.systems.server.speed_adapter``).
+    model: ``learned``: the model file; empty = the one rtvla ships for the
+        task (``rtvla.models.speed.load.shipped_model_path``).
+    cap: ``learned``: the largest factor over the demonstration, whatever the
+        model says (an absolute safety bound, e.g. 3 or 4).
     """
 
     factor: float = 1.0
     transit_factor: float = 0.0
+    kind: str = "constant"
+    model: str = ""
+    cap: float = 4.0
 
 
 @dataclass
@@ -558,6 +568,13 @@ def validate(s: Scenario, num_joints: typing.Optional[int] = None) -> None:
     _nonnegative(s, "speed.transit_factor")
     _require(s.speed.transit_factor == 0 or bool(s.task.name), "speed.transit_factor",
              "needs a task (its phases say where transit is)", s.speed.transit_factor)
+    _one_of(s, "speed.kind", ("constant", "learned"))
+    _positive(s, "speed.cap")
+    if s.speed.kind == "learned":
+        _require(s.speed.transit_factor == 0, "speed.transit_factor", "must be 0 with speed.kind learned",
+                 s.speed.transit_factor)
+        _require(bool(s.speed.model) or bool(s.task.name), "speed.model",
+                 "must name a model file without a task (rtvla ships one per task)", s.speed.model)
     _require((s.policy.kind == "surrogate") == bool(s.task.name), "policy.kind",
              "must be 'surrogate' with a task and 'scripted' without one", s.policy.kind)
     _nonnegative(s, "policy.perception_noise")
