@@ -164,12 +164,19 @@ class SpeedConfig:
     transit_factor: with a task, > 0 runs its transit phases at this factor
         instead (a phase-scheduled baseline: ``SpeedAdapter(schedule=...)``
         from the demonstration's phase annotations); 0 = ``factor`` everywhere.
-    cap: the absolute cap on the speed-up over the demonstration (the paper:
-        3x or 4x, for safety), applied after a throttle (``throttle``).
+    kind: ``constant`` (``factor``, or the schedule) or ``learned``: a speed
+        model decides each chunk's factor, times ``factor``
+        (``rtvla.systems.server.speed_adapter``).
+    model: ``learned``: the model file; empty = the one rtvla ships for the
+        task (``rtvla.models.speed.load.shipped_model_path``).
+    cap: the largest factor over the demonstration, whatever the model and a
+        throttle (``throttle``) say (an absolute safety bound, e.g. 3 or 4).
     """
 
     factor: float = 1.0
     transit_factor: float = 0.0
+    kind: str = "constant"
+    model: str = ""
     cap: float = 4.0
 
 
@@ -606,7 +613,6 @@ def validate(s: Scenario, num_joints: typing.Optional[int] = None) -> None:
     _positive(s, "task.time_limit_factor")
     _nonnegative(s, "task.intervention_time")
     _nonnegative(s, "speed.transit_factor")
-    _positive(s, "speed.cap")
     _nonnegative(s, "realtime_rate")
     _one_of(s, "throttle.kind", ("", "operator", "keyboard"))
     _require(math.isfinite(s.throttle.bound) and s.throttle.bound > 1, "throttle.bound",
@@ -628,6 +634,13 @@ def validate(s: Scenario, num_joints: typing.Optional[int] = None) -> None:
                  f"must have one entry per step of task {s.task.name!r} ({n_steps}), or none", s.throttle.lever)
     _require(s.speed.transit_factor == 0 or bool(s.task.name), "speed.transit_factor",
              "needs a task (its phases say where transit is)", s.speed.transit_factor)
+    _one_of(s, "speed.kind", ("constant", "learned"))
+    _positive(s, "speed.cap")
+    if s.speed.kind == "learned":
+        _require(s.speed.transit_factor == 0, "speed.transit_factor", "must be 0 with speed.kind learned",
+                 s.speed.transit_factor)
+        _require(bool(s.speed.model) or bool(s.task.name), "speed.model",
+                 "must name a model file without a task (rtvla ships one per task)", s.speed.model)
     _require((s.policy.kind == "surrogate") == bool(s.task.name), "policy.kind",
              "must be 'surrogate' with a task and 'scripted' without one", s.policy.kind)
     _nonnegative(s, "policy.perception_noise")
