@@ -129,8 +129,8 @@ class CollectConfig:
     base_speed: float = 1.0
     cap: float = 4.0
     bound: float = 1.5
-    window_before: float = 2.0
-    window_after: float = 1.0
+    window_before: float = 1.5
+    window_after: float = 0.5
     epochs: int = 400
     train_seed: int = 0
     overrides: str = ""
