@@ -35,11 +35,13 @@ from rtvla.systems.messages import SpeedProfile
 
 def throttled(factors, throttle: float, bound: float, cap: float) -> np.ndarray:
     """``min(factors * clip(throttle, 1/bound, bound), cap)``. A non-finite
-    throttle counts as 1 (no change) and a non-finite factor as 1x, so that
-    nothing non-finite or above the cap passes."""
+    throttle counts as 1 (no change) and a factor that is not a finite
+    number > 0 as 1x (the demonstration's pace), so that nothing non-finite,
+    stopped or above the cap passes."""
     t = float(throttle) if math.isfinite(throttle) else 1.0
     t = min(max(t, 1.0 / bound), bound)
-    f = np.where(np.isfinite(factors), np.asarray(factors, float), 1.0) * t
+    f = np.asarray(factors, float)
+    f = np.where(np.isfinite(f) & (f > 0), f, 1.0) * t
     return np.minimum(f, cap)
 
 
