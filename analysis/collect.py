@@ -335,7 +335,7 @@ class Collection:
     # ------------------------------------------------------------ the curve
     def learning_curve(self) -> pd.DataFrame:
         """``days.csv``: one row per finished day (``DAY_COLUMNS``)."""
-        import torch  # the model files are torch files: their training record is read back from them
+        from rtvla.models.speed.load import load_speed_model
 
         out = []
         for day in range(self.cfg.days):
@@ -344,7 +344,7 @@ class Collection:
                 break
             rows = pd.read_parquet(self.day_dir(day) / "episodes.parquet")
             labels = pd.read_parquet(path)
-            training = torch.load(self.model_path(day), weights_only=True)["training"]
+            training = load_speed_model(self.model_path(day)).training
             done = rows[rows["completed"]]
             out.append({"day": day, "episodes": len(rows), "completed": int(rows["completed"].sum()),
                         "successes": int(rows["success"].sum()),

@@ -52,7 +52,8 @@ from rtvla.analysis.rollout import (EpisodeSpec, RolloutError, build_scenario, c
 from rtvla.diagrams.logs import json_safe
 
 SUMMARY_COLUMNS = ("episodes", "successes", "success_rate", "running", "median_cycle_time", "failures_precise",
-                   "median_failure_progress", "top_failure_phase", "top_failure_cause")
+                   "median_failure_progress", "top_failure_phase", "top_failure_cause", "completed",
+                   "interventions_per_episode", "median_episode_time")
 STORE_VERSION = 1
 
 
@@ -275,7 +276,12 @@ def summary_table(table: pd.DataFrame, by: list) -> pd.DataFrame:
     the monitor had not judged when ``duration`` ran out; ``median_cycle_time`` over the
     successes (nan without any); ``failures_precise`` the fraction of the
     failures that happened in a bottleneck phase (precise, contact, grasp);
-    ``median_failure_progress`` where in the task the failures happened."""
+    ``median_failure_progress`` where in the task the failures happened;
+    with interventions (``task.interventions``) ``completed`` counts the
+    episodes that passed every phase, ``interventions_per_episode`` is the
+    mean count, ``median_episode_time`` the median of the completed
+    episodes' times with the interventions' cost (without: 0 and the
+    successes' cycle time)."""
     rows = []
     for values, g in table.groupby(by, sort=True, dropna=False):
         values = values if isinstance(values, tuple) else (values,)
@@ -291,6 +297,10 @@ def summary_table(table: pd.DataFrame, by: list) -> pd.DataFrame:
             "median_failure_progress": float(failed["failure_progress"].median()) if len(failed) else float("nan"),
             "top_failure_phase": failed["failure_phase"].mode().iloc[0] if len(failed) else "",
             "top_failure_cause": failed["failure_cause"].mode().iloc[0] if len(failed) else "",
+            "completed": int(g["completed"].astype(bool).sum()) if "completed" in g else int(ok.sum()),
+            "interventions_per_episode": float(g["n_interventions"].mean()) if "n_interventions" in g else 0.0,
+            "median_episode_time": (float(g.loc[g["completed"].astype(bool), "episode_time"].median())
+                                    if "completed" in g and g["completed"].astype(bool).any() else float("nan")),
         })
     return pd.DataFrame(rows, columns=list(by) + list(SUMMARY_COLUMNS))
 

@@ -15,7 +15,9 @@
   latest request (``executor.request.<field>``, see ``RequestLayout``); ``proprio.stamp``
   and ``proprio.q`` (the delayed joint reading); ``policy.*`` status fields;
   ``camera.*`` (the newest exposure: index, exposure time, stamp, arrival
-  time, content).
+  time, content); with a throttle (``throttle.kind``), ``throttle.value``
+  (the multiplier of the speed model's prediction); with a task,
+  ``monitor.*`` (the ``TaskMonitor``'s status fields).
 - ``episode``: the episode number (0 for a single run).
 
 ``chunks`` -- one row per waypoint of every chunk the executor received:

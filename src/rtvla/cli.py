@@ -15,6 +15,9 @@ Commands:
   a resumable grid of episodes; the episode and summary tables.
 - ``rtvla figures TABLE --out DIR``: the failure-distribution and cycle-time
   figures of an episode table.
+- ``rtvla collect --task T --days D --episodes E --out DIR``: throttle data
+  collection in days (the simulated operator, a regression trained each day
+  and deployed the next; ``rtvla.analysis.collect``).
 
 Every command is a thin layer over the library (``rtvla.diagrams``), so what
 it does can be done from Python too.
@@ -97,6 +100,10 @@ def _simulate(args) -> int:
                   f"({s['failure_cause']}), progress {s['progress']:.0%}")
         else:
             print(f"  {s['task']}: not finished when the episode ended, progress {s['progress']:.0%}")
+        if s.get("n_interventions"):
+            print(f"  {s['n_interventions']} interventions (" + ", ".join(
+                f"{r['phase']} at {r['time']:.2f} s, {r['cause']}" for r in s["interventions"])
+                + f"); episode time {s['episode_time']:.2f} s with their cost")
     if s["policy_timeout"]:
         print(f"  policy timeout at t = {s['policy_timeout_time']:.3f} s: a request went unanswered past the "
               f"executor's deadline; the arm finished its plan and held")

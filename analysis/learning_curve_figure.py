@@ -1,0 +1,93 @@
+"""The learning curve of a throttle collection (``rtvla collect``), over its days.
+
+``python3 -m rtvla.analysis.learning_curve_figure FOLDER [FOLDER ...] --out PNG``
+draws, per day (one line per collection, e.g. per task): the mean episode
+time of the completed episodes on the operator's clock (interventions' cost
+included) against the day's target; the interventions per episode; and the
+mean speed factor the chunks ran at (the labels) beside the day's base
+model's mean prediction. The numbers are the folders' ``days.csv``
+(``rtvla.analysis.collect.Collection.learning_curve``); the script prints
+them and ends with one JSON line: ``{"<task>": {"days": N, "first_time": s,
+"last_time": s, "first_interventions": n, "last_interventions": n,
+"last_factor": x}}``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import pandas as pd
+
+from rtvla.analysis.plotting import save_figure
+
+
+def read_curve(folder) -> tuple:
+    """``(task, days table)`` of a collection folder."""
+    folder = Path(folder)
+    manifest, curve = folder / "collect.json", folder / "days.csv"
+    if not manifest.is_file() or not curve.is_file():
+        raise SystemExit(f"learning_curve_figure: {str(folder)!r} is not a finished collection "
+                         f"(no collect.json or days.csv): run rtvla collect --out {folder}")
+    return json.loads(manifest.read_text())["task"], pd.read_csv(curve)
+
+
+def base_means(folder, days: int) -> list:
+    """The mean base prediction of each day's labels (nan where missing)."""
+    out = []
+    for d in range(days):
+        p = Path(folder) / f"day{d}" / "labels.parquet"
+        out.append(float(pd.read_parquet(p, columns=["base"])["base"].mean()) if p.is_file() else float("nan"))
+    return out
+
+
+def plot(curves: dict, path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
+    for task, (table, base) in curves.items():
+        line, = axes[0].plot(table["day"], table["mean_episode_time"], marker="o", label=f"{task}")
+        axes[0].plot(table["day"], table["target"], ls="--", color=line.get_color(), lw=1, label=f"{task} target")
+        axes[1].plot(table["day"], table["interventions_per_episode"], marker="o", color=line.get_color(), label=task)
+        axes[2].plot(table["day"], table["mean_factor"], marker="o", color=line.get_color(), label=f"{task} ran at")
+        axes[2].plot(table["day"], base, marker="x", ls=":", color=line.get_color(), label=f"{task} base model")
+    axes[0].set_ylabel("mean episode time (s)\n(with interventions' cost)")
+    axes[1].set_ylabel("interventions per episode")
+    axes[2].set_ylabel("mean speed factor (x demonstration)")
+    for ax in axes:
+        ax.set_xlabel("day")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=7)
+    fig.suptitle("throttle collection: the operator's episodes, day by day", fontsize=10)
+    fig.tight_layout()
+    return save_figure(fig, path)
+
+
+def main(argv=None) -> int:
+    a = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    a.add_argument("folders", nargs="+", help="rtvla collect --out folders")
+    a.add_argument("--out", required=True, help="the PNG")
+    args = a.parse_args(argv)
+    curves, head = {}, {}
+    for folder in args.folders:
+        task, table = read_curve(folder)
+        curves[task] = (table, base_means(folder, len(table)))
+        print(f"{task} ({folder}):")
+        print(table.to_string(index=False, float_format=lambda v: f"{v:.3g}"))
+        head[task] = {"days": int(len(table)), "first_time": float(table["mean_episode_time"].iloc[0]),
+                      "last_time": float(table["mean_episode_time"].iloc[-1]),
+                      "first_interventions": float(table["interventions_per_episode"].iloc[0]),
+                      "last_interventions": float(table["interventions_per_episode"].iloc[-1]),
+                      "last_factor": float(table["mean_factor"].iloc[-1])}
+    print(f"wrote {plot(curves, args.out)}")
+    print(json.dumps(head))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
