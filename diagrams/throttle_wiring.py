@@ -8,6 +8,7 @@ progress) or the keyboard (``KeyboardThrottle``).
 
 from __future__ import annotations
 
+from rtvla.diagrams.scenario import ScenarioError
 from rtvla.models.operator import OperatorMemory
 from rtvla.systems.server.speed_throttle import SpeedThrottle
 from rtvla.systems.world.keyboard_throttle import KeyboardThrottle
@@ -40,7 +41,11 @@ def add_throttle(b, s, task, objects: dict, q_port, progress_port, speed_factors
         b.Connect(q_port, source.GetInputPort("q"))
         b.Connect(progress_port, source.GetInputPort("progress"))
     elif cfg.kind == "keyboard":
-        source = b.AddNamedSystem("keyboard_throttle", KeyboardThrottle(cfg.bound, keys=keys, period=cfg.period))
+        try:
+            keyboard = KeyboardThrottle(cfg.bound, keys=keys, period=cfg.period)
+        except ValueError as e:  # no terminal to read keys from: the scenario cannot run here
+            raise ScenarioError(f"scenario.throttle.kind is 'keyboard', but {e}") from None
+        source = b.AddNamedSystem("keyboard_throttle", keyboard)
     else:
         raise ValueError(f"add_throttle: scenario.throttle.kind is {cfg.kind!r}, not 'operator' or 'keyboard'")
     stage = b.AddNamedSystem("speed_throttle", SpeedThrottle(cfg.bound, s.speed.cap))

@@ -196,3 +196,14 @@ def test_the_keyboard_throttle_follows_the_keys_and_says_so():
     sim.AdvanceTo(0.5)
     assert kb.GetOutputPort("throttle").Eval(c)[0] == 1.0
     assert echo.getvalue().count("throttle") == 3 and "throttle 1.41x" in echo.getvalue()
+
+
+def test_a_keyboard_run_needs_a_terminal_and_the_wall_clock(tmp_path, capsys):
+    from rtvla.cli import main
+
+    base = "{plant: {kind: lag}, throttle: {kind: keyboard}, duration: 0.5"
+    assert main(["simulate", "--scenario", "latch", "--set", base + "}", "--out", str(tmp_path / "a"), "--quiet"]) == 2
+    assert "'keyboard' needs realtime_rate > 0" in capsys.readouterr().err
+    assert main(["simulate", "--scenario", "latch", "--set", base + ", realtime_rate: 1.0}",
+                 "--out", str(tmp_path / "b"), "--quiet"]) == 2
+    assert "stdin is not a terminal" in capsys.readouterr().err

@@ -53,10 +53,14 @@ class TerminalKeys:
         import termios  # POSIX only, so imported where a terminal is actually used
         import tty
 
-        self.fd = sys.stdin.fileno() if fd is None else int(fd)
+        no_terminal = ("KeyboardThrottle: stdin is not a terminal; the keyboard throttle needs one "
+                       "(run rtvla in a terminal, e.g. under tmux)")
+        try:
+            self.fd = sys.stdin.fileno() if fd is None else int(fd)
+        except (AttributeError, OSError, ValueError):  # stdin replaced (a test runner) or closed
+            raise ValueError(no_terminal) from None
         if not os.isatty(self.fd):
-            raise ValueError("KeyboardThrottle: stdin is not a terminal; the keyboard throttle needs one "
-                             "(run rtvla in a terminal, e.g. under tmux)")
+            raise ValueError(no_terminal)
         self._saved = termios.tcgetattr(self.fd)
         self._termios = termios
         tty.setcbreak(self.fd)
