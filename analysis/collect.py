@@ -202,6 +202,18 @@ class Collection:
                                        f"use another --out")
         _atomic_write(manifest, json.dumps(mine, indent=1) + "\n")
 
+    @classmethod
+    def read(cls, out) -> "Collection":
+        """The collection in the folder ``out``, to read (nothing is written)."""
+        manifest = Path(out) / "collect.json"
+        if not manifest.is_file():
+            raise RolloutError(f"{str(out)!r} is not a collection (no collect.json): rtvla collect --out {out}")
+        settings = json.loads(manifest.read_text())
+        settings.pop("config_version", None)
+        self = cls.__new__(cls)
+        self.cfg, self.out, self.progress, self.max_tasks_per_child = CollectConfig(**settings), Path(out), False, 4
+        return self
+
     # ------------------------------------------------------------ layout
     def day_dir(self, day: int) -> Path:
         return self.out / f"day{day}"

@@ -17,8 +17,6 @@ from __future__ import annotations
 import argparse
 import json
 import sys
-from pathlib import Path
-
 import numpy as np
 
 from rtvla.analysis.plotting import save_figure
@@ -26,16 +24,13 @@ from rtvla.analysis.plotting import save_figure
 
 def replay(folder, day: int, episode: int):
     """The ``EpisodeResult`` of the stored episode, run again."""
-    from rtvla.analysis.collect import CollectConfig, Collection, episode_spec
+    from rtvla.analysis.collect import Collection, episode_spec
     from rtvla.analysis.rollout import build_scenario
     from rtvla.diagrams.closed_loop import run
     from rtvla.models.operator import OperatorMemory
 
-    manifest = json.loads((Path(folder) / "collect.json").read_text())
-    manifest.pop("config_version")
-    cfg = CollectConfig(**manifest)
-    collection = Collection.__new__(Collection)  # only its layout: nothing is written
-    collection.cfg, collection.out = cfg, Path(folder)
+    collection = Collection.read(folder)
+    cfg = collection.cfg
     record = json.loads(collection.episode_file(day, episode).read_text())
     model = collection.model_path(day - 1) if day > 0 else None
     spec = episode_spec(cfg, day, episode, OperatorMemory.from_dict(record["memory_before"]), model)
