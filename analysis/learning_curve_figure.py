@@ -5,7 +5,10 @@ draws, per day (one line per collection, e.g. per task): the mean episode
 time of the completed episodes on the operator's clock (interventions' cost
 included) against the day's target; the interventions per episode; and the
 mean speed factor the chunks ran at (the labels) beside the day's base
-model's mean prediction. The numbers are the folders' ``days.csv``
+model's mean prediction; with ``--eval SWEEP`` (a ``rtvla sweep --grid
+speed.model=...`` over the day models on held-out seeds), a fourth panel:
+each day's model alone (no throttle) -- its success rate and the median
+cycle time of its successes. The numbers are the folders' ``days.csv``
 (``rtvla.analysis.collect.Collection.learning_curve``); the script prints
 them and ends with one JSON line: ``{"<task>": {"days": N, "first_time": s,
 "last_time": s, "first_interventions": n, "last_interventions": n,
@@ -43,19 +46,39 @@ def base_means(folder, days: int) -> list:
     return out
 
 
-def plot(curves: dict, path) -> Path:
+def eval_curve(sweep) -> pd.DataFrame:
+    """Per task and day model: ``task, day, episodes, success_rate, median_cycle_time`` of a sweep over
+    ``speed.model`` (the models' names end in ``day<d>.pt``)."""
+    table = pd.read_csv(Path(sweep) / "summary.csv")
+    if "speed.model" not in table.columns:
+        raise SystemExit(f"learning_curve_figure: {str(sweep)!r} is not a sweep over speed.model")
+    table["day"] = table["speed.model"].str.extract(r"day(\d+)\.pt$")[0].astype(int)
+    return table[["task", "day", "episodes", "success_rate", "median_cycle_time"]].sort_values(["task", "day"])
+
+
+def plot(curves: dict, path, evals: pd.DataFrame | None = None) -> Path:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 3, figsize=(13, 3.8))
+    fig, axes = plt.subplots(1, 4 if evals is not None else 3, figsize=(17 if evals is not None else 13, 3.8))
     for task, (table, base) in curves.items():
         line, = axes[0].plot(table["day"], table["mean_episode_time"], marker="o", label=f"{task}")
         axes[0].plot(table["day"], table["target"], ls="--", color=line.get_color(), lw=1, label=f"{task} target")
         axes[1].plot(table["day"], table["interventions_per_episode"], marker="o", color=line.get_color(), label=task)
         axes[2].plot(table["day"], table["mean_factor"], marker="o", color=line.get_color(), label=f"{task} ran at")
         axes[2].plot(table["day"], base, marker="x", ls=":", color=line.get_color(), label=f"{task} base model")
+    if evals is not None:
+        ax = axes[3]
+        for task, rows in evals.groupby("task"):
+            line, = ax.plot(rows["day"], rows["median_cycle_time"], marker="o", label=f"{task} cycle time")
+            for r in rows.itertuples():
+                ax.annotate(f"{r.success_rate:.0%}", (r.day, r.median_cycle_time), fontsize=7,
+                            xytext=(0, 4), textcoords="offset points", ha="center")
+        ax.set_ylabel("median cycle time of successes (s)\n(success rate marked)")
+        ax.set_title(f"the model trained on days 0..day, alone, {int(evals['episodes'].max())} held-out seeds",
+                     fontsize=8)
     axes[0].set_ylabel("mean episode time (s)\n(with interventions' cost)")
     axes[1].set_ylabel("interventions per episode")
     axes[2].set_ylabel("mean speed factor (x demonstration)")
@@ -72,7 +95,13 @@ def main(argv=None) -> int:
     a = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     a.add_argument("folders", nargs="+", help="rtvla collect --out folders")
     a.add_argument("--out", required=True, help="the PNG")
+    a.add_argument("--eval", default=None, metavar="SWEEP",
+                   help="a sweep over the day models on held-out seeds (rtvla sweep --grid speed.model=...)")
     args = a.parse_args(argv)
+    evals = eval_curve(args.eval) if args.eval else None
+    if evals is not None:
+        print("each day's model alone, held-out seeds:")
+        print(evals.to_string(index=False, float_format=lambda v: f"{v:.3g}"))
     curves, head = {}, {}
     for folder in args.folders:
         task, table = read_curve(folder)
@@ -84,7 +113,7 @@ def main(argv=None) -> int:
                       "first_interventions": float(table["interventions_per_episode"].iloc[0]),
                       "last_interventions": float(table["interventions_per_episode"].iloc[-1]),
                       "last_factor": float(table["mean_factor"].iloc[-1])}
-    print(f"wrote {plot(curves, args.out)}")
+    print(f"wrote {plot(curves, args.out, evals)}")
     print(json.dumps(head))
     return 0
 
