@@ -58,6 +58,8 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+from pydrake.common.yaml import yaml_load
+from tqdm import tqdm
 
 from rtvla.analysis.rollout import (EpisodeSpec, RolloutError, _merge, _worker_init, build_scenario, check_plant,
                                     intervention_list, resolve_task)
@@ -65,6 +67,9 @@ from rtvla.analysis.speed_dataset import FEATURE_COLUMNS, record_episode
 from rtvla.analysis.sweep import _atomic_write, rows_table
 from rtvla.diagrams.logs import json_safe
 from rtvla.models.operator import OperatorMemory, daily_target, learn
+from rtvla.models.speed.load import load_speed_model
+from rtvla.models.speed.regression import RegressionConfig, train
+from rtvla.models.tasks import get_task
 
 COLLECTION_SEED_BASE = 10_000
 FULL_CHAIN = {"retimer": {"method": "accel_sqp"}, "command": {"kind": "mpc"}, "policy": {"compensate_delays": True}}
@@ -151,8 +156,6 @@ class CollectConfig:
         if not (math.isfinite(self.bound) and self.bound > 1):
             raise RolloutError(f"collect: bound must be a finite number > 1, got {self.bound!r}")
         failure_window_mask([], [], self.window_before, self.window_after)
-        from rtvla.models.tasks import get_task
-
         # Bad overrides fail here, naming the field, before anything runs.
         build_scenario(episode_spec(self, 0, 0, OperatorMemory.fresh(len(get_task(self.task).phases)), None))
 
@@ -160,8 +163,6 @@ class CollectConfig:
 def episode_spec(cfg: CollectConfig, day: int, episode: int, memory: OperatorMemory, model: str | None) -> EpisodeSpec:
     """The episode ``episode`` of day ``day``: the full chain, interventions,
     the operator with ``memory``, on the base ``model`` (a file; None: day 0's uniform base)."""
-    from pydrake.common.yaml import yaml_load
-
     user = yaml_load(data=cfg.overrides) if cfg.overrides.strip() else {}
     if not isinstance(user, dict):
         raise RolloutError(f"collect: overrides must be a YAML mapping of scenario fields, got {cfg.overrides!r}")
@@ -179,8 +180,6 @@ def base_prediction(model_path, features: np.ndarray, base_speed: float, cap: fl
     """(N,) the base's factor for each chunk: the model's (under ``cap``), or ``base_speed``."""
     if model_path is None:
         return np.full(len(features), min(base_speed, cap))
-    from rtvla.models.speed.load import load_speed_model
-
     return np.minimum(load_speed_model(model_path).predict(features), cap)
 
 
@@ -238,8 +237,6 @@ class Collection:
     # ------------------------------------------------------------ the loop
     def run(self) -> pd.DataFrame:
         """Run (or resume) every day; return the learning curve (``days.csv``)."""
-        from tqdm import tqdm
-
         cfg = self.cfg
         todo = sum(cfg.episodes - len(self.finished(d)) for d in range(cfg.days))
         bar = tqdm(total=cfg.days * cfg.episodes, initial=cfg.days * cfg.episodes - todo, unit="ep",
@@ -267,13 +264,9 @@ class Collection:
         return self.learning_curve()
 
     def _num_steps(self) -> int:
-        from rtvla.models.tasks import get_task
-
         return len(get_task(self.cfg.task).phases)
 
     def _run_day(self, day, done, memory, previous_times, pool, bar) -> OperatorMemory:
-        from rtvla.models.tasks import get_task
-
         cfg = self.cfg
         task = get_task(cfg.task)
         ends = task.phase_ends()
@@ -309,9 +302,6 @@ class Collection:
 
     def _finish_day(self, day: int, model) -> None:
         """The day's tables, then the regression on days 0..day."""
-        from rtvla.models.speed.regression import RegressionConfig, train
-        from rtvla.models.tasks import get_task
-
         cfg = self.cfg
         task = get_task(cfg.task)
         records = self.finished(day)
@@ -347,8 +337,6 @@ class Collection:
     # ------------------------------------------------------------ the curve
     def learning_curve(self) -> pd.DataFrame:
         """``days.csv``: one row per finished day (``DAY_COLUMNS``)."""
-        from rtvla.models.speed.load import load_speed_model
-
         out = []
         for day in range(self.cfg.days):
             path = self.day_dir(day) / "labels.parquet"

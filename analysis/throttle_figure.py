@@ -19,16 +19,15 @@ import json
 import sys
 import numpy as np
 
+from rtvla.analysis.collect import Collection, episode_spec
 from rtvla.analysis.plotting import save_figure
+from rtvla.analysis.rollout import build_scenario
+from rtvla.diagrams.closed_loop import run
+from rtvla.models.operator import OperatorMemory
 
 
 def replay(folder, day: int, episode: int):
     """The ``EpisodeResult`` of the stored episode, run again."""
-    from rtvla.analysis.collect import Collection, episode_spec
-    from rtvla.analysis.rollout import build_scenario
-    from rtvla.diagrams.closed_loop import run
-    from rtvla.models.operator import OperatorMemory
-
     collection = Collection.read(folder)
     cfg = collection.cfg
     record = json.loads(collection.episode_file(day, episode).read_text())

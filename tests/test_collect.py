@@ -6,7 +6,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from rtvla.analysis.collect import (COLLECTION_SEED_BASE, DAY_COLUMNS, CollectConfig, Collection, collection_seed,
+from rtvla.analysis.collect import (COLLECTION_SEED_BASE, DAY_COLUMNS, CollectConfig, collection_seed,
                                     episode_spec, failure_window_mask)
 from rtvla.analysis.rollout import RolloutError, build_scenario
 from rtvla.analysis.speed_dataset import FEATURE_COLUMNS
