@@ -102,8 +102,8 @@ def task_outcome(log: pd.DataFrame, scenario, interventions: list | None = None)
     judged = {1.0: "success", -1.0: "failure"}.get(float(last["monitor.outcome"]), "running")
     records = [dict(r, progress=float(np.clip(r["s"] / task.demo_time, 0.0, 1.0))) for r in interventions or []]
     completed = judged == "success"
-    # An intervention is a failure the episode went on from.
-    outcome = "failure" if records and judged != "running" else judged
+    # An intervention is a failure the episode went on from (``completed`` says whether it got to the end).
+    outcome = "failure" if records else judged
     done = log.index[log["monitor.outcome"] != 0]
     t_done = float(log.loc[done[0], "time"]) if len(done) else float("nan")
     failed = outcome == "failure" or bool(records)
