@@ -5,7 +5,7 @@ draws, per day (one line per collection, e.g. per task): the mean episode
 time of the completed episodes on the operator's clock (interventions' cost
 included) against the day's target; the interventions per episode; and the
 mean speed factor the chunks ran at (the labels) beside the day's base
-model's mean prediction; with ``--eval SWEEP`` (a ``rtvla sweep --grid
+model's mean prediction; with ``--eval SWEEP`` (repeatable; a ``rtvla sweep --grid
 speed.model=...`` over the day models on held-out seeds), a fourth panel:
 each day's model alone (no throttle) -- its success rate and the median
 cycle time of its successes. The numbers are the folders' ``days.csv``
@@ -77,8 +77,8 @@ def plot(curves: dict, path, evals: pd.DataFrame | None = None) -> Path:
                 ax.annotate(f"{r.success_rate:.0%}", (r.day, r.median_cycle_time), fontsize=7,
                             xytext=(0, 4), textcoords="offset points", ha="center")
         ax.set_ylabel("median cycle time of successes (s)\n(success rate marked)")
-        ax.set_title(f"the model trained on days 0..day, alone, {int(evals['episodes'].max())} held-out seeds",
-                     fontsize=8)
+        seeds = "/".join(str(int(n)) for n in evals.groupby("task")["episodes"].max())
+        ax.set_title(f"the model trained on days 0..day, alone, on {seeds} held-out seeds", fontsize=8)
     axes[0].set_ylabel("mean episode time (s)\n(with interventions' cost)")
     axes[1].set_ylabel("interventions per episode")
     axes[2].set_ylabel("mean speed factor (x demonstration)")
@@ -95,10 +95,11 @@ def main(argv=None) -> int:
     a = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     a.add_argument("folders", nargs="+", help="rtvla collect --out folders")
     a.add_argument("--out", required=True, help="the PNG")
-    a.add_argument("--eval", default=None, metavar="SWEEP",
-                   help="a sweep over the day models on held-out seeds (rtvla sweep --grid speed.model=...)")
+    a.add_argument("--eval", action="append", default=None, metavar="SWEEP",
+                   help="a sweep over the day models on held-out seeds (rtvla sweep --grid speed.model=...); "
+                        "repeatable, one per task")
     args = a.parse_args(argv)
-    evals = eval_curve(args.eval) if args.eval else None
+    evals = pd.concat([eval_curve(e) for e in args.eval], ignore_index=True) if args.eval else None
     if evals is not None:
         print("each day's model alone, held-out seeds:")
         print(evals.to_string(index=False, float_format=lambda v: f"{v:.3g}"))
