@@ -54,7 +54,8 @@ from rtvla.analysis.rollout import (EpisodeSpec, RolloutError, build_scenario, c
 from rtvla.diagrams.logs import json_safe
 
 SUMMARY_COLUMNS = ("episodes", "successes", "success_rate", "running", "median_cycle_time", "failures_precise",
-                   "median_failure_progress", "top_failure_phase", "top_failure_cause")
+                   "median_failure_progress", "top_failure_phase", "top_failure_cause", "completed",
+                   "interventions_per_episode", "median_episode_time")
 STORE_VERSION = 1
 
 
@@ -277,7 +278,12 @@ def summary_table(table: pd.DataFrame, by: list) -> pd.DataFrame:
     the monitor had not judged when ``duration`` ran out; ``median_cycle_time`` over the
     successes (nan without any); ``failures_precise`` the fraction of the
     failures that happened in a bottleneck phase (precise, contact, grasp);
-    ``median_failure_progress`` where in the task the failures happened."""
+    ``median_failure_progress`` where in the task the failures happened;
+    with interventions (``task.interventions``) ``completed`` counts the
+    episodes that passed every phase, ``interventions_per_episode`` is the
+    mean count, ``median_episode_time`` the median of the completed
+    episodes' times with the interventions' cost (without: 0 and the
+    successes' cycle time)."""
     rows = []
     for values, g in table.groupby(by, sort=True, dropna=False):
         values = values if isinstance(values, tuple) else (values,)
@@ -293,6 +299,10 @@ def summary_table(table: pd.DataFrame, by: list) -> pd.DataFrame:
             "median_failure_progress": float(failed["failure_progress"].median()) if len(failed) else float("nan"),
             "top_failure_phase": failed["failure_phase"].mode().iloc[0] if len(failed) else "",
             "top_failure_cause": failed["failure_cause"].mode().iloc[0] if len(failed) else "",
+            "completed": int(g["completed"].astype(bool).sum()) if "completed" in g else int(ok.sum()),
+            "interventions_per_episode": float(g["n_interventions"].mean()) if "n_interventions" in g else 0.0,
+            "median_episode_time": (float(g.loc[g["completed"].astype(bool), "episode_time"].median())
+                                    if "completed" in g and g["completed"].astype(bool).any() else float("nan")),
         })
     return pd.DataFrame(rows, columns=list(by) + list(SUMMARY_COLUMNS))
 
@@ -326,7 +336,7 @@ class SweepResult:
 
 def sweep(grid: SweepGrid, out, jobs: int | None = None, max_tasks_per_child: int = 4, shard=None,
           progress: bool = True, figures: bool = False, backend: str = "local",
-          address: str | None = None) -> SweepResult:
+          address: str | None = None, worker=None) -> SweepResult:
     """Run every episode of ``grid`` that the store under ``out`` lacks, storing
     each as it finishes, then write the combined tables.
 
@@ -346,6 +356,8 @@ def sweep(grid: SweepGrid, out, jobs: int | None = None, max_tasks_per_child: in
             ``rtvla.analysis.ray_backend``): the same store and rows.
         address: ``ray`` only: an existing cluster's address (default: a
             local Ray of ``jobs`` CPUs).
+        worker: runs one episode (``run_specs``'s ``worker``); e.g. one that
+            also records each chunk (``rtvla.analysis.speed_dataset``).
 
     Returns:
         A ``SweepResult``. If the run is interrupted or an episode raises, the
@@ -356,6 +368,8 @@ def sweep(grid: SweepGrid, out, jobs: int | None = None, max_tasks_per_child: in
         raise RolloutError(f"backend must be 'local' or 'ray', got {backend!r}")
     if address and backend != "ray":
         raise RolloutError("an address is for backend 'ray'")
+    if worker is not None and backend == "ray":
+        raise RolloutError("an episode worker of its own (e.g. --chunks) runs on backend 'local' only")
     if backend == "ray":
         from rtvla.analysis.ray_backend import check_installed, run_specs_ray
 
@@ -364,7 +378,7 @@ def sweep(grid: SweepGrid, out, jobs: int | None = None, max_tasks_per_child: in
         if jobs is None and not address:
             jobs = os.cpu_count() or 1
     else:
-        runner = run_specs
+        runner = functools.partial(run_specs, worker=worker)
         jobs = (os.cpu_count() or 1) if jobs is None else jobs
     check_workers(1 if jobs is None else jobs, max_tasks_per_child)  # None: the cluster's CPUs
     # Every grid point is built once here, so that a bad value fails before
@@ -380,7 +394,7 @@ def sweep(grid: SweepGrid, out, jobs: int | None = None, max_tasks_per_child: in
     result = None
     try:
         for spec, row in runner(todo, jobs, max_tasks_per_child, on_row=store.put, progress=progress,
-                                   desc="sweep", done_before=len(specs) - len(todo)):
+                                desc="sweep", done_before=len(specs) - len(todo)):
             done[spec.key_id()] = row
             n_run += 1
     finally:

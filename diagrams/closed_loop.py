@@ -37,6 +37,7 @@ from rtvla.diagrams.logs import chunk_table, frame_table, log_frame, policy_fail
 from rtvla.diagrams.plant_path import add_plant_path
 from rtvla.diagrams.scenario import Scenario, ScenarioError, validate
 from rtvla.diagrams.summary import summarize
+from rtvla.diagrams.throttle_wiring import add_throttle
 from rtvla.models import arm
 from rtvla.models.arm_kinematics import ToolKinematics
 from rtvla.models.tasks import get_task
@@ -160,10 +161,11 @@ def _world(s: Scenario) -> _World:
     return _World(task, objects, object_vector, ToolKinematics() if task else None)
 
 
-def add_server(b: DiagramBuilder, s: Scenario, model, task) -> _Server:
+def add_server(b: DiagramBuilder, s: Scenario, model, task, kinematics=None) -> _Server:
     """The server side: the policy, the speed adapter and the retimer, wired
-    policy -> adapter -> retimer (the frame, the joint reading and the
-    request are the caller's to connect)."""
+    policy -> adapter and policy -> retimer (the frame, the joint reading, the
+    request and the speed factors into the retimer, which a throttle may
+    come between, are the caller's to connect: ``connect_speed``)."""
     align = (dict(t_camera=s.delays.t_camera, t_readout=s.delays.t_readout, t_proprio=s.delays.t_proprio,
                   fps=s.camera.fps) if s.policy.compensate_delays else None)
     policy = b.AddNamedSystem("policy", AsyncPolicy(
@@ -172,13 +174,32 @@ def add_server(b: DiagramBuilder, s: Scenario, model, task) -> _Server:
     schedule = None
     if task and s.speed.transit_factor > 0:
         schedule = task.speed_schedule(transit=s.speed.transit_factor, other=s.speed.factor)
-    adapter = b.AddNamedSystem("speed_adapter", SpeedAdapter(s.speed.factor, schedule=schedule))
+    speed_model = None
+    if s.speed.kind == "learned":
+        # Here, not at the top: it imports torch (seconds), which only a
+        # learned-speed run needs (docs/design.md, Layout).
+        from rtvla.models.speed.load import load_speed_model, shipped_model_path
+
+        speed_model = load_speed_model(s.speed.model or shipped_model_path(task.name))
+    adapter = b.AddNamedSystem("speed_adapter", SpeedAdapter(s.speed.factor, schedule=schedule, model=speed_model,
+                                                             cap=s.speed.cap, kinematics=kinematics))
     retimer = b.AddNamedSystem("retimer", TemporalRetimer(s.retimer.method, limits=s.retimer.limits(),
                                                           **s.retimer.options()))
     b.Connect(policy.GetOutputPort("chunk"), adapter.GetInputPort("chunk"))
     b.Connect(policy.GetOutputPort("chunk"), retimer.GetInputPort("chunk"))
-    b.Connect(adapter.GetOutputPort("speed_factors"), retimer.GetInputPort("speed_factors"))
     return _Server(policy, adapter, retimer)
+
+
+def connect_speed(b: DiagramBuilder, s: Scenario, server: _Server, world: _World, plant: PlantPorts, progress):
+    """The speed adapter's factors into the retimer, through the scenario's
+    throttle if it has one (a person's throttle on the factors, under
+    ``speed.cap``); returns the throttle's port (None without one)."""
+    speed_factors, throttle = server.adapter.GetOutputPort("speed_factors"), None
+    if s.throttle.kind:
+        speed_factors, throttle = add_throttle(b, s, world.task, world.objects, plant.q, progress, speed_factors,
+                                               world.kinematics)
+    b.Connect(speed_factors, server.retimer.GetInputPort("speed_factors"))
+    return throttle
 
 
 def add_executor(b: DiagramBuilder, s: Scenario, q0) -> ChunkExecutor:
@@ -203,13 +224,14 @@ def add_command(b: DiagramBuilder, s: Scenario, q0, sample_period: float) -> tup
 
 
 def add_world(b: DiagramBuilder, s: Scenario, world: _World, plant: PlantPorts, camera: DelayedCamera,
-              executor: ChunkExecutor) -> TaskMonitor:
+              executor: ChunkExecutor) -> tuple[TaskMonitor, object]:
     """What the camera films (the arm, and the task's objects), and the task
-    monitor (returned; None without a task) fed by the arm and the executor."""
+    monitor fed by the arm and the executor; returns the monitor and the
+    plan's progress port (the executor's ``s``), both None without a task."""
     task, n = world.task, arm.NUM_JOINTS
     if not task:
         b.Connect(plant.q, camera.GetInputPort("world"))
-        return None
+        return None, None
     objs = b.AddNamedSystem("objects", ConstantVectorSource(world.object_vector))
     scene = b.AddNamedSystem("world", concatenate([n, world.object_vector.size]))
     b.Connect(plant.q, scene.get_input_port(0))
@@ -217,7 +239,8 @@ def add_world(b: DiagramBuilder, s: Scenario, world: _World, plant: PlantPorts, 
     b.Connect(scene.get_output_port(), camera.GetInputPort("world"))
     time_limit = s.task.time_limit_factor * task.demo_time / s.speed.factor + 2.0
     monitor = b.AddNamedSystem("monitor", TaskMonitor(task, world.objects, s.servo_period, time_limit,
-                                                      kinematics=world.kinematics))
+                                                      kinematics=world.kinematics,
+                                                      interventions=s.task.interventions))
     b.Connect(plant.q, monitor.GetInputPort("q"))
     b.Connect(plant.v, monitor.GetInputPort("v"))
     fields = ChunkExecutor.STATUS_FIELDS
@@ -229,11 +252,11 @@ def add_world(b: DiagramBuilder, s: Scenario, world: _World, plant: PlantPorts, 
     b.Connect(executor.GetOutputPort("status"), pick.get_input_port())
     b.Connect(pick.GetOutputPort("s"), monitor.GetInputPort("progress"))
     b.Connect(pick.GetOutputPort("policy_timeout"), monitor.GetInputPort("policy_timeout"))
-    return monitor
+    return monitor, pick.GetOutputPort("s")
 
 
 def _log_signals(plant: PlantPorts, sensor: SensorPorts, camera, server: _Server, executor, command, mpc,
-                 monitor) -> list:
+                 monitor, throttle=None) -> list:
     """(port, column names) of every logged vector signal, in log order."""
     n = arm.NUM_JOINTS
     signals = [
@@ -256,6 +279,8 @@ def _log_signals(plant: PlantPorts, sensor: SensorPorts, camera, server: _Server
                         + _indexed("command.code", n) + _indexed("command.q_estimate", n)))
     if monitor is not None:
         signals.append((monitor.GetOutputPort("status"), [f"monitor.{f}" for f in TaskMonitor.STATUS_FIELDS]))
+    if throttle is not None:
+        signals.append((throttle, ["throttle.value"]))
     return signals
 
 
@@ -307,12 +332,13 @@ def build(s: Scenario, record_command_inputs: bool = False) -> ClosedLoop:
     world = _world(s)
     camera = b.AddNamedSystem("camera", DelayedCamera(n + world.object_vector.size, s.camera.fps,
                                                        s.delays.t_camera, s.delays.t_readout, s.camera.phase))
-    server = add_server(b, s, chunk_model(s, q0, world.kinematics), world.task)
+    server = add_server(b, s, chunk_model(s, q0, world.kinematics), world.task, world.kinematics)
     executor = add_executor(b, s, q0)
     command, mpc = add_command(b, s, q0, sample_period)
 
     b.Connect(plant.q_read, sensor.q_true)
-    monitor = add_world(b, s, world, plant, camera, executor)
+    monitor, progress = add_world(b, s, world, plant, camera, executor)
+    throttle = connect_speed(b, s, server, world, plant, progress)
     # Server inputs, the seam, and the client.
     b.Connect(camera.GetOutputPort("frame"), server.policy.GetInputPort("frame"))
     b.Connect(sensor.reading, server.policy.GetInputPort("joint_reading"))
@@ -323,7 +349,8 @@ def build(s: Scenario, record_command_inputs: bool = False) -> ClosedLoop:
     b.Connect(sensor.reading, command.joint_reading)
     b.Connect(command.command, plant.command)
 
-    logger, columns = add_logger(b, _log_signals(plant, sensor, camera, server, executor, command, mpc, monitor), h)
+    logger, columns = add_logger(b, _log_signals(plant, sensor, camera, server, executor, command, mpc, monitor,
+                                                throttle), h)
     recorders = add_recorders(b, {"reference": executor.GetOutputPort("reference"),
                                   "joint_reading": sensor.reading} if record_command_inputs else {}, h)
     diagram = b.Build()
@@ -345,6 +372,7 @@ class EpisodeResult:
         frames: one row per camera exposure.
         summary: headline figures (see ``rtvla.diagrams.summary``).
         wall_time: seconds of computer time the simulation took.
+        splices: the executor's records of every chunk received (``splice_log``).
     """
 
     scenario: Scenario
@@ -353,6 +381,7 @@ class EpisodeResult:
     frames: "object"
     summary: dict
     wall_time: float
+    splices: list = None
 
 
 def simulate(loop: ClosedLoop, progress: Callable[[float], None] | None = None,
@@ -366,6 +395,8 @@ def simulate(loop: ClosedLoop, progress: Callable[[float], None] | None = None,
     """
     sim = Simulator(loop.diagram)
     loop.set_initial_state(sim.get_mutable_context())
+    if loop.scenario.realtime_rate > 0:  # paced to the wall clock (a person at the throttle)
+        sim.set_target_realtime_rate(loop.scenario.realtime_rate)
     t_end = loop.scenario.duration
     start = _time.perf_counter()
     sim.Initialize()
@@ -396,8 +427,10 @@ def run(s: Scenario, progress: Callable[[float], None] | None = None) -> Episode
     splices = loop.executor.splice_log(loop.executor.GetMyContextFromRoot(context))
     chunks = policy_failures(chunk_table(splices), loop.policy.failures)
     frames = frame_table(log)
-    summary = summarize(log, chunks, s, wall_time=wall)
+    records = loop.monitor.intervention_records(loop.monitor.GetMyContextFromRoot(context)) if loop.monitor else None
+    summary = summarize(log, chunks, s, wall_time=wall, interventions=records)
     if loop.policy.failures:
         summary["policy_failures"] = "; ".join(f"request {f['request_id']} at t = {f['t']:.3f} s: {f['kind']}: "
                                                f"{f['reason']}" for f in loop.policy.failures)
-    return EpisodeResult(scenario=s, log=log, chunks=chunks, frames=frames, summary=summary, wall_time=wall)
+    return EpisodeResult(scenario=s, log=log, chunks=chunks, frames=frames, summary=summary, wall_time=wall,
+                         splices=splices)

@@ -33,7 +33,7 @@ from rtvla.models.mpc.problem import MpcLimits, MpcWeights
 from rtvla.models.retiming import DEFAULT_A_MAX, DEFAULT_V_MAX, METHODS as RETIMING_METHODS, RetimingLimits
 from rtvla.models.servo.effects import check_effects, reading_shift
 from rtvla.models.servo.lag import DEFAULT_SERVO_PERIOD, DEFAULT_TAU
-from rtvla.models.tasks import tasks
+from rtvla.models.tasks import INTERVENTION_TIME, tasks
 
 
 class ScenarioError(ValueError):
@@ -188,10 +188,51 @@ class SpeedConfig:
     transit_factor: with a task, > 0 runs its transit phases at this factor
         instead (a phase-scheduled baseline: ``SpeedAdapter(schedule=...)``
         from the demonstration's phase annotations); 0 = ``factor`` everywhere.
+    kind: ``constant`` (``factor``, or the schedule) or ``learned``: a speed
+        model decides each chunk's factor, times ``factor``
+        (``rtvla.systems.server.speed_adapter``).
+    model: ``learned``: the model file; empty = the one rtvla ships for the
+        task (``rtvla.models.speed.load.shipped_model_path``).
+    cap: the largest factor over the demonstration, whatever the model and a
+        throttle (``throttle``) say (an absolute safety bound, e.g. 3 or 4).
     """
 
     factor: float = 1.0
     transit_factor: float = 0.0
+    kind: str = "constant"
+    model: str = ""
+    cap: float = 4.0
+
+
+@dataclass
+class ThrottleConfig:
+    """A throttle on the speed model's prediction (paper, section 5.2;
+    ``rtvla.systems.server.speed_throttle``).
+
+    Args:
+        kind: ``""`` -- none; ``operator`` -- a simulated person watching the
+            robot (``rtvla.systems.world.throttle_operator``, who needs a
+            task); ``keyboard`` -- a person at this terminal
+            (``rtvla.systems.world.keyboard_throttle``; needs
+            ``realtime_rate`` > 0).
+        bound: the throttle changes the speed by at most this factor either
+            way relative to the model's prediction (> 1).
+        reaction_mean, reaction_spread: the operator's reaction time (s):
+            uniform in mean +- spread, drawn per decision (seeded by ``seed``).
+        period: how often the operator (or the key reader) acts (s).
+        lever: the operator's memory: one lever position in [-1, 1] per step
+            of the task (``rtvla.models.operator.OperatorMemory``); empty =
+            a person new to the task (all 0).
+        lead: the operator's lead distance (m).
+    """
+
+    kind: str = ""
+    bound: float = 1.5
+    reaction_mean: float = 0.3
+    reaction_spread: float = 0.1
+    period: float = 0.02
+    lever: list[float] = field(default_factory=list)
+    lead: float = 0.02
 
 
 @dataclass
@@ -351,10 +392,18 @@ class TaskConfig:
             then follows a generated demonstration path.
         time_limit_factor: the episode times out after this many times the
             demonstration's duration at the scenario's speed, plus 2 s.
+        interventions: a failure (tolerance missed, contact too fast) is
+            counted and the episode goes on from that phase's goal, as when
+            a person steps in (``rtvla.systems.world.task_monitor``); false:
+            the first failure ends the episode.
+        intervention_time: what one intervention costs on the episode's
+            clock (s; default ``rtvla.models.tasks.INTERVENTION_TIME``, which says why).
     """
 
     name: str = ""
     time_limit_factor: float = 1.5
+    interventions: bool = False
+    intervention_time: float = INTERVENTION_TIME
 
 
 @dataclass
@@ -367,6 +416,9 @@ class Scenario:
         seed: seeds everything random (demonstration path, latencies).
         servo_period: h, the client's clock (s); ``rtvla.models.servo.lag.DEFAULT_SERVO_PERIOD``.
         initial_q: the arm's rest pose at t = 0 (rad); empty = the arm's home pose.
+        realtime_rate: pace the simulation to the wall clock at this rate
+            (1 = real time, Drake's ``Simulator.set_target_realtime_rate``);
+            0 = as fast as it goes.
     """
 
     name: str = "default"
@@ -374,6 +426,7 @@ class Scenario:
     seed: int = 0
     servo_period: float = DEFAULT_SERVO_PERIOD
     initial_q: list[float] = field(default_factory=list)
+    realtime_rate: float = 0.0
     plant: PlantConfig = field(default_factory=PlantConfig)
     delays: DelaysConfig = field(default_factory=DelaysConfig)
     camera: CameraConfig = field(default_factory=CameraConfig)
@@ -384,6 +437,7 @@ class Scenario:
     executor: ExecutorConfig = field(default_factory=ExecutorConfig)
     command: CommandConfig = field(default_factory=CommandConfig)
     task: TaskConfig = field(default_factory=TaskConfig)
+    throttle: ThrottleConfig = field(default_factory=ThrottleConfig)
 
 
 # ------------------------------------------------------------------ loading
@@ -615,6 +669,7 @@ def validate(s: Scenario, num_joints: typing.Optional[int] = None) -> None:
              "must be 0 (automatic) or >= 2 ticks", s.executor.capacity)
     _one_of(s, "plant.kind", ("arm", "lag"))
     _validate_policy(s)
+    _validate_speed(s)
     _validate_retimer(s, num_joints)
     _one_of(s, "executor.on_invalid_chunk", ON_INVALID_CHUNK)
     _one_of(s, "executor.mode", EXECUTOR_MODES)
@@ -629,6 +684,35 @@ def validate(s: Scenario, num_joints: typing.Optional[int] = None) -> None:
     _require(all(math.isfinite(x) for x in s.initial_q), "initial_q", "must be finite", s.initial_q)
     _validate_effects(s, num_joints)
 
+
+
+def _validate_speed(s: Scenario) -> None:
+    """The speed model, its cap, the throttle and the wall-clock pace."""
+    _nonnegative(s, "task.intervention_time", "realtime_rate")
+    _one_of(s, "throttle.kind", ("", "operator", "keyboard"))
+    _require(math.isfinite(s.throttle.bound) and s.throttle.bound > 1, "throttle.bound",
+             "must be a finite number > 1", s.throttle.bound)
+    _positive(s, "throttle.period")
+    _nonnegative(s, "throttle.reaction_spread", "throttle.lead")
+    _require(s.throttle.reaction_spread < s.throttle.reaction_mean, "throttle.reaction_spread",
+             f"must be below throttle.reaction_mean ({s.throttle.reaction_mean} s)", s.throttle.reaction_spread)
+    _require(s.throttle.kind != "operator" or bool(s.task.name), "throttle.kind",
+             "'operator' needs a task (the person watches its steps)", s.throttle.kind)
+    _require(s.throttle.kind != "keyboard" or s.realtime_rate > 0, "throttle.kind",
+             "'keyboard' needs realtime_rate > 0 (a person drives at the wall clock's pace)", s.throttle.kind)
+    _require(all(math.isfinite(x) and -1 <= x <= 1 for x in s.throttle.lever), "throttle.lever",
+             "entries must be in [-1, 1]", s.throttle.lever)
+    if s.throttle.lever and s.task.name:
+        n_steps = len(tasks()[s.task.name].phases)
+        _require(len(s.throttle.lever) == n_steps, "throttle.lever",
+                 f"must have one entry per step of task {s.task.name!r} ({n_steps}), or none", s.throttle.lever)
+    _one_of(s, "speed.kind", ("constant", "learned"))
+    _positive(s, "speed.cap")
+    if s.speed.kind == "learned":
+        _require(s.speed.transit_factor == 0, "speed.transit_factor", "must be 0 with speed.kind learned",
+                 s.speed.transit_factor)
+        _require(bool(s.speed.model) or bool(s.task.name), "speed.model",
+                 "must name a model file without a task (rtvla ships one per task)", s.speed.model)
 
 def _validate_policy(s: Scenario) -> None:
     """The task, the speed, the policy and its demonstration."""

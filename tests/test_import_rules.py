@@ -116,11 +116,14 @@ def test_server_side_imports_nothing_of_the_client_side():
 # numba and torch (seconds on these machines): the one exception, and it
 # concerns only the CLI, which nothing imports.
 LAZY_BY_DESIGN = {"rtvla.cli"}
+# Modules that import torch (seconds) at their top: loaded
+# where they are used, so that a run that needs none of them does not pay.
+LAZY_TARGETS = {"rtvla.models.speed.load"}
 
 
 def test_project_imports_stand_at_module_level():
     bad = sorted({f"{m}:{line} imports {t} inside a function or block" for m, edges in EDGES.items()
-                  if m not in LAZY_BY_DESIGN for t, line, top in edges if not top})
+                  if m not in LAZY_BY_DESIGN for t, line, top in edges if not top and t not in LAZY_TARGETS})
     assert not bad, "\n".join(bad)
 
 

@@ -20,6 +20,9 @@ Commands:
   figures of an episode table.
 - ``rtvla bound RUN_DIR [--out DIR]``: the upper-bound analysis of a run
   (motion-bound, control-bound, slack; per-phase bounds; figures).
+- ``rtvla collect --task T --days D --episodes E --out DIR``: throttle data
+  collection in days (the simulated operator, a regression trained each day
+  and deployed the next; ``rtvla.analysis.collect``).
 
 Every command is a thin layer over the library (``rtvla.diagrams``), so what
 it does can be done from Python too.
@@ -129,6 +132,10 @@ def _simulate(args) -> int:
                   f"({s['failure_cause']}), progress {s['progress']:.0%}")
         else:
             print(f"  {s['task']}: not finished when the episode ended, progress {s['progress']:.0%}")
+        if s.get("n_interventions"):
+            print(f"  {s['n_interventions']} interventions (" + ", ".join(
+                f"{r['phase']} at {r['time']:.2f} s, {r['cause']}" for r in s["interventions"])
+                + f"); episode time {s['episode_time']:.2f} s with their cost")
     if s["policy_timeout"]:
         print(f"  policy timeout at t = {s['policy_timeout_time']:.3f} s: a request went unanswered past the "
               f"executor's deadline; the arm finished its plan and held")
@@ -396,8 +403,16 @@ def _sweep(args) -> int:
     shard = parse_shard(args.shard) if args.shard else None
     _output_folder(args.out)
     try:
+        worker = None
+        if args.chunks:
+            import functools
+
+            from rtvla.analysis.speed_dataset import record_episode
+
+            worker = functools.partial(record_episode, chunk_dir=os.path.join(args.out, "chunks"))
         result = sweep(grid, args.out, jobs=args.jobs, max_tasks_per_child=args.max_tasks_per_child, shard=shard,
-                       progress=not args.quiet, figures=args.figures, backend=args.backend, address=args.address)
+                       progress=not args.quiet, figures=args.figures, backend=args.backend, address=args.address,
+                       worker=worker)
     except KeyboardInterrupt:
         print(f"rtvla sweep: interrupted; the finished episodes are in {args.out}/episodes: rerun the same "
               f"command to resume", file=sys.stderr)
@@ -662,6 +677,9 @@ def make_parser() -> argparse.ArgumentParser:
                     help="--backend ray: an existing Ray cluster (auto, HOST:6379 or ray://HOST:10001); its nodes "
                          "need rtvla installed; --jobs then defaults to the cluster's CPUs")
     _add_episode_args(sw)
+    sw.add_argument("--chunks", action="store_true",
+                    help="also write every chunk's speed-model features and outcome to OUT/chunks/ "
+                         "(the speed models' data, rtvla.analysis.speed_dataset)")
     sw.add_argument("--out", required=True, metavar="DIR", help="the sweep's folder; rerun with it to resume")
     sw.set_defaults(func=_sweep)
 
@@ -691,6 +709,9 @@ def make_parser() -> argparse.ArgumentParser:
     bd.add_argument("run_dir", metavar="RUN_DIR", help="the run's folder")
     bd.add_argument("--out", metavar="DIR", default=None, help="output folder (default: RUN_DIR)")
     bd.set_defaults(func=_bound)
+    from rtvla import cli_collect
+
+    cli_collect.add_parsers(sub)
     return p
 
 
