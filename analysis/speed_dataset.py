@@ -37,7 +37,10 @@ import numpy as np
 import pandas as pd
 
 from rtvla.analysis.rollout import EpisodeSpec, RolloutError, build_scenario, episode_row
+from rtvla.diagrams.closed_loop import run
+from rtvla.models.arm_kinematics import ToolKinematics
 from rtvla.models.speed.features import FEATURE_NAMES, FEATURE_VERSION, chunk_features
+from rtvla.models.tasks import get_task
 
 CHUNK_COLUMNS = ("task", "seed", "speed", "chunk_id", "t_request", "t_start", "t_answer", "s_start", "factor",
                  "feature_version", "outcome", "success", "failure_time", "failure_s", "demo_time")
@@ -47,7 +50,6 @@ FEATURE_COLUMNS = tuple(f"f_{n}" for n in FEATURE_NAMES)
 @functools.cache
 def _kinematics():
     # One per worker process: building it costs a MultibodyPlant.
-    from rtvla.models.arm_kinematics import ToolKinematics
 
     return ToolKinematics()
 
@@ -75,8 +77,6 @@ def chunk_rows(spec: EpisodeSpec, splices: list, row: dict, demo_time: float) ->
 
 def record_episode(spec: EpisodeSpec, chunk_dir) -> dict:
     """Run ``spec``'s episode, write its chunk file into ``chunk_dir``, return its row."""
-    from rtvla.diagrams.closed_loop import run
-    from rtvla.models.tasks import get_task
 
     result = run(build_scenario(spec))
     row = episode_row(spec, result.summary, result.log)

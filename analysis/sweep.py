@@ -48,6 +48,7 @@ import numpy as np
 import pandas as pd
 
 from rtvla.analysis.figures import write_figures
+from rtvla.analysis.ray_backend import check_installed, run_specs_ray
 from rtvla.analysis.rollout import (EpisodeSpec, RolloutError, build_scenario, canonical_overrides, check_delay_scale,
                                     check_mode, check_overrides, check_plant, check_speed, check_workers, order_columns,
                                     parse_value, resolve_task, run_specs)
@@ -371,7 +372,6 @@ def sweep(grid: SweepGrid, out, jobs: int | None = None, max_tasks_per_child: in
     if worker is not None and backend == "ray":
         raise RolloutError("an episode worker of its own (e.g. --chunks) runs on backend 'local' only")
     if backend == "ray":
-        from rtvla.analysis.ray_backend import check_installed, run_specs_ray
 
         check_installed()
         runner = functools.partial(run_specs_ray, address=address)

@@ -102,7 +102,7 @@ def test_an_out_the_system_refuses_is_refused_before_the_run(out, monkeypatch, c
 
 
 def test_the_out_probe_leaves_nothing_behind(tmp_path):
-    from rtvla.cli import _output_folder
+    from rtvla.cli_paths import output_folder as _output_folder
 
     target = tmp_path / "a" / "b"
     assert _output_folder(target) == target

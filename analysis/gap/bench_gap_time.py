@@ -24,12 +24,13 @@ import tempfile
 import time
 from pathlib import Path
 
+from rtvla.analysis.gap.data import write_arm_log
+from rtvla.analysis.gap.synthetic import make_log
+
 HIDDEN = (("lag_tau", {"tau": 0.20}), ("dead_time", {"d": 0.015}))
 
 
 def write_log(path: Path, seed: int = 3) -> None:
-    from rtvla.analysis.gap.data import write_arm_log
-    from rtvla.analysis.gap.synthetic import make_log
 
     s = make_log(HIDDEN, seed=seed, duration=25.0, sample=0.005, num_joints=6)
     write_arm_log(path, s.log)

@@ -44,6 +44,7 @@ from threadpoolctl import threadpool_limits
 
 from rtvla.analysis.gap.model import (EFFECTS, ServoModel, command_grid, link_grid, predict_camera, predict_readings,
                                       simulate_grid)
+from rtvla.analysis.gap.words import bound_flags
 from rtvla.models import arm as arm_model
 from rtvla.models.arguments import whole_number
 from rtvla.models.servo.lag import DEFAULT_TAU
@@ -669,7 +670,6 @@ def _widened(c: CandidateSet, data, nominal, fitted, before, max_nfev) -> Candid
     """``c`` refitted with the wider bounds (``Param.widen``) of every
     parameter fitted at a search bound that is only a search convenience;
     ``c`` itself if there is none."""
-    from rtvla.analysis.gap.words import bound_flags
 
     wide = dict(c.bounds)
     for e in c.names:

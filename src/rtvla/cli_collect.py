@@ -4,16 +4,17 @@ from __future__ import annotations
 
 import sys
 
+from rtvla.cli_paths import output_folder
+
 
 def _collect(args) -> int:
     from rtvla.analysis.collect import CollectConfig, Collection
-    from rtvla.cli import _output_folder
 
     cfg = CollectConfig(task=args.task, days=args.days, episodes=args.episodes, plant=args.plant,
                         base_speed=args.base_speed, cap=args.cap, bound=args.bound,
                         window_before=args.window_before, window_after=args.window_after, epochs=args.epochs,
                         train_seed=args.train_seed, overrides=args.set or "")
-    _output_folder(args.out)
+    output_folder(args.out)
     try:
         curve = Collection(cfg, args.out, progress=not args.quiet,
                            max_tasks_per_child=args.max_tasks_per_child).run()

@@ -46,6 +46,7 @@ import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
+from rtvla.models.arm_kinematics import ToolKinematics
 from rtvla.models.speed.features import chunk_features
 from rtvla.systems.messages import SpeedProfile
 
@@ -76,7 +77,6 @@ class SpeedAdapter(LeafSystem):
         self.cap = float(cap)
         self._kin = None
         if model is not None:
-            from rtvla.models.arm_kinematics import ToolKinematics
 
             self._kin = kinematics or ToolKinematics()
         self._chunk = self.DeclareAbstractInputPort("chunk", AbstractValue.Make(None))
