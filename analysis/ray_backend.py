@@ -17,10 +17,9 @@ interrupt loses only the running ones.
 
 from __future__ import annotations
 
-import sys
 from typing import Callable, Iterable, Iterator
 
-from rtvla.analysis.rollout import EpisodeSpec, RolloutError, run_episode
+from rtvla.analysis.rollout import EpisodeProgress, EpisodeSpec, RolloutError, run_episode
 
 WALL_CLOCK_COLUMNS = ("wall_time", "realtime_factor")
 
@@ -52,8 +51,6 @@ def run_specs_ray(specs: Iterable[EpisodeSpec], jobs: int | None = None, max_tas
     """``run_specs`` on Ray: yield ``(spec, row)`` as each episode finishes,
     after ``on_row``. An episode that raises stops the run: the running ones
     are waited for (and reported), then its exception is raised."""
-    from tqdm import tqdm
-
     ray = _ray()
     todo = list(specs)
     if not todo:
@@ -68,11 +65,9 @@ def run_specs_ray(specs: Iterable[EpisodeSpec], jobs: int | None = None, max_tas
     try:
         workers = int(jobs or ray.cluster_resources().get("CPU", 1))
         task = ray.remote(num_cpus=1, max_calls=max_tasks_per_child)(_episode)
-        bar = tqdm(total=len(todo) + done_before, initial=done_before, desc=desc, unit="ep", file=sys.stderr,
-                   disable=not progress, dynamic_ncols=True)
+        bar = EpisodeProgress(len(todo) + done_before, done_before, desc, progress)
         running: dict = {}
         stop: BaseException | None = None
-        n_ok = n_done = 0
         try:
             while todo or running:
                 while todo and stop is None and len(running) < workers:
@@ -86,8 +81,7 @@ def run_specs_ray(specs: Iterable[EpisodeSpec], jobs: int | None = None, max_tas
                     if isinstance(stop, KeyboardInterrupt):
                         raise
                     stop = e
-                    bar.write(f"interrupted: finishing the {len(running)} running episode(s) "
-                              "(Ctrl-C again to abandon them)", file=sys.stderr)
+                    bar.interrupted(len(running))
                     continue
                 for ref in ready:
                     spec = running.pop(ref)
@@ -96,12 +90,7 @@ def run_specs_ray(specs: Iterable[EpisodeSpec], jobs: int | None = None, max_tas
                     except ray.exceptions.RayTaskError as e:
                         stop = stop or e.as_instanceof_cause()
                         continue
-                    n_ok += bool(row["success"])
-                    n_done += 1
-                    bar.set_postfix_str(f"success {n_ok}/{n_done}", refresh=False)
-                    bar.update(1)
-                    if on_row is not None:
-                        on_row(spec, row)
+                    bar.finished(spec, row, on_row)
                     yield spec, row
             if stop is not None:
                 raise stop

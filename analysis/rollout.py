@@ -494,6 +494,32 @@ def _worker_pool(workers: int, max_tasks_per_child: int):
                                                      maxtasksperchild=max_tasks_per_child)
 
 
+
+class EpisodeProgress:
+    """The progress bar of a run of episodes (either back-end): one step per
+    finished episode, with the success count so far."""
+
+    def __init__(self, total: int, done_before: int, desc: str, progress: bool):
+        self.bar = tqdm(total=total, initial=done_before, desc=desc, unit="ep", file=sys.stderr,
+                        disable=not progress, dynamic_ncols=True)
+        self.n_ok = self.n_done = 0
+
+    def finished(self, spec: EpisodeSpec, row: dict, on_row=None) -> None:
+        """Count ``row`` and hand it to ``on_row`` (the store)."""
+        self.n_ok += bool(row["success"])
+        self.n_done += 1
+        self.bar.set_postfix_str(f"success {self.n_ok}/{self.n_done}", refresh=False)  # before update(), which draws
+        self.bar.update(1)
+        if on_row is not None:
+            on_row(spec, row)
+
+    def interrupted(self, running: int) -> None:
+        self.bar.write(f"interrupted: finishing the {running} running episode(s) (Ctrl-C again to abandon them)",
+                       file=sys.stderr)
+
+    def close(self) -> None:
+        self.bar.close()
+
 def run_specs(specs: Iterable[EpisodeSpec], jobs: int = 2, max_tasks_per_child: int = 4,
               on_row: Callable[[EpisodeSpec, dict], None] | None = None,
               progress: bool = True, desc: str = "episodes",
@@ -528,11 +554,10 @@ def run_specs(specs: Iterable[EpisodeSpec], jobs: int = 2, max_tasks_per_child: 
     if not todo:
         return
     workers = min(jobs, len(todo))
-    bar = tqdm(total=len(todo) + done_before, initial=done_before, desc=desc, unit="ep", file=sys.stderr,
-               disable=not progress, dynamic_ncols=True)
+    bar = EpisodeProgress(len(todo) + done_before, done_before, desc, progress)
     pool = _worker_pool(workers, max_tasks_per_child)
     finished: queue.Queue = queue.Queue()
-    in_flight = n_ok = n_done = 0
+    in_flight = 0
     stop: BaseException | None = None
     try:
         while True:
@@ -553,19 +578,13 @@ def run_specs(specs: Iterable[EpisodeSpec], jobs: int = 2, max_tasks_per_child: 
                 if isinstance(stop, KeyboardInterrupt):
                     raise  # the second one: abandon the running episodes
                 stop = e
-                bar.write(f"interrupted: finishing the {in_flight} running episode(s) "
-                          "(Ctrl-C again to abandon them)", file=sys.stderr)
+                bar.interrupted(in_flight)
                 continue
             in_flight -= 1
             if exc is not None:
                 stop = stop or exc
                 continue
-            n_ok += bool(row["success"])
-            n_done += 1
-            bar.set_postfix_str(f"success {n_ok}/{n_done}", refresh=False)  # before update(), which draws
-            bar.update(1)
-            if on_row is not None:
-                on_row(spec, row)
+            bar.finished(spec, row, on_row)
             yield spec, row
         if stop is not None:
             raise stop
