@@ -39,7 +39,7 @@ import torch
 
 from rtvla.models.speed.mlp import SpeedMlp, fit, standardisation
 from rtvla.models.speed.model_file import SpeedModelError, save_model_file
-from rtvla.models.speed.regression import _as_matrix
+from rtvla.models.speed.regression import _as_matrix, feature_mask
 
 DEFAULT_CANDIDATES = (1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0)
 
@@ -48,16 +48,18 @@ DEFAULT_CANDIDATES = (1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0)
 class FailureRateConfig:
     """hidden, epochs, lr, weight_decay, seed: the network and its training;
     window: the label window (s of demonstration time); candidates: the
-    factors scored at run time; threshold: the tolerated failure probability."""
+    factors scored at run time; threshold: the tolerated failure probability;
+    ignore: names of features (``FEATURE_NAMES``) the model must not use."""
 
     hidden: tuple = (32, 32)
     epochs: int = 600
     lr: float = 3e-3
     weight_decay: float = 1e-3
     seed: int = 0
-    window: float = 3.0
+    window: float = 1.5
     candidates: tuple = DEFAULT_CANDIDATES
     threshold: float = 0.1
+    ignore: tuple = ()
 
 
 def failure_labels(s_start, failure_s, window: float) -> np.ndarray:
@@ -134,7 +136,7 @@ def train(features, factors, labels, config: FailureRateConfig = FailureRateConf
         raise ValueError(f"failure-rate model: factors and labels must be N = {x.shape[0]} values, factors > 0")
     inp = np.column_stack([x, np.log(f)])
     mean, std = standardisation(inp)
-    net = SpeedMlp(inp.shape[1], config.hidden, mean, std)
+    net = SpeedMlp(inp.shape[1], config.hidden, mean, std, feature_mask(config.ignore, extra=1))
     bce = torch.nn.BCEWithLogitsLoss()
 
     def loss(out, target, w):

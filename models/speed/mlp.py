@@ -1,10 +1,11 @@
 """The small network both speed models use: standardise, two tanh layers, one output.
 
-``SpeedMlp(num_inputs, hidden, mean, std)``: ``forward(x)`` maps (N,
+``SpeedMlp(num_inputs, hidden, mean, std, mask)``: ``forward(x)`` maps (N,
 num_inputs) to (N,) -- a log speed factor for the regression model, a
 failure logit for the failure-rate model. ``mean``/``std`` (from the
-training inputs) are buffers, so they travel in the state dict and a loaded
-model standardises exactly as the trained one did.
+training inputs) and ``mask`` (1 = use the input, 0 = ignore it: it is
+zeroed after standardising) are buffers, so they travel in the state dict
+and a loaded model sees exactly what the trained one did.
 
 ``fit(net, x, y, loss, epochs, lr, weight_decay, seed)``: full-batch Adam
 (the datasets are a few tens of thousands of rows: one batch is fast and
@@ -18,7 +19,7 @@ import torch
 
 
 class SpeedMlp(torch.nn.Module):
-    def __init__(self, num_inputs: int, hidden=(32, 32), mean=None, std=None):
+    def __init__(self, num_inputs: int, hidden=(32, 32), mean=None, std=None, mask=None):
         super().__init__()
         layers, width = [], int(num_inputs)
         for h in hidden:
@@ -30,9 +31,11 @@ class SpeedMlp(torch.nn.Module):
         s = torch.ones(num_inputs) if std is None else torch.as_tensor(np.asarray(std), dtype=torch.float32)
         self.register_buffer("mean", m.clone())
         self.register_buffer("std", s.clone())
+        k = torch.ones(num_inputs) if mask is None else torch.as_tensor(np.asarray(mask, float), dtype=torch.float32)
+        self.register_buffer("mask", k.clone())
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.body((x - self.mean) / self.std)[:, 0]
+        return self.body((x - self.mean) / self.std * self.mask)[:, 0]
 
 
 def standardisation(x: np.ndarray) -> tuple:

@@ -33,13 +33,23 @@ from rtvla.models.speed.model_file import save_model_file
 
 @dataclass(frozen=True)
 class RegressionConfig:
-    """hidden: layer widths; epochs, lr, weight_decay: Adam's; seed: the initial weights'."""
+    """hidden: layer widths; epochs, lr, weight_decay: Adam's; seed: the initial weights';
+    ignore: names of features (``FEATURE_NAMES``) the model must not use."""
 
     hidden: tuple = (32, 32)
     epochs: int = 400
     lr: float = 3e-3
     weight_decay: float = 1e-4
     seed: int = 0
+    ignore: tuple = ()
+
+
+def feature_mask(ignore, extra: int = 0) -> np.ndarray:
+    """(F + extra,) 1 for each feature used, 0 for those named in ``ignore``."""
+    unknown = sorted(set(ignore) - set(FEATURE_NAMES))
+    if unknown:
+        raise ValueError(f"speed model: ignore names unknown features {unknown} (FEATURE_NAMES: {FEATURE_NAMES})")
+    return np.array([0.0 if n in ignore else 1.0 for n in FEATURE_NAMES] + [1.0] * extra)
 
 
 def _as_matrix(features) -> np.ndarray:
@@ -88,7 +98,7 @@ def train(features, factors, config: RegressionConfig = RegressionConfig(), samp
         if sample_weight.shape != y.shape or np.any(sample_weight < 0):
             raise ValueError("speed regression: sample_weight must be N numbers >= 0")
     mean, std = standardisation(x)
-    net = SpeedMlp(x.shape[1], config.hidden, mean, std)
+    net = SpeedMlp(x.shape[1], config.hidden, mean, std, feature_mask(config.ignore))
 
     def loss(out, target, w):
         err = (out - target) ** 2

@@ -519,6 +519,9 @@ def make_parser() -> argparse.ArgumentParser:
     fg.add_argument("--min-success", type=float, default=0.8,
                     help="success rate a speed needs to be the 'sped up' bar (default 0.8)")
     fg.set_defaults(func=_figures)
+    from rtvla import cli_speed
+
+    cli_speed.add_parsers(sub)
     return p
 
 
