@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from rtvla.models.speed.mlp import SpeedMlp, fit, standardisation
+from rtvla.models.speed.mlp import NumpyMlp, SpeedMlp, fit, standardisation
 from rtvla.models.speed.model_file import SpeedModelError, save_model_file
 from rtvla.models.speed.regression import _as_matrix, feature_mask
 
@@ -74,6 +74,10 @@ def failure_labels(s_start, failure_s, window: float) -> np.ndarray:
     return np.isfinite(d) & (d >= -1e-9) & (d <= window)
 
 
+def _sigmoid(z: np.ndarray) -> np.ndarray:
+    return 0.5 * (1.0 + np.tanh(0.5 * z))  # the logistic function, without overflow for large |z|
+
+
 def _check_settings(candidates, threshold) -> tuple:
     c = np.asarray(candidates, float)
     if c.ndim != 1 or c.size == 0 or not np.all(np.isfinite(c) & (c > 0)) or np.any(np.diff(c) <= 0):
@@ -90,21 +94,22 @@ class FailureRateModel:
         self.net = net
         self.hidden = tuple(hidden)
         self.candidates, self.threshold = _check_settings(candidates, threshold)
-        self._log_c = torch.as_tensor(np.log(self.candidates), dtype=torch.float32)[:, None]
+        self._log_c = np.log(self.candidates)
         self.training = dict(training or {})
+        self._f = NumpyMlp(net)
+        self._inp = np.empty((self.candidates.size, net.mean.numel()))
 
     def failure_probability(self, features, factors) -> np.ndarray:
         x = _as_matrix(features)
         f = np.broadcast_to(np.asarray(factors, float), (x.shape[0],))
-        inp = torch.as_tensor(np.column_stack([x, np.log(f)]), dtype=torch.float32)
-        with torch.inference_mode():
-            return torch.sigmoid(self.net(inp)).double().numpy()
+        return _sigmoid(self._f(np.column_stack([x, np.log(f)])))
 
     def probabilities(self, features) -> np.ndarray:
-        x = torch.as_tensor(_as_matrix(features), dtype=torch.float32)
-        with torch.inference_mode():
-            inp = torch.cat([x.expand(self._log_c.shape[0], -1), self._log_c], dim=1)
-            return torch.sigmoid(self.net(inp)).double().numpy()
+        x = _as_matrix(features)
+        inp = self._inp
+        inp[:, :-1] = x[0]
+        inp[:, -1] = self._log_c
+        return _sigmoid(self._f(inp))
 
     def factor(self, features) -> float:
         ok = np.flatnonzero(self.probabilities(features) < self.threshold)

@@ -72,50 +72,58 @@ def chunk_features(chunk, kinematics) -> np.ndarray:
         chunk: the chunk, with the reading and perception it was made from.
         kinematics: a ``rtvla.models.arm_kinematics.ToolKinematics``.
     """
+    # Written for speed (the adapter's budget is 0.5 ms a chunk): few numpy
+    # calls on small arrays, norms as sqrt of sums (np.linalg.norm costs more).
     w = np.asarray(chunk.waypoints, float)
     dt = float(chunk.dt_demo)
     idx = _sample_indices(w.shape[0])
-    tool = np.array([kinematics.position(w[i]) for i in idx])
+    position = kinematics.position
+    tool = np.array([position(w[i]) for i in idx])
     u = dt * np.diff(idx)
-    seg = np.diff(tool, axis=0)
-    seg_len = np.linalg.norm(seg, axis=1)
+    seg = tool[1:] - tool[:-1]
+    seg_len = np.sqrt((seg * seg).sum(axis=1))
     v_vec = seg / u[:, None]
     v = seg_len / u
     if len(u) > 1:
-        a = np.linalg.norm(np.diff(v_vec, axis=0), axis=1) / (0.5 * (u[:-1] + u[1:]))
-        a_max = float(a.max())
+        dv = v_vec[1:] - v_vec[:-1]
+        a_max = float((np.sqrt((dv * dv).sum(axis=1)) / (0.5 * (u[:-1] + u[1:]))).max())
     else:
         a_max = 0.0
-    dq = np.diff(w, axis=0) / dt
-    jv = np.abs(dq)
-    ja = np.abs(np.diff(dq, axis=0)) / dt if dq.shape[0] > 1 else np.zeros((1, 1))
+    dq = (w[1:] - w[:-1]) / dt
+    jv_max = float(np.abs(dq).max())
+    ja_max = float(np.abs(dq[1:] - dq[:-1]).max()) / dt if dq.shape[0] > 1 else 0.0
+    jv_mean = float(np.sqrt((dq * dq).sum(axis=1)).mean())
 
     objs = np.asarray(chunk.perceived, float)
-    if objs.size and objs.size % 3 == 0 and np.all(np.isfinite(objs)):
+    if objs.size and objs.size % 3 == 0 and np.isfinite(objs).all():
         objs = objs.reshape(-1, 3)
-        dist = np.linalg.norm(tool[:, None, :] - objs[None, :, :], axis=2)  # (samples, K)
+        diff = tool[:, None, :] - objs[None, :, :]
+        dist = np.sqrt((diff * diff).sum(axis=2))  # (samples, K)
         d_start, d_end, d_min = dist[0].min(), dist[-1].min(), dist.min()
         near = objs[int(np.argmin(dist[-1]))]
         height = float(tool[-1, 2] - near[2])
-        horizontal = float(np.linalg.norm(tool[-1, :2] - near[:2]))
+        horizontal = float(np.hypot(tool[-1, 0] - near[0], tool[-1, 1] - near[1]))
     else:
         d_start = d_end = d_min = _NO_OBJECT
         height = horizontal = 0.0
 
     reading = np.asarray(chunk.reading, float)
-    if reading.size == w.shape[1] + 1 and np.all(np.isfinite(reading)):
-        lag = float(np.linalg.norm(kinematics.position(reading[1:]) - tool[0]))
+    if reading.size == w.shape[1] + 1 and np.isfinite(reading).all():
+        r = position(reading[1:]) - tool[0]
+        lag = float(np.sqrt(r @ r))
         reading_age = float(chunk.t_request - reading[0])
     else:
         lag, reading_age = 0.0, 0.0
     frame_age = float(chunk.t_request - chunk.frame_stamp) if np.isfinite(chunk.frame_stamp) else 1.0
+    net = tool[-1] - tool[0]
+    logs = np.log10(np.array([d_start, d_end, d_min, lag]) + _FLOOR)
 
     return np.array([
         float(chunk.s_start),
         v[0], v.mean(), v.max(), v[-1], a_max,
-        seg_len.sum(), np.linalg.norm(tool[-1] - tool[0]), tool[-1, 2] - tool[0, 2],
-        jv.max(), np.linalg.norm(dq, axis=1).mean(), ja.max(),
-        np.log10(d_start + _FLOOR), np.log10(d_end + _FLOOR), np.log10(d_min + _FLOOR),
+        seg_len.sum(), np.sqrt(net @ net), net[2],
+        jv_max, jv_mean, ja_max,
+        logs[0], logs[1], logs[2],
         height, horizontal,
-        np.log10(lag + _FLOOR), reading_age, frame_age, float(chunk.t_start - chunk.t_request),
+        logs[3], reading_age, frame_age, float(chunk.t_start - chunk.t_request),
     ], dtype=float)

@@ -38,6 +38,27 @@ class SpeedMlp(torch.nn.Module):
         return self.body((x - self.mean) / self.std * self.mask)[:, 0]
 
 
+class NumpyMlp:
+    """The same function as a trained ``SpeedMlp``, in numpy (float64), for
+    inference: at these sizes torch's per-call overhead (~10 us an
+    operation) is most of the speed adapter's 0.5 ms budget, numpy's a few
+    us. ``NumpyMlp(net)(x)``: (N, num_inputs) -> (N,)."""
+
+    def __init__(self, net: SpeedMlp):
+        lin = [m for m in net.body if isinstance(m, torch.nn.Linear)]
+        self.layers = [(m.weight.detach().double().numpy().T.copy(), m.bias.detach().double().numpy().copy())
+                       for m in lin]
+        self.scale = (net.mask / net.std).detach().double().numpy()
+        self.shift = net.mean.detach().double().numpy()
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        h = (x - self.shift) * self.scale
+        for w, b in self.layers[:-1]:
+            h = np.tanh(h @ w + b)
+        w, b = self.layers[-1]
+        return (h @ w + b)[:, 0]
+
+
 def standardisation(x: np.ndarray) -> tuple:
     """(mean, std) per column of ``x``; a constant column gets std 1."""
     x = np.asarray(x, float)

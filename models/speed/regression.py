@@ -24,10 +24,9 @@ import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
-import torch
 
 from rtvla.models.speed.features import FEATURE_NAMES
-from rtvla.models.speed.mlp import SpeedMlp, fit, standardisation
+from rtvla.models.speed.mlp import NumpyMlp, SpeedMlp, fit, standardisation
 from rtvla.models.speed.model_file import save_model_file
 
 
@@ -68,11 +67,10 @@ class RegressionModel:
         self.net = net
         self.hidden = tuple(hidden)
         self.training = dict(training or {})
+        self._f = NumpyMlp(net)
 
     def predict(self, features) -> np.ndarray:
-        x = torch.as_tensor(_as_matrix(features), dtype=torch.float32)
-        with torch.inference_mode():
-            return np.exp(self.net(x).double().numpy())
+        return np.exp(self._f(_as_matrix(features)))
 
     def factor(self, features) -> float:
         return float(self.predict(features)[0])
