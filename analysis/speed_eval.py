@@ -216,3 +216,55 @@ def train_failure_rate(table: pd.DataFrame, config, holdout_fraction: float = 0.
     info = {"seeds": [int(s) for s in seeds], "held_out_seeds_of_check": [int(s) for s in seeds[-n_hold:]]
             if n_hold else [], "chunks": int(len(table)), "failed_chunks": int(labels.sum())}
     return model, report, info
+
+
+def coverage_table(chunks: pd.DataFrame) -> pd.DataFrame:
+    """Per task and uniform speed of a collection: episodes, success rate,
+    chunks, and ``visited`` = the median over episodes of the share of the task's
+    demonstration its chunks reached (the last chunk's ``s_start`` over
+    ``demo_time``): how much of the task the data at that speed shows --
+    the states a failure masks are never visited at that speed."""
+    ep = chunks.groupby(["task", "speed", "seed"]).agg(
+        reach=("s_start", "max"), demo_time=("demo_time", "first"), success=("success", "first"),
+        n=("chunk_id", "size")).reset_index()
+    ep["visited"] = np.clip(ep["reach"] / ep["demo_time"], 0, 1)
+    return ep.groupby(["task", "speed"]).agg(episodes=("seed", "size"), success_rate=("success", "mean"),
+                                             chunks=("n", "sum"), visited=("visited", "median")).reset_index()
+
+
+def check_table(model_path) -> pd.DataFrame:
+    """The overfitting check stored in a failure-rate model file by ``rtvla
+    train-speed``: per split (train / held-out collection seeds) and uniform
+    speed, chunks, observed failure-label rate, mean predicted probability,
+    binary cross-entropy."""
+    from rtvla.models.speed.load import load_speed_model
+
+    check = load_speed_model(model_path).training.get("check")
+    if not check:
+        raise RolloutError(f"{str(model_path)!r} holds no overfitting check")
+    return pd.DataFrame(check)
+
+
+def main(argv=None) -> int:
+    """``python -m rtvla.analysis.speed_eval coverage COLLECTION_DIR [--out CSV]`` or
+    ``... check MODEL.pt [--out CSV]``: print (and write) the table."""
+    import argparse
+
+    from rtvla.analysis.speed_dataset import load_chunks
+
+    ap = argparse.ArgumentParser(description=main.__doc__)
+    ap.add_argument("what", choices=("coverage", "check"))
+    ap.add_argument("source", help="a collection sweep folder (coverage) or a model file (check)")
+    ap.add_argument("--out", default=None, help="also write the table here (CSV)")
+    args = ap.parse_args(argv)
+    table = coverage_table(load_chunks(args.source)) if args.what == "coverage" else check_table(args.source)
+    print(table.to_string(index=False, float_format=lambda v: f"{v:.3f}"))
+    if args.out:
+        Path(args.out).parent.mkdir(parents=True, exist_ok=True)
+        table.to_csv(args.out, index=False, float_format="%.4g")
+        print(f"  wrote {args.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
