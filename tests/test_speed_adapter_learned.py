@@ -75,3 +75,17 @@ def test_a_learned_scenario_runs_its_model_file_and_bad_files_are_named(tmp_path
         load_scenario("latch", "{speed: {kind: guessed}}")
     with pytest.raises(ScenarioError, match="speed.model"):
         load_scenario("default", "{speed: {kind: learned}}")
+
+
+def test_every_task_ships_a_model_with_its_training_command_and_a_learned_scenario_uses_it():
+    from rtvla.models.speed.load import load_speed_model, shipped_model_path
+    from rtvla.models.tasks import tasks
+
+    for name in tasks():
+        m = load_speed_model(shipped_model_path(name))
+        assert m.training["command"].startswith("rtvla train-speed") and m.training["task"] == name
+        assert min(m.training["seeds"]) >= 10000  # never the evaluation seeds 0..99
+    loop = build(load_scenario("latch", "{plant: {kind: lag}, speed: {kind: learned}}"))
+    assert loop.adapter.model is not None and loop.adapter.model.training["task"] == "pick_and_latch"
+    with pytest.raises(SpeedModelError, match="ships no speed model"):
+        shipped_model_path("no_such_task")
