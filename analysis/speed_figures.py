@@ -62,6 +62,7 @@ def speed_cycle_figure(table: pd.DataFrame, out) -> Path:
     fig, ax = plt.subplots(figsize=(9, 3.8))
     width = 0.16
     labels = ["demonstration", "uniform 1x", "best schedule", "learned", "human"]
+    top = 0.0
     for i, name in enumerate(tasks):
         t = get_task(name)
         rows = table[table["task"] == name].set_index("condition")
@@ -74,6 +75,10 @@ def speed_cycle_figure(table: pd.DataFrame, out) -> Path:
                 t.human_time]
         for j, v in enumerate(vals):
             ax.bar(i + (j - 2) * width, v, width, color=f"C{j}", label=labels[j] if i == 0 else None)
+            if not np.isfinite(v):  # a condition with no success has no cycle time
+                ax.text(i + (j - 2) * width, 1.0, "no success", rotation=90, ha="center", va="bottom", fontsize=7)
+        top = max(top, np.nanmax(vals))
+    ax.set_ylim(0, 1.3 * top)
     ax.set_xticks(range(len(tasks)), tasks)
     ax.set_ylabel("time (s; cycle times: mean of successes)")
     ax.legend(fontsize=8, ncol=5, loc="upper left")
