@@ -22,8 +22,7 @@ Columns of a chunk file (``CHUNK_COLUMNS``, then ``f_<name>`` for every
   demonstration time when the task failed, nan without), ``demo_time`` (s,
   the task's demonstration length).
 
-``load_chunks(folder)`` reads a sweep folder's chunk files (those of the
-episodes in its store) into one table.
+``load_chunks(folder)`` reads every chunk file of a sweep folder into one table.
 """
 
 from __future__ import annotations
@@ -91,9 +90,9 @@ def record_episode(spec: EpisodeSpec, chunk_dir) -> dict:
 
 
 def load_chunks(folder) -> pd.DataFrame:
-    """Every chunk of the sweep in ``folder`` (its ``chunks/`` files of the
-    episodes in ``episodes.parquet``), one table; a ``RolloutError`` naming the
-    folder if there are none, or if a file holds another feature version."""
+    """Every chunk of the sweep in ``folder`` (its ``chunks/*.parquet``), one
+    table; a ``RolloutError`` naming the folder if there are none, or if a
+    file holds another feature version."""
     folder = Path(folder)
     files = sorted((folder / "chunks").glob("*.parquet"))
     if not files:

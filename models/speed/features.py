@@ -16,8 +16,8 @@ cannot depend on them (``tests/test_speed_features.py`` checks it).
 - ``s_start`` (s): the request's demonstration time (how far along the plan is).
 - ``tool_v_first``, ``tool_v_mean``, ``tool_v_max``, ``tool_v_last`` (m/s at
   1x): tool speed along the chunk's path, sampled at ``N_TOOL_SAMPLES``
-  waypoints (forward kinematics costs ~13 us a waypoint; every waypoint would
-  be most of the inference budget).
+  waypoints (forward kinematics of every waypoint would be most of the
+  adapter's per-chunk budget).
 - ``tool_a_max`` (m/s^2 at 1x): largest tool acceleration between samples.
 - ``path_length``, ``net_displacement``, ``net_dz`` (m): of the tool path.
 - ``joint_v_max``, ``joint_v_mean`` (rad/s at 1x), ``joint_a_max``
@@ -72,8 +72,9 @@ def chunk_features(chunk, kinematics) -> np.ndarray:
         chunk: the chunk, with the reading and perception it was made from.
         kinematics: a ``rtvla.models.arm_kinematics.ToolKinematics``.
     """
-    # Written for speed (the adapter's budget is 0.5 ms a chunk): few numpy
-    # calls on small arrays, norms as sqrt of sums (np.linalg.norm costs more).
+    # Written for speed (the adapter's budget is 0.5 ms a chunk, see
+    # analysis/bench_speed_adapter.py): few numpy calls on small arrays, norms
+    # as sqrt of sums (np.linalg.norm costs more).
     w = np.asarray(chunk.waypoints, float)
     dt = float(chunk.dt_demo)
     idx = _sample_indices(w.shape[0])

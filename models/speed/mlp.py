@@ -40,9 +40,9 @@ class SpeedMlp(torch.nn.Module):
 
 class NumpyMlp:
     """The same function as a trained ``SpeedMlp``, in numpy (float64), for
-    inference: at these sizes torch's per-call overhead (~10 us an
-    operation) is most of the speed adapter's 0.5 ms budget, numpy's a few
-    us. ``NumpyMlp(net)(x)``: (N, num_inputs) -> (N,)."""
+    inference: at these sizes torch's per-call overhead is most of the speed
+    adapter's 0.5 ms budget, numpy's a small part of it.
+    ``NumpyMlp(net)(x)``: (N, num_inputs) -> (N,)."""
 
     def __init__(self, net: SpeedMlp):
         lin = [m for m in net.body if isinstance(m, torch.nn.Linear)]
@@ -89,8 +89,8 @@ def fit(net: SpeedMlp, x: np.ndarray, y: np.ndarray, loss, epochs: int, lr: floa
     wt = None if sample_weight is None else torch.as_tensor(np.asarray(sample_weight), dtype=torch.float32)
     opt = torch.optim.Adam(net.body.parameters(), lr=lr, weight_decay=weight_decay)
     history = []
-    # One thread: for matrices this small, torch's threads only contend
-    # (50x slower with 2 on a loaded 2-core machine); restored after.
+    # One thread: for matrices this small, torch's threads only contend (on a
+    # loaded 2-core machine training ran ~50x slower with 2); restored after.
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:

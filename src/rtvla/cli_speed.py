@@ -36,7 +36,7 @@ def _train_speed(args) -> int:
     from rtvla.models.speed import failure_rate, regression
     from rtvla.models.speed.model_file import SpeedModelError
 
-    command = "rtvla " + " ".join(shlex.quote(a) for a in sys.argv[1:]) if args.command is None else args.command
+    command = "rtvla " + " ".join(shlex.quote(a) for a in sys.argv[1:])  # stored in the model file
     task = resolve_task(args.task)[0]
     table = speed_eval.task_chunks(args.data, task)
     hidden = tuple(_list(args.hidden, int))
@@ -140,7 +140,6 @@ def add_parsers(sub) -> None:
     tr.add_argument("--runs", default="runs/threshold", metavar="DIR", help="the threshold rollouts' folder")
     tr.add_argument("--plant", default="lag", choices=("arm", "lag"))
     tr.add_argument("--jobs", type=int, default=1)
-    tr.add_argument("--command", default=None, help=argparse_suppress())
     tr.add_argument("--quiet", action="store_true", help="no progress bars")
     tr.set_defaults(func=_train_speed)
 
@@ -159,9 +158,3 @@ def add_parsers(sub) -> None:
     ev.add_argument("--table", default=None, metavar="FILE", help="the table's CSV (default OUT/table.csv)")
     ev.add_argument("--quiet", action="store_true", help="no progress bars")
     ev.set_defaults(func=_evaluate)
-
-
-def argparse_suppress():
-    import argparse
-
-    return argparse.SUPPRESS
