@@ -1,4 +1,4 @@
-r"""Benchmark of the lag-compensating MPC (issue 5): solve time, tracking, and the figure.
+r"""Benchmark of the lag-compensating MPC: solve time, tracking, and the figure.
 
 Three parts, in one run:
 
@@ -21,7 +21,7 @@ Three parts, in one run:
 2. **Closed-loop tracking** on ArmPlant at 1x, 2x and 3x, with the baseline
    (command = reference) and with the MPC: the RMS and max of the realised
    ``plant.q`` against the executor's reference, exactly as
-   ``rtvla.analysis.summary.summarize`` computes them. Both loops come from
+   ``rtvla.diagrams.summary.summarize`` computes them. Both loops come from
    ``rtvla.diagrams.closed_loop.build``, the command stage chosen by
    ``scenario.command.kind``.
 3. **The pre-amplification figure** (paper §4.2): reference, MPC command and
@@ -32,7 +32,7 @@ Prints a table, then one line of JSON with the headline figures:
 
 - ``median_us_<b>_N<N>``, ``p99_us_<b>_N<N>``, ``max_us_<b>_N<N>``:
   microseconds per tick, for every back-end ``<b>`` measured (``dense`` -- the
-  C kernel when it could be compiled, see ``rtvla.models.gi_kernel``;
+  C kernel when it could be compiled, see ``rtvla.models.mpc.c_kernel``;
   ``dense_numpy`` -- the same algorithm in numpy; ``osqp``; ``acados``) and
   N = 15, 20;
 - ``dy0_max_<b>_N<N>``: largest ``|y_0 - y_0(dense)|`` (rad) on the same tick
@@ -62,18 +62,22 @@ import time
 
 import numpy as np
 
+from rtvla.analysis.preamplification_figure import plot
+from rtvla.diagrams.closed_loop import build, simulate
+from rtvla.diagrams.logs import chunk_table, log_frame
 from rtvla.diagrams.scenario import Scenario, load_scenario
+from rtvla.diagrams.summary import summarize
 from rtvla.models import arm
-
+from rtvla.models.mpc import acados_backend as mpc_acados
+from rtvla.systems.client.lag_mpc import LagMpc
 
 # --------------------------------------------------------------- the command stage
 
 def make_lag_mpc(s: Scenario, q0, backend=None, **kw):
     """The ``LagMpc`` that scenario ``s`` asks for (``command.kind: mpc``);
     ``backend`` overrides ``s.command.backend``."""
-    from rtvla.systems.client.lag_mpc import LagMpc
 
-    args = s.command.lag_mpc_args()
+    args = s.command.lag_mpc_args(s.plant.tau)
     if backend is not None:
         args["backend"] = backend
     args.update(kw)
@@ -84,9 +88,6 @@ def make_lag_mpc(s: Scenario, q0, backend=None, **kw):
 
 def run_loop(s: Scenario):
     """Simulate ``closed_loop.build(s)``; returns ``(log, summary, loop, simulator)``."""
-    from rtvla.analysis.summary import summarize
-    from rtvla.diagrams.closed_loop import build, simulate
-    from rtvla.diagrams.logs import chunk_table, log_frame
 
     loop = build(s)
     sim, wall = simulate(loop, progress_step=s.duration)
@@ -107,7 +108,6 @@ def scenario_for(factor: float, kind: str, duration: float, plant: str = "arm", 
 def record_inputs(s: Scenario) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Simulate ``s`` and return ``(times, references, readings)``: the
     command stage's two inputs at every tick, as its update there sees them."""
-    from rtvla.diagrams.closed_loop import build, simulate
 
     loop = build(s, record_command_inputs=True)
     sim, _ = simulate(loop, progress_step=s.duration)
@@ -182,7 +182,6 @@ def _stats(dt) -> dict:
 def timing(horizons=(15, 20), duration: float = 10.0, skip_acados: bool = False, repeat: int = 2,
            ticks: int | None = None) -> tuple[dict, list[str]]:
     """Part 1: time per tick of every back-end on the same recorded inputs."""
-    from rtvla.models import mpc_acados
 
     backends = [("dense", {}), ("dense-numpy", {"kernel": "numpy"}), ("osqp", {})]
     notes = []
@@ -286,8 +285,6 @@ def tracking(factors=(1.0, 2.0, 3.0), duration: float = 10.0, horizons=(15, 20))
 
 
 def main(argv=None) -> dict:
-    from rtvla.analysis.preamplification_figure import plot
-
     p = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     p.add_argument("--duration", type=float, default=10.0, help="simulated seconds per episode (default 10)")
     p.add_argument("--out", default="mpc_preamplification.png", help="the figure's path")
@@ -313,7 +310,7 @@ def main(argv=None) -> dict:
 
     rows, logs = tracking(duration=a.duration)
     print()
-    print("Closed-loop tracking on ArmPlant, realised q vs the executor's reference (rtvla.analysis.summary):")
+    print("Closed-loop tracking on ArmPlant, realised q vs the executor's reference (rtvla.diagrams.summary):")
     print(f"{'speed':>5} {'command':<18} {'RMS (rad)':>10} {'max (rad)':>10} {'ratio':>6} {'fallbacks':>9}")
     for f in (1.0, 2.0, 3.0):
         b = rows[(f, "baseline")]

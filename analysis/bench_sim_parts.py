@@ -1,4 +1,4 @@
-"""Benchmark: where a servo tick of the closed loop goes (issue 2's speed goal).
+"""Benchmark: where a servo tick of the closed loop goes (against the closed loop's speed goal).
 
 ``bench_sim`` gives the whole loop's real-time factor; this one splits a
 tick into parts, to tell which of them a speed-up can still reach. Each
@@ -62,7 +62,15 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource, LinearSystem, VectorLogSink
 
-H = 0.004  # the servo period of the default scenario (s)
+from rtvla.diagrams.closed_loop import build, simulate
+from rtvla.diagrams.plant_path import build_arm_alone
+from rtvla.diagrams.scenario import load_scenario
+from rtvla.models import arm
+from rtvla.models.servo.lag import DEFAULT_SERVO_PERIOD, DEFAULT_TAU, pole
+from rtvla.systems.client.chunk_executor import ChunkExecutor
+from rtvla.systems.server.async_policy import AsyncPolicy
+
+H = DEFAULT_SERVO_PERIOD  # the servo period of the default scenario (s)
 
 
 class _Probe(LeafSystem):
@@ -93,9 +101,11 @@ def _per_tick(diagram, duration, repeat) -> float:
 
 
 def _floor_loop(body=None):
+    # Built here, not in diagrams/: it holds none of the project's stages,
+    # only Drake primitives and this benchmark's own probe, to time Drake.
     b = DiagramBuilder()
     n = 7
-    a = np.exp(-H / 0.15)
+    a = pole(H, DEFAULT_TAU)
     lag = b.AddSystem(LinearSystem(a * np.eye(n), (1 - a) * np.eye(n), np.eye(n), np.zeros((n, n)), H))
     src = b.AddSystem(ConstantVectorSource(np.ones(n)))
     b.Connect(src.get_output_port(), lag.get_input_port())
@@ -108,9 +118,6 @@ def _floor_loop(body=None):
 
 
 def _loop_us(plant: str, duration: float, repeat: int) -> float:
-    from rtvla.diagrams.closed_loop import build, simulate
-    from rtvla.diagrams.scenario import load_scenario
-
     scenario = load_scenario("default", f"{{plant: {{kind: {plant}}}, duration: {duration}}}")
     best = min(simulate(build(scenario), progress_step=duration)[1] for _ in range(repeat))
     return best / (duration / H) * 1e6
@@ -137,8 +144,6 @@ def _policy_calls(policy, context, discrete_state) -> None:
 def _loop_with_bodies_us(plant: str, tick, poll, duration: float, repeat: int) -> float:
     """The default loop with ``ChunkExecutor._tick`` and ``AsyncPolicy._poll``
     replaced by ``tick`` and ``poll`` (so no chunk is asked for)."""
-    from rtvla.systems.server.async_policy import AsyncPolicy
-    from rtvla.systems.client.chunk_executor import ChunkExecutor
 
     saved = ChunkExecutor._tick, AsyncPolicy._poll
     ChunkExecutor._tick, AsyncPolicy._poll = tick, poll
@@ -149,9 +154,6 @@ def _loop_with_bodies_us(plant: str, tick, poll, duration: float, repeat: int) -
 
 
 def _bodies_us(number: int = 20000) -> tuple[float, float]:
-    from rtvla.diagrams.closed_loop import build, simulate
-    from rtvla.diagrams.scenario import load_scenario
-
     loop = build(load_scenario("default", "{plant: {kind: lag}, duration: 2}"))
     sim, _ = simulate(loop, progress_step=2.0)
     root = sim.get_mutable_context()
@@ -165,20 +167,7 @@ def _bodies_us(number: int = 20000) -> tuple[float, float]:
 
 def _arm_diagram(leaves: int = 0):
     """ArmPlant alone on a constant command, plus ``leaves`` C++ Gains on q."""
-    from pydrake.systems.primitives import Gain
-
-    from rtvla.models import arm
-    from rtvla.systems.plant.arm_plant import ArmPlant
-
-    b = DiagramBuilder()
-    q0 = arm.HOME_Q.copy()
-    plant = ArmPlant(tau=0.15, period=H, plant_step=0.001, initial_q=q0, builder=b, name="plant")
-    src = b.AddSystem(ConstantVectorSource(q0 + 0.1))
-    b.Connect(src.get_output_port(), plant.GetInputPort("command"))
-    for _ in range(leaves):
-        g = b.AddSystem(Gain(1.0, q0.size))
-        b.Connect(plant.GetOutputPort("q"), g.get_input_port())
-    return b.Build()
+    return build_arm_alone(H, arm.HOME_Q + 0.1, leaves)
 
 
 def _arm_leaf_us(duration: float, repeat: int, arm_plant_us: float, leaves: int = 8) -> float:
@@ -188,10 +177,6 @@ def _arm_leaf_us(duration: float, repeat: int, arm_plant_us: float, leaves: int 
 
 def _chunk_us(duration: float) -> tuple[float, float]:
     """(us per chunk, chunks per simulated second) in the default LagPlant loop."""
-    from rtvla.diagrams.closed_loop import build, simulate
-    from rtvla.diagrams.scenario import load_scenario
-    from rtvla.systems.server.async_policy import AsyncPolicy
-    from rtvla.systems.client.chunk_executor import ChunkExecutor
 
     spent = [0.0]
     saved = {}

@@ -3,7 +3,7 @@
 For each executor mode, on the same seeded task episodes, the largest
 step-to-step change of the reference at a chunk splice (``splice_step_max``)
 against the largest change inside chunks (``chunk_step_max``), both measured on
-the logged reference (``rtvla.analysis.summary.splice_steps``). An episode
+the logged reference (``rtvla.diagrams.summary.splice_steps``). An episode
 "has a jump" when its splice step exceeds its in-chunk step (ratio > 1).
 
 Runs the episodes (``rtvla.analysis.rollout.run_specs``, worker processes), or
@@ -28,6 +28,8 @@ from pathlib import Path
 
 import numpy as np
 import pandas as pd
+
+from rtvla.analysis.rollout import EpisodeSpec, run_specs
 
 
 def compare(table: pd.DataFrame) -> dict:
@@ -74,8 +76,6 @@ def main(argv=None) -> dict:
     if a.tables:
         table = pd.concat([_read(x) for x in a.tables], ignore_index=True)
     else:
-        from rtvla.analysis.rollout import EpisodeSpec, run_specs
-
         specs = [EpisodeSpec(a.task, a.speed, m, seed, a.plant) for m in a.modes for seed in range(a.episodes)]
         table = pd.DataFrame([row for _, row in run_specs(specs, a.jobs, desc="splice")])
     out = compare(table)

@@ -10,7 +10,7 @@ episode's summary), and ``rollout(...)`` runs N seeds of one condition in
 worker processes and returns a pandas DataFrame, one row per episode.
 
 Why worker processes: Python systems in a built Drake diagram are never
-freed (DESIGN §6), so a loop over episodes in one process grows without
+freed (docs/design.md, Drake, used well), so a loop over episodes in one process grows without
 bound. Episodes run in a pool of worker processes, each replaced after
 ``max_tasks_per_child`` episodes, which keeps memory bounded (``run_specs``
 says why that pool is a ``multiprocessing.Pool``).
@@ -32,7 +32,7 @@ The row (``EpisodeSpec`` fields first, then the outcome):
   failed, comparable across speeds; nan without a failure);
 - ``cycle_time`` (s, when it succeeded), ``progress`` (fraction of phases
   passed), ``n_chunks``, ``n_inferences``, ``wall_time`` (s of computer
-  time), and every other scalar of the summary (``rtvla.analysis.summary``):
+  time), and every other scalar of the summary (``rtvla.diagrams.summary``):
   tracking error, peaks, latencies, ``splice_step_max`` and
   ``chunk_step_max`` when the executor reports them, ...
 """
@@ -58,10 +58,13 @@ from typing import Callable, Iterable, Iterator
 
 import numpy as np
 import pandas as pd
+from tqdm import tqdm
 
+from rtvla.diagrams.closed_loop import run
 from rtvla.diagrams.logs import json_safe
 from rtvla.diagrams.scenario import Scenario, ScenarioError, apply_overrides, load_scenario, scenario_names, validate
-from rtvla.systems.client.chunk_executor import MODES  # the executor's own list: rtc, naive, sync
+from rtvla.models.chunk_plan import MODES  # the executor's own list: rtc, naive, sync
+from rtvla.models.tasks import get_task
 
 PLANTS = ("arm", "lag")
 # What "delay" means on the sweep's delay axis: every latency the real stack
@@ -383,7 +386,6 @@ def _scalar(v):
 def episode_row(spec: EpisodeSpec, summary: dict, log: pd.DataFrame | None = None) -> dict:
     """The table row of an episode of ``spec`` from its ``summary`` (and its
     ``log``, for ``failure_progress``). Columns: the module docstring."""
-    from rtvla.models.tasks import get_task
 
     task = get_task(spec.task)
     names = [p.name for p in task.phases]
@@ -424,7 +426,6 @@ def episode_row(spec: EpisodeSpec, summary: dict, log: pd.DataFrame | None = Non
 
 def run_episode(spec: EpisodeSpec) -> dict:
     """Build and simulate the episode of ``spec``; return its row (``episode_row``)."""
-    from rtvla.diagrams.closed_loop import run
 
     result = run(build_scenario(spec))
     return episode_row(spec, result.summary, result.log)
@@ -449,6 +450,18 @@ def _exit_with_parent(parent_pid: int) -> None:
             os._exit(1)
 
 
+def _worker_pool(workers: int, max_tasks_per_child: int):
+    """The episode workers: a ``multiprocessing.Pool(maxtasksperchild=K)``,
+    not a ``ProcessPoolExecutor(max_tasks_per_child=K)``: on Python 3.11-3.13
+    the latter deadlocks once a worker retires with episodes still queued
+    (CPython gh-115634; seen here: a 150-episode sweep stopped after 8).
+    ``run_specs`` hands out at most ``workers`` episodes at a time, so an
+    interrupt only waits for the running ones."""
+    # ``spawn``: a clean interpreter per worker (no Drake state inherited).
+    return multiprocessing.get_context("spawn").Pool(workers, initializer=_worker_init, initargs=(os.getpid(),),
+                                                     maxtasksperchild=max_tasks_per_child)
+
+
 def run_specs(specs: Iterable[EpisodeSpec], jobs: int = 2, max_tasks_per_child: int = 4,
               on_row: Callable[[EpisodeSpec, dict], None] | None = None,
               progress: bool = True, desc: str = "episodes",
@@ -461,7 +474,7 @@ def run_specs(specs: Iterable[EpisodeSpec], jobs: int = 2, max_tasks_per_child: 
         specs: the episodes.
         jobs: worker processes (>= 1).
         max_tasks_per_child: a worker is replaced after this many episodes
-            (Drake's Python systems are never freed, DESIGN §6).
+            (Drake's Python systems are never freed, docs/design.md, Drake, used well).
         on_row: called in this process for each finished episode, before it
             is yielded (e.g. to store it at once).
         progress: a tqdm bar on stderr.
@@ -477,16 +490,7 @@ def run_specs(specs: Iterable[EpisodeSpec], jobs: int = 2, max_tasks_per_child: 
     exception is raised. A KeyboardInterrupt does the same (a second one
     abandons the running episodes). Workers ignore SIGINT and exit by
     themselves if this process dies.
-
-    The workers are a ``multiprocessing.Pool(maxtasksperchild=K)`` (spawn),
-    not a ``ProcessPoolExecutor(max_tasks_per_child=K)``: on Python 3.11-3.13
-    the latter deadlocks once a worker retires with episodes still queued
-    (CPython gh-115634; seen here: a 150-episode sweep stopped after 8).
-    At most ``jobs`` episodes are handed out at a time, so an interrupt only
-    waits for the running ones.
     """
-    from tqdm import tqdm
-
     todo = collections.deque(specs)
     check_workers(jobs, max_tasks_per_child)
     if not todo:
@@ -494,9 +498,7 @@ def run_specs(specs: Iterable[EpisodeSpec], jobs: int = 2, max_tasks_per_child: 
     workers = min(jobs, len(todo))
     bar = tqdm(total=len(todo) + done_before, initial=done_before, desc=desc, unit="ep", file=sys.stderr,
                disable=not progress, dynamic_ncols=True)
-    # ``spawn``: a clean interpreter per worker (no Drake state inherited).
-    pool = multiprocessing.get_context("spawn").Pool(workers, initializer=_worker_init, initargs=(os.getpid(),),
-                                                    maxtasksperchild=max_tasks_per_child)
+    pool = _worker_pool(workers, max_tasks_per_child)
     finished: queue.Queue = queue.Queue()
     in_flight = n_ok = n_done = 0
     stop: BaseException | None = None

@@ -29,6 +29,8 @@ training seeds, evaluation 0..99.
 
 from __future__ import annotations
 
+import argparse
+import json
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -37,7 +39,11 @@ import numpy as np
 import pandas as pd
 
 from rtvla.analysis.rollout import EpisodeSpec, RolloutError, build_scenario, resolve_task
+from rtvla.analysis.speed_dataset import FEATURE_COLUMNS, load_chunks
 from rtvla.analysis.sweep import SweepGrid, sweep
+from rtvla.models.speed import failure_rate
+from rtvla.models.speed.load import load_speed_model
+from rtvla.models.tasks import get_task
 
 CHAIN = {"retimer": {"method": "accel_sqp"}, "command": {"kind": "mpc"}, "policy": {"compensate_delays": True}}
 # Our estimate of the time a person needs to put a task's scene back and
@@ -48,8 +54,6 @@ TABLE_COLUMNS = ("task", "condition", "episodes", "successes", "success_rate", "
 
 
 def _yaml(d: dict) -> str:
-    import json
-
     return json.dumps(d)  # JSON is YAML
 
 
@@ -100,8 +104,6 @@ def parse_condition(text: str) -> Condition:
 def metrics(episodes: pd.DataFrame, task: str, reset_time: float = RESET_TIME,
             durations: float | None = None) -> dict:
     """The table's numbers (module docstring) for one condition's episodes."""
-    from rtvla.models.tasks import get_task
-
     t = get_task(task)
     ok = episodes["success"].astype(bool).to_numpy()
     cycle = episodes["cycle_time"].to_numpy(float)
@@ -144,8 +146,6 @@ def choose_threshold(task: str, model_path, thresholds, seeds, out, plant: str =
     """Run the failure-rate model at each threshold on ``seeds`` (held out
     from its training) and return ``(the threshold of highest throughput,
     the table)``; ties go to the lower threshold (the safer)."""
-    from rtvla.models.speed.load import load_speed_model
-
     model = load_speed_model(model_path)
     if model.kind != "failure_rate":
         raise RolloutError(f"{str(model_path)!r} is a {model.kind} model: only a failure-rate model has a threshold")
@@ -166,8 +166,6 @@ def choose_threshold(task: str, model_path, thresholds, seeds, out, plant: str =
 
 def task_chunks(folders, task: str) -> pd.DataFrame:
     """The chunk rows of ``task`` in the collection sweeps ``folders``."""
-    from rtvla.analysis.speed_dataset import load_chunks
-
     task = resolve_task(task)[0]
     table = pd.concat([load_chunks(f) for f in folders], ignore_index=True)
     table = table[table["task"] == task].reset_index(drop=True)
@@ -179,8 +177,6 @@ def task_chunks(folders, task: str) -> pd.DataFrame:
 def failure_rate_report(table: pd.DataFrame, model, labels: np.ndarray) -> pd.DataFrame:
     """Per uniform speed: chunks, observed label rate, mean predicted probability,
     and the binary cross-entropy -- to compare training and held-out seeds."""
-    from rtvla.analysis.speed_dataset import FEATURE_COLUMNS
-
     p = model.failure_probability(table[list(FEATURE_COLUMNS)].to_numpy(), table["factor"].to_numpy())
     eps = 1e-6
     bce = -(labels * np.log(p + eps) + (1 - labels) * np.log(1 - p + eps))
@@ -193,9 +189,6 @@ def train_failure_rate(table: pd.DataFrame, config, holdout_fraction: float = 0.
     """Fit the failure-rate model on ``table``'s chunks; first, the same fit
     on the training seeds only, judged on the held-out rest (the overfitting
     check). Returns ``(model on all seeds, report table, check info)``."""
-    from rtvla.analysis.speed_dataset import FEATURE_COLUMNS
-    from rtvla.models.speed import failure_rate
-
     labels = failure_rate.failure_labels(table["s_start"], table["failure_s"], config.window)
     seeds = np.array(sorted(table["seed"].unique()))
     n_hold = int(round(holdout_fraction * len(seeds)))
@@ -237,8 +230,6 @@ def check_table(model_path) -> pd.DataFrame:
     train-speed``: per split (train / held-out collection seeds) and uniform
     speed, chunks, observed failure-label rate, mean predicted probability,
     binary cross-entropy."""
-    from rtvla.models.speed.load import load_speed_model
-
     check = load_speed_model(model_path).training.get("check")
     if not check:
         raise RolloutError(f"{str(model_path)!r} holds no overfitting check")
@@ -248,10 +239,6 @@ def check_table(model_path) -> pd.DataFrame:
 def main(argv=None) -> int:
     """``python -m rtvla.analysis.speed_eval coverage COLLECTION_DIR [--out CSV]`` or
     ``... check MODEL.pt [--out CSV]``: print (and write) the table."""
-    import argparse
-
-    from rtvla.analysis.speed_dataset import load_chunks
-
     ap = argparse.ArgumentParser(description=main.__doc__)
     ap.add_argument("what", choices=("coverage", "check"))
     ap.add_argument("source", help="a collection sweep folder (coverage) or a model file (check)")

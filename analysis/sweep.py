@@ -35,6 +35,7 @@ At the end (also after a partial run) ``sweep`` writes ``out/episodes.parquet``
 from __future__ import annotations
 
 import datetime
+import functools
 import itertools
 import json
 import os
@@ -46,9 +47,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from rtvla.analysis.figures import write_figures
 from rtvla.analysis.rollout import (EpisodeSpec, RolloutError, build_scenario, canonical_overrides, check_delay_scale,
-                                    check_mode, check_overrides, check_plant, check_speed, check_workers,
-                                    order_columns, parse_value, resolve_task, run_specs)
+                                    check_mode, check_overrides, check_plant, check_speed, check_workers, order_columns,
+                                    parse_value, resolve_task, run_specs)
 from rtvla.diagrams.logs import json_safe
 
 SUMMARY_COLUMNS = ("episodes", "successes", "success_rate", "running", "median_cycle_time", "failures_precise",
@@ -323,7 +325,8 @@ class SweepResult:
 
 
 def sweep(grid: SweepGrid, out, jobs: int | None = None, max_tasks_per_child: int = 4, shard=None,
-          progress: bool = True, figures: bool = False, worker=None) -> SweepResult:
+          progress: bool = True, figures: bool = False, backend: str = "local",
+          address: str | None = None, worker=None) -> SweepResult:
     """Run every episode of ``grid`` that the store under ``out`` lacks, storing
     each as it finishes, then write the combined tables.
 
@@ -339,6 +342,10 @@ def sweep(grid: SweepGrid, out, jobs: int | None = None, max_tasks_per_child: in
             leaves them ambiguous (e.g. no ``rtc`` among several modes), the
             reason is in ``SweepResult.figure_error`` (draw them with
             ``rtvla figures OUT --where ...``).
+        backend: ``local`` (a process pool) or ``ray`` (Ray tasks,
+            ``rtvla.analysis.ray_backend``): the same store and rows.
+        address: ``ray`` only: an existing cluster's address (default: a
+            local Ray of ``jobs`` CPUs).
         worker: runs one episode (``run_specs``'s ``worker``); e.g. one that
             also records each chunk (``rtvla.analysis.speed_dataset``).
 
@@ -347,8 +354,23 @@ def sweep(grid: SweepGrid, out, jobs: int | None = None, max_tasks_per_child: in
         tables are still written for what is in the store, then the exception
         propagates.
     """
-    jobs = (os.cpu_count() or 1) if jobs is None else jobs
-    check_workers(jobs, max_tasks_per_child)
+    if backend not in ("local", "ray"):
+        raise RolloutError(f"backend must be 'local' or 'ray', got {backend!r}")
+    if address and backend != "ray":
+        raise RolloutError("an address is for backend 'ray'")
+    if backend == "ray":
+        from rtvla.analysis.ray_backend import check_installed, run_specs_ray
+
+        check_installed()
+        if worker is not None:
+            raise RolloutError("a sweep with its own episode worker (e.g. --chunks) runs on the local backend only")
+        runner = functools.partial(run_specs_ray, address=address)
+        if jobs is None and not address:
+            jobs = os.cpu_count() or 1
+    else:
+        runner = functools.partial(run_specs, worker=worker)
+        jobs = (os.cpu_count() or 1) if jobs is None else jobs
+    check_workers(1 if jobs is None else jobs, max_tasks_per_child)  # None: the cluster's CPUs
     # Every grid point is built once here, so that a bad value fails before
     # any worker starts, naming the field.
     for point in grid.points():
@@ -361,16 +383,14 @@ def sweep(grid: SweepGrid, out, jobs: int | None = None, max_tasks_per_child: in
     n_run = 0
     result = None
     try:
-        for spec, row in run_specs(todo, jobs, max_tasks_per_child, on_row=store.put, progress=progress,
-                                   desc="sweep", done_before=len(specs) - len(todo), worker=worker):
+        for spec, row in runner(todo, jobs, max_tasks_per_child, on_row=store.put, progress=progress,
+                                   desc="sweep", done_before=len(specs) - len(todo)):
             done[spec.key_id()] = row
             n_run += 1
     finally:
         # Also when interrupted: the tables of what is in the store.
         result = _finish(grid, specs, done, Path(out), len(specs) - len(todo), n_run, n_broken)
     if figures and len(result.table):
-        from rtvla.analysis.figures import write_figures
-
         try:
             result.paths.update(write_figures(result.table, Path(out) / "figures"))
         except RolloutError as e:

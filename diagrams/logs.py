@@ -1,4 +1,4 @@
-"""Episode logs as pandas DataFrames, and writing them to disk (DESIGN §4).
+"""Episode logs as pandas DataFrames, and writing them to disk (docs/design.md, Data and configuration).
 
 ``log`` -- one row per servo tick:
 
@@ -56,7 +56,7 @@ def chunk_table(splice_log: list, episode: int = 0) -> pd.DataFrame:
     """One row per waypoint of every received chunk (rejected ones included).
 
     Built column-wise in one go: a DataFrame per chunk and ``concat`` cost
-    ~12 ms per chunk, a quarter of a task episode's wall time."""
+    about a quarter of a task episode's wall time (docs/results/stage_costs.md)."""
     n_joints, any_chunk = 0, False
     for rec in splice_log:
         tc = rec.get("timed_chunk")
@@ -105,6 +105,18 @@ def chunk_table(splice_log: list, episode: int = 0) -> pd.DataFrame:
     df["rejected"] = df["rejected"].fillna("").astype(str)
     df["episode"] = episode
     return df
+
+
+def policy_failures(chunks: pd.DataFrame, failures: list) -> pd.DataFrame:
+    """``chunks`` with the policy's reason prefixed to the ``rejected`` text of
+    each chunk that answered a request the policy failed (``AsyncPolicy.failures``):
+    the executor rejects such a chunk for its NaN waypoints, and the reason
+    says why they are NaN (the remote answer had no actions, ...)."""
+    for f in failures:
+        rows = (chunks["request_id"] == f["request_id"]) & (chunks["rejected"] != "") if len(chunks) else []
+        if len(chunks) and rows.any():
+            chunks.loc[rows, "rejected"] = f"policy {f['kind']}: {f['reason']} -> " + chunks.loc[rows, "rejected"]
+    return chunks
 
 
 def frame_table(log: pd.DataFrame) -> pd.DataFrame:

@@ -2,7 +2,7 @@
 
 Named scenarios are YAML files in ``rtvla/diagrams/scenarios/`` (or any YAML
 file given by path); each holds only what differs from the defaults below,
-which are the paper's and DESIGN §5's figures. Overrides are YAML text, e.g.
+which are the paper's and the reference figures of docs/design.md. Overrides are YAML text, e.g.
 ``{plant: {kind: lag}, speed: {factor: 3.0}}``. Loading uses Drake's
 ``yaml_load_typed``; the resolved scenario is written beside every result with
 ``yaml_dump_typed`` so that any result can be reproduced exactly.
@@ -17,12 +17,23 @@ import copy
 import dataclasses
 import math
 import re
+import sys
 import typing
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
 
 from pydrake.common.yaml import yaml_dump, yaml_dump_typed, yaml_load, yaml_load_typed
+
+from rtvla.models.arguments import nonnegative_finite, one_of, positive_finite
+from rtvla.models.chunk_plan import MODES as EXECUTOR_MODES, ON_INVALID_CHUNK
+from rtvla.models.demo_path import KINDS as DEMO_KINDS
+from rtvla.models.mpc import acados_backend
+from rtvla.models.mpc.problem import MpcLimits, MpcWeights
+from rtvla.models.retiming import DEFAULT_A_MAX, DEFAULT_V_MAX, METHODS as RETIMING_METHODS, RetimingLimits
+from rtvla.models.servo.effects import check_effects, reading_shift
+from rtvla.models.servo.lag import DEFAULT_SERVO_PERIOD, DEFAULT_TAU
+from rtvla.models.tasks import tasks
 
 
 class ScenarioError(ValueError):
@@ -31,11 +42,11 @@ class ScenarioError(ValueError):
 
 @dataclass
 class EffectConfig:
-    """One effect fitted by ``rtvla gap`` (issue 7), added to the plant path
+    """One effect fitted by ``rtvla gap``, added to the plant path
     (``rtvla.systems.plant.servo_effects.ServoEffects``).
 
     Args:
-        name: an effect of ``rtvla.systems.plant.servo_effects.PARAMS`` (``dead_time``,
+        name: an effect of ``rtvla.models.servo.effects.PARAMS`` (``dead_time``,
             ``lag_tau``, ``second_order``, ``velocity_saturation``,
             ``acceleration_saturation``, ``coulomb_friction``, ``stiction``,
             ``backlash``, ``gravity_sag``, ``quantisation``).
@@ -53,7 +64,9 @@ class PlantConfig:
     Args:
         kind: ``arm`` -- the MultibodyPlant arm behind a PD servo (ArmPlant);
             ``lag`` -- the ideal first-order lag (LagPlant), for fast studies.
-        tau: the servo's lag time constant (s); DESIGN §5: 0.15 s.
+        tau: the servo's lag time constant (s), the arm's: the plant lags by
+            it and the MPC (``command.kind: mpc``) compensates it. The only tau
+            of a scenario (``rtvla.models.servo.lag.DEFAULT_TAU``).
         plant_step: MultibodyPlant time step (s), ``arm`` only; the servo
             period must be a multiple of it.
         fast_pole: the ArmPlant servo's second (fast) pole (rad/s).
@@ -65,7 +78,7 @@ class PlantConfig:
     """
 
     kind: str = "arm"
-    tau: float = 0.15
+    tau: float = DEFAULT_TAU
     plant_step: float = 0.001
     fast_pole: float = 150.0
     gravity_compensation: bool = True
@@ -75,7 +88,7 @@ class PlantConfig:
 
 @dataclass
 class DelaysConfig:
-    """Sensing delays (s), DESIGN §5 (paper's DOS W1, RealSense D435, Airbot Play).
+    """Sensing delays (s); defaults: the paper's (DOS W1, RealSense D435, Airbot Play; docs/design.md).
 
     Args:
         t_camera: exposure to camera stamp.
@@ -101,7 +114,13 @@ class CameraConfig:
 
 @dataclass
 class LatencyConfig:
-    """Inference latency distribution (see ``InferenceLatency``), in seconds."""
+    """Inference latency distribution (see ``InferenceLatency``), in seconds.
+
+    ``kind: measured`` (with ``policy.kind: remote`` only; ``latency: measured``
+    is short for it): the simulation waits for each real answer and charges its
+    measured wall-clock round trip as the latency, so the episode depends on
+    the machine and is not repeatable. Any other kind: the answer's content is
+    used and its timing modelled."""
 
     kind: str = "uniform"
     mean: float = 0.05
@@ -116,10 +135,15 @@ class PolicyConfig:
     Args:
         kind: ``scripted`` -- follows a generated demonstration path exactly
             (no task); ``surrogate`` -- the surrogate VLA on the scenario's
-            task (``rtvla.models.surrogate_vla``).
-        horizon: H, waypoints per chunk (DESIGN §5: 50).
+            task (``rtvla.models.surrogate_vla``); ``remote`` -- a policy
+            server speaking openpi's websocket protocol at ``url``
+            (``rtvla.models.remote_policy``; with or without a task).
+        url: ``ws://HOST:PORT`` of the server, ``remote`` only.
+        timeout: ``remote`` only: wall-clock seconds to wait for one answer;
+            none by then is an unanswered request (a policy timeout).
+        horizon: H, waypoints per chunk (reference figure: 50).
         dt_demo: the demonstration step (s). 25 ms, so that the retimer's
-            step bounds [8, 25] ms of DESIGN §5 span 1x to 3x.
+            step bounds [8, 25] ms (docs/design.md, Reference figures) span 1x to 3x.
         latency: inference latency.
         perception_noise, memory, tail_drift: the surrogate VLA's parameters
             (``SurrogateVlaParams``: m, 0..1, rad/s^2).
@@ -129,6 +153,8 @@ class PolicyConfig:
     """
 
     kind: str = "scripted"
+    url: str = ""
+    timeout: float = 10.0
     horizon: int = 50
     dt_demo: float = 0.025
     latency: LatencyConfig = field(default_factory=LatencyConfig)
@@ -185,15 +211,15 @@ class RetimerConfig:
     Args:
         method: a retiming method of ``rtvla.models.retiming.METHODS``:
             ``uniform`` (baseline), ``paper_qp``, ``accel_sqp``, ``toppra``.
-        dt_min: shortest step (s); DESIGN §5: 8 ms.
-        dt_max: longest step (s); DESIGN §5: 25 ms.
+        dt_min: shortest step (s); reference figure: 8 ms.
+        dt_max: longest step (s); reference figure: 25 ms.
         v_max: joint velocity limits (rad/s), one per joint or one for all;
-            empty = DESIGN §5 (3.14 joints 1-3, 6.28 joints 4-6).
+            empty = the arm's (3.14 joints 1-3, 6.28 joints 4-6; docs/design.md).
         a_max: joint acceleration limits (rad/s^2) (``toppra``'s limit,
             ``accel_sqp``'s unit), one per joint or one for all; empty =
             ``rtvla.models.retiming.DEFAULT_A_MAX``.
-        lambda_acc: weight of the acceleration term; DESIGN §5: 10.
-        lambda_time: weight of the reference-speed term; DESIGN §5: 1.
+        lambda_acc: weight of the acceleration term; reference figure: 10.
+        lambda_time: weight of the reference-speed term; reference figure: 1.
         lambda_jerk: weight of ``accel_sqp``'s jerk term (our addition).
         keep_duration: ``accel_sqp`` only: keep each chunk's total duration
             equal to the reference's.
@@ -214,8 +240,6 @@ class RetimerConfig:
 
     def limits(self):
         """These fields as a ``rtvla.models.retiming.RetimingLimits``."""
-        from rtvla.models.retiming import DEFAULT_A_MAX, DEFAULT_V_MAX, RetimingLimits
-
         return RetimingLimits(dt_min=self.dt_min, dt_max=self.dt_max,
                               v_max=tuple(self.v_max) if self.v_max else DEFAULT_V_MAX,
                               a_max=tuple(self.a_max) if self.a_max else DEFAULT_A_MAX,
@@ -235,7 +259,7 @@ class ExecutorConfig:
     """The client's plan.
 
     Args:
-        horizon: N, the controller's horizon in servo ticks (DESIGN §5: 15).
+        horizon: N, the controller's horizon in servo ticks (reference figure: 15).
         trigger_remaining: ask for a chunk when this much plan is left (s).
         execute_demo: also ask once this much demonstration time of the newest
             chunk has run (s; 0 = off): the execution horizon.
@@ -269,21 +293,20 @@ class CommandConfig:
     Args:
         kind: ``reference`` -- the baseline, command = reference;
             ``mpc`` -- the lag-compensating MPC (``rtvla.systems.client.lag_mpc.LagMpc``).
-        backend: the MPC's QP solver (``rtvla.models.mpc_qp.BACKENDS``):
+        backend: the MPC's QP solver (``rtvla.models.mpc.controller.BACKENDS``):
             ``dense`` (default), ``osqp``, or ``acados`` (optional extra).
         horizon: the MPC's horizon M in servo ticks; 0 = the executor's N.
         solve_every: solve the QP every m-th tick (1 = every tick).
-        tau: the lag time constant the MPC assumes (s); DESIGN §5: 0.15 s.
         lambda_cmd: weight of ``y - r`` (command near the reference).
         lambda_lag: weight of ``y - q`` (against pre-amplification).
         lambda_delta: weight of the command's first difference.
         lambda_delta2: weight of its second difference.
         lambda_terminal: weight of ``q_N - r_N``. (The defaults, and how
-            they were chosen: ``rtvla.models.mpc_qp.MpcWeights``.)
+            they were chosen: ``rtvla.models.mpc.problem.MpcWeights``.)
         velocity_limit: v_max per joint (rad/s); empty = the arm's URDF limits.
         acceleration_limit: a_max per joint (rad/s^2); empty =
-            ``rtvla.models.mpc_qp.DEFAULT_ACCELERATION``.
-        deviation_limit: d_max per joint (rad); empty = ``tau * v_max``.
+            ``rtvla.models.mpc.problem.DEFAULT_ACCELERATION``.
+        deviation_limit: d_max per joint (rad); empty = ``plant.tau * v_max``.
         position_margin: the command's range is the joint range shrunk by this (rad).
         on_invalid_input: ``raise`` (stop with a ValueError naming the port)
             or ``hold`` (brake the command to rest) on a non-finite input.
@@ -293,7 +316,6 @@ class CommandConfig:
     backend: str = "dense"
     horizon: int = 0
     solve_every: int = 1
-    tau: float = 0.15
     lambda_cmd: float = 0.02
     lambda_lag: float = 0.0
     lambda_delta: float = 1.0
@@ -305,25 +327,26 @@ class CommandConfig:
     position_margin: float = 0.0
     on_invalid_input: str = "raise"
 
-    def mpc_limits(self):
-        """These fields as ``rtvla.models.mpc_qp.MpcLimits`` (the arm's defaults where empty)."""
-        from rtvla.models.mpc_qp import MpcLimits
+    def mpc_limits(self, tau: float):
+        """These fields as ``rtvla.models.mpc.problem.MpcLimits`` (the arm's defaults
+        where empty) for an arm of lag ``tau`` (s, the scenario's ``plant.tau``)."""
 
-        return MpcLimits.for_arm(tau=self.tau, velocity=self.velocity_limit or None,
+        return MpcLimits.for_arm(tau=tau, velocity=self.velocity_limit or None,
                                  acceleration=self.acceleration_limit or None,
                                  deviation=self.deviation_limit or None, margin=self.position_margin)
 
     def mpc_weights(self):
-        """These fields as ``rtvla.models.mpc_qp.MpcWeights``."""
-        from rtvla.models.mpc_qp import MpcWeights
+        """These fields as ``rtvla.models.mpc.problem.MpcWeights``."""
 
         return MpcWeights(cmd=self.lambda_cmd, lag=self.lambda_lag, delta=self.lambda_delta,
                           delta2=self.lambda_delta2, terminal=self.lambda_terminal)
 
-    def lag_mpc_args(self) -> dict:
-        """Keyword arguments of ``LagMpc`` from these fields; the caller adds
-        ``num_joints, horizon, period, t_proprio, sample_period, initial_q``."""
-        return dict(tau=self.tau, limits=self.mpc_limits(), weights=self.mpc_weights(), backend=self.backend,
+    def lag_mpc_args(self, tau: float) -> dict:
+        """Keyword arguments of ``LagMpc`` from these fields, for an arm of lag
+        ``tau`` (s, the scenario's ``plant.tau``: the MPC's model is the arm's);
+        the caller adds ``num_joints, horizon, period, t_proprio,
+        sample_period, initial_q``."""
+        return dict(tau=tau, limits=self.mpc_limits(tau), weights=self.mpc_weights(), backend=self.backend,
                     solver_horizon=self.horizon or None, solve_every=self.solve_every,
                     on_invalid_input=self.on_invalid_input)
 
@@ -352,14 +375,14 @@ class Scenario:
         name: a label, written into the results.
         duration: simulated time (s).
         seed: seeds everything random (demonstration path, latencies).
-        servo_period: h, the client's clock (s); DESIGN §5: 4 ms (250 Hz).
+        servo_period: h, the client's clock (s); ``rtvla.models.servo.lag.DEFAULT_SERVO_PERIOD``.
         initial_q: the arm's rest pose at t = 0 (rad); empty = the arm's home pose.
     """
 
     name: str = "default"
     duration: float = 10.0
     seed: int = 0
-    servo_period: float = 0.004
+    servo_period: float = DEFAULT_SERVO_PERIOD
     initial_q: list[float] = field(default_factory=list)
     plant: PlantConfig = field(default_factory=PlantConfig)
     delays: DelaysConfig = field(default_factory=DelaysConfig)
@@ -418,12 +441,42 @@ def apply_overrides(scenario: Scenario, text: str, source: str = "override") -> 
         return copy.deepcopy(scenario)
     if not isinstance(data, dict):
         raise ScenarioError(f"{source}: expected a YAML mapping of scenario fields, got {type(data).__name__}")
-    if _check_keys(Scenario, data, "", source):  # numbers written as 1e-3: load them as numbers
+    renamed = _retired_command_tau(scenario, data, source)
+    if renamed and not data:
+        return copy.deepcopy(scenario)
+    if _check_keys(Scenario, data, "", source) or renamed:  # numbers written as 1e-3: load them as numbers
         text = yaml_dump(data)
     try:
         return yaml_load_typed(schema=Scenario, data=text, defaults=scenario)
     except Exception as e:
         raise ScenarioError(f"{source}: {e}") from None
+
+
+def _retired_command_tau(scenario: Scenario, data: dict, source: str) -> bool:
+    """``command.tau`` was the lag the MPC assumed, kept equal to ``plant.tau``
+    by whoever wrote the file (a delays YAML of ``rtvla calibrate`` wrote
+    both). The MPC now assumes the arm's ``plant.tau``; so an old file whose
+    ``command.tau`` equals the ``plant.tau`` it ends up with means exactly
+    what it meant before: the key is dropped with a note on stderr. Any
+    other value asked for an MPC whose model differs from the arm, which is
+    no longer a scenario: a ``ScenarioError`` says what to write instead.
+    Returns whether ``data`` was changed."""
+    command = data.get("command")
+    if not isinstance(command, dict) or "tau" not in command:
+        return False
+    value = command["tau"]
+    plant = data.get("plant")
+    tau = plant.get("tau", scenario.plant.tau) if isinstance(plant, dict) else scenario.plant.tau
+    if _as_number(value) != _as_number(tau):
+        raise ScenarioError(f"{source}: command.tau is no longer a scenario field: the MPC compensates the arm's "
+                            f"lag, plant.tau ({tau!r} here), not {value!r}; write plant: {{tau: {value}}} to set "
+                            f"the arm's lag and the MPC's model together, or delete command.tau")
+    del command["tau"]
+    if not command:
+        del data["command"]
+    print(f"note: {source}: command.tau ({value}) is no longer a scenario field; the MPC uses plant.tau, which "
+          f"is the same here: ignored (delete the line)", file=sys.stderr)
+    return True
 
 
 # YAML 1.1, which Drake's YAML reader follows, reads a number in exponent
@@ -463,6 +516,9 @@ def _check_keys(schema, data: dict, prefix: str, source: str) -> bool:
             raise ScenarioError(f"{source}: unknown key {where!r}; valid keys"
                                 f"{' under ' + repr(prefix[:-1]) if prefix else ''}: {', '.join(names)}")
         t = hints[key]
+        if dataclasses.is_dataclass(t) and isinstance(value, str) and "kind" in {f.name for f in dataclasses.fields(t)}:
+            data[key] = value = {"kind": value}  # `latency: measured` is short for `latency: {kind: measured}`
+            changed = True
         if dataclasses.is_dataclass(t):
             if not isinstance(value, dict):
                 raise ScenarioError(f"{source}: {where} must be a mapping, got {value!r}")
@@ -514,25 +570,38 @@ def dump_scenario(scenario: Scenario) -> str:
 
 
 # --------------------------------------------------------------- validation
+#
+# The checks the stages' constructors make on the same values are the shared
+# ones of ``rtvla.models.arguments`` (and the stages' own option lists), here
+# named by the field's dotted path, so that a bad value is refused before the
+# run with the field's name rather than by a constructor in the middle of
+# building the diagram.
 
 def _require(ok: bool, field_name: str, message: str, value) -> None:
     if not ok:
         raise ScenarioError(f"scenario.{field_name} {message}, got {value!r}")
 
 
-def _positive(s, path: str) -> None:
-    v = _get(s, path)
-    _require(math.isfinite(v) and v > 0, path, "must be a finite number > 0", v)
+def _shared(check, s, path: str, *args) -> None:
+    """``check(value, "scenario.<path>", *args)`` of ``rtvla.models.arguments``, as a ``ScenarioError``."""
+    try:
+        check(_get(s, path), f"scenario.{path}", *args)
+    except ValueError as e:
+        raise ScenarioError(str(e)) from None
 
 
-def _nonnegative(s, path: str) -> None:
-    v = _get(s, path)
-    _require(math.isfinite(v) and v >= 0, path, "must be a finite number >= 0", v)
+def _positive(s, *paths: str) -> None:
+    for path in paths:
+        _shared(positive_finite, s, path, "")
+
+
+def _nonnegative(s, *paths: str) -> None:
+    for path in paths:
+        _shared(nonnegative_finite, s, path, "")
 
 
 def _one_of(s, path: str, options) -> None:
-    v = _get(s, path)
-    _require(v in options, path, f"must be one of {list(options)}", v)
+    _shared(one_of, s, path, list(options))
 
 
 def _get(s, path: str):
@@ -543,16 +612,11 @@ def _get(s, path: str):
 
 def validate(s: Scenario, num_joints: typing.Optional[int] = None) -> None:
     """Raise ``ScenarioError`` naming the first field that cannot be used."""
-    from rtvla.models.demo_path import KINDS as DEMO_KINDS
-    from rtvla.models.retiming import METHODS
-
-    for p in ("duration", "servo_period", "plant.tau", "plant.plant_step", "plant.fast_pole",
-              "camera.fps", "policy.dt_demo", "speed.factor", "demo.amplitude", "demo.move_time"):
-        _positive(s, p)
-    for p in ("delays.t_camera", "delays.t_readout", "delays.t_proprio", "policy.latency.mean",
-              "policy.latency.spread", "policy.latency.minimum", "executor.trigger_remaining",
-              "executor.predicted_latency", "demo.dwell_time", "executor.execute_demo", "executor.deadline"):
-        _nonnegative(s, p)
+    _positive(s, "duration", "servo_period", "plant.tau", "plant.plant_step", "plant.fast_pole",
+              "camera.fps", "policy.dt_demo", "speed.factor", "demo.amplitude", "demo.move_time")
+    _nonnegative(s, "delays.t_camera", "delays.t_readout", "delays.t_proprio", "policy.latency.mean",
+                 "policy.latency.spread", "policy.latency.minimum", "executor.trigger_remaining",
+                 "executor.predicted_latency", "demo.dwell_time", "executor.execute_demo", "executor.deadline")
     _require(0 <= s.camera.phase < 1.0 / s.camera.fps, "camera.phase", "must be in [0, 1/fps)", s.camera.phase)
     _require(s.seed >= 0, "seed", "must be >= 0", s.seed)
     _require(s.policy.horizon >= 2, "policy.horizon", "(H) must be >= 2", s.policy.horizon)
@@ -560,70 +624,11 @@ def validate(s: Scenario, num_joints: typing.Optional[int] = None) -> None:
     _require(s.executor.capacity == 0 or s.executor.capacity >= 2, "executor.capacity",
              "must be 0 (automatic) or >= 2 ticks", s.executor.capacity)
     _one_of(s, "plant.kind", ("arm", "lag"))
-    _one_of(s, "policy.kind", ("scripted", "surrogate"))
-    from rtvla.models.tasks import tasks as _tasks
-
-    _one_of(s, "task.name", [""] + sorted(_tasks()))
-    _positive(s, "task.time_limit_factor")
-    _nonnegative(s, "speed.transit_factor")
-    _require(s.speed.transit_factor == 0 or bool(s.task.name), "speed.transit_factor",
-             "needs a task (its phases say where transit is)", s.speed.transit_factor)
-    _one_of(s, "speed.kind", ("constant", "learned"))
-    _positive(s, "speed.cap")
-    if s.speed.kind == "learned":
-        _require(s.speed.transit_factor == 0, "speed.transit_factor", "must be 0 with speed.kind learned",
-                 s.speed.transit_factor)
-        _require(bool(s.speed.model) or bool(s.task.name), "speed.model",
-                 "must name a model file without a task (rtvla ships one per task)", s.speed.model)
-    _require((s.policy.kind == "surrogate") == bool(s.task.name), "policy.kind",
-             "must be 'surrogate' with a task and 'scripted' without one", s.policy.kind)
-    _nonnegative(s, "policy.perception_noise")
-    _nonnegative(s, "policy.tail_drift")
-    _require(0 <= s.policy.memory < 1, "policy.memory", "must be in [0, 1)", s.policy.memory)
-    _one_of(s, "policy.latency.kind", ("constant", "uniform", "normal"))
-    _one_of(s, "demo.kind", DEMO_KINDS)
-    _one_of(s, "retimer.method", sorted(METHODS))
-    _positive(s, "retimer.dt_min")
-    _positive(s, "retimer.dt_max")
-    _require(s.retimer.dt_min <= s.retimer.dt_max, "retimer.dt_min",
-             f"must not exceed retimer.dt_max ({s.retimer.dt_max} s)", s.retimer.dt_min)
-    _nonnegative(s, "retimer.lambda_acc")
-    _nonnegative(s, "retimer.lambda_time")
-    _nonnegative(s, "retimer.lambda_jerk")
-    _require(s.retimer.lambda_acc > 0 or s.retimer.lambda_time > 0, "retimer.lambda_time",
-             "and retimer.lambda_acc must not both be 0", s.retimer.lambda_time)
-    for p in ("retimer.v_max", "retimer.a_max"):
-        v = _get(s, p)
-        _require(all(math.isfinite(x) and x > 0 for x in v), p, "entries must be finite numbers > 0", v)
-        if num_joints is not None:
-            _require(len(v) in (0, 1, num_joints), p, f"must have 0 (default), 1 or {num_joints} entries", v)
-    _one_of(s, "executor.on_invalid_chunk", ("reject", "raise"))
-    from rtvla.systems.client.chunk_executor import MODES as EXECUTOR_MODES
-
+    _validate_policy(s)
+    _validate_retimer(s, num_joints)
+    _one_of(s, "executor.on_invalid_chunk", ON_INVALID_CHUNK)
     _one_of(s, "executor.mode", EXECUTOR_MODES)
-    _one_of(s, "command.kind", ("reference", "mpc"))
-    _one_of(s, "command.backend", ("dense", "osqp", "acados"))
-    if s.command.kind == "mpc" and s.command.backend == "acados":
-        from rtvla.models import mpc_acados
-
-        if not mpc_acados.installed():  # before the run, not as an ImportError inside it
-            raise ScenarioError(f"scenario.command.backend is 'acados', but {mpc_acados.install_hint()}")
-    _one_of(s, "command.on_invalid_input", ("raise", "hold"))
-    _positive(s, "command.tau")
-    for p in ("command.lambda_cmd", "command.lambda_lag", "command.lambda_delta", "command.lambda_delta2",
-              "command.lambda_terminal", "command.position_margin"):
-        _nonnegative(s, p)
-    _require(s.command.horizon >= 0, "command.horizon", "must be 0 (the executor's horizon) or >= 1",
-             s.command.horizon)
-    _require(s.command.solve_every >= 1, "command.solve_every", "must be >= 1", s.command.solve_every)
-    for p in ("command.velocity_limit", "command.acceleration_limit", "command.deviation_limit"):
-        v = _get(s, p)
-        _require(all(math.isfinite(x) and x > 0 for x in v), p, "must be finite numbers > 0", v)
-        if num_joints is not None:
-            _require(len(v) in (0, num_joints), p, f"must have {num_joints} entries (or be empty)", v)
-    if s.policy.latency.kind == "uniform":
-        _require(s.policy.latency.spread <= s.policy.latency.mean, "policy.latency.spread",
-                 "must not exceed policy.latency.mean for a uniform latency", s.policy.latency.spread)
+    _validate_command(s, num_joints)
     if s.plant.kind == "arm":
         r = s.servo_period / s.plant.plant_step
         _require(abs(r - round(r)) < 1e-6 and round(r) >= 1, "servo_period",
@@ -635,10 +640,76 @@ def validate(s: Scenario, num_joints: typing.Optional[int] = None) -> None:
     _validate_effects(s, num_joints)
 
 
-def _validate_effects(s: Scenario, num_joints: typing.Optional[int]) -> None:
-    """plant.effects: known names, their parameters, 1 or n finite values each (issue 7)."""
-    from rtvla.systems.plant.servo_effects import check_effects, reading_shift
+def _validate_policy(s: Scenario) -> None:
+    """The task, the speed, the policy and its demonstration."""
+    _one_of(s, "policy.kind", ("scripted", "surrogate", "remote"))
+    _one_of(s, "task.name", [""] + sorted(tasks()))
+    _positive(s, "task.time_limit_factor")
+    _nonnegative(s, "speed.transit_factor")
+    _require(s.speed.transit_factor == 0 or bool(s.task.name), "speed.transit_factor",
+             "needs a task (its phases say where transit is)", s.speed.transit_factor)
+    _one_of(s, "speed.kind", ("constant", "learned"))
+    _positive(s, "speed.cap")
+    if s.speed.kind == "learned":
+        _require(s.speed.transit_factor == 0, "speed.transit_factor", "must be 0 with speed.kind learned",
+                 s.speed.transit_factor)
+        _require(bool(s.speed.model) or bool(s.task.name), "speed.model",
+                 "must name a model file without a task (rtvla ships one per task)", s.speed.model)
+    _require(s.policy.kind == "remote" or (s.policy.kind == "surrogate") == bool(s.task.name), "policy.kind",
+             "must be 'surrogate' with a task and 'scripted' without one (or 'remote')", s.policy.kind)
+    if s.policy.kind == "remote":
+        _require(bool(re.fullmatch(r"wss?://[^\s/]+(/\S*)?", s.policy.url)), "policy.url",
+                 "must be ws://HOST:PORT for policy.kind remote", s.policy.url)
+        _positive(s, "policy.timeout")
+    else:
+        _require(not s.policy.url, "policy.url", "is for policy.kind remote only", s.policy.url)
+    _nonnegative(s, "policy.perception_noise", "policy.tail_drift")
+    _require(0 <= s.policy.memory < 1, "policy.memory", "must be in [0, 1)", s.policy.memory)
+    _one_of(s, "policy.latency.kind", ("constant", "uniform", "normal", "measured"))
+    _require(s.policy.latency.kind != "measured" or s.policy.kind == "remote", "policy.latency.kind",
+             "'measured' needs policy.kind remote (a real answer to time)", s.policy.latency.kind)
+    if s.policy.latency.kind == "uniform":
+        _require(s.policy.latency.spread <= s.policy.latency.mean, "policy.latency.spread",
+                 "must not exceed policy.latency.mean for a uniform latency", s.policy.latency.spread)
+    _one_of(s, "demo.kind", DEMO_KINDS)
 
+
+def _validate_retimer(s: Scenario, num_joints: typing.Optional[int]) -> None:
+    _one_of(s, "retimer.method", sorted(RETIMING_METHODS))
+    _positive(s, "retimer.dt_min", "retimer.dt_max")
+    _require(s.retimer.dt_min <= s.retimer.dt_max, "retimer.dt_min",
+             f"must not exceed retimer.dt_max ({s.retimer.dt_max} s)", s.retimer.dt_min)
+    _nonnegative(s, "retimer.lambda_acc", "retimer.lambda_time", "retimer.lambda_jerk")
+    _require(s.retimer.lambda_acc > 0 or s.retimer.lambda_time > 0, "retimer.lambda_time",
+             "and retimer.lambda_acc must not both be 0", s.retimer.lambda_time)
+    for p in ("retimer.v_max", "retimer.a_max"):
+        v = _get(s, p)
+        _require(all(math.isfinite(x) and x > 0 for x in v), p, "entries must be finite numbers > 0", v)
+        if num_joints is not None:
+            _require(len(v) in (0, 1, num_joints), p, f"must have 0 (default), 1 or {num_joints} entries", v)
+
+
+def _validate_command(s: Scenario, num_joints: typing.Optional[int]) -> None:
+    _one_of(s, "command.kind", ("reference", "mpc"))
+    _one_of(s, "command.backend", ("dense", "osqp", "acados"))
+    if s.command.kind == "mpc" and s.command.backend == "acados":
+        if not acados_backend.installed():  # before the run, not as an ImportError inside it
+            raise ScenarioError(f"scenario.command.backend is 'acados', but {acados_backend.install_hint()}")
+    _one_of(s, "command.on_invalid_input", ("raise", "hold"))
+    _nonnegative(s, "command.lambda_cmd", "command.lambda_lag", "command.lambda_delta", "command.lambda_delta2",
+                 "command.lambda_terminal", "command.position_margin")
+    _require(s.command.horizon >= 0, "command.horizon", "must be 0 (the executor's horizon) or >= 1",
+             s.command.horizon)
+    _require(s.command.solve_every >= 1, "command.solve_every", "must be >= 1", s.command.solve_every)
+    for p in ("command.velocity_limit", "command.acceleration_limit", "command.deviation_limit"):
+        v = _get(s, p)
+        _require(all(math.isfinite(x) and x > 0 for x in v), p, "must be finite numbers > 0", v)
+        if num_joints is not None:
+            _require(len(v) in (0, num_joints), p, f"must have {num_joints} entries (or be empty)", v)
+
+
+def _validate_effects(s: Scenario, num_joints: typing.Optional[int]) -> None:
+    """plant.effects: known names, their parameters, 1 or n finite values each."""
     if not s.plant.effects:
         return
     names = [e.name for e in s.plant.effects]

@@ -128,11 +128,11 @@ def test_report_never_says_minus_zero_percent():
     best = result.steps[-1].candidates[0]
     for ratio, text in ((1.0004, "would not cut what remains."), (0.9996, "would not cut what remains."),
                         (0.95, "would cut what remains by only 5.0 %.")):
-        best.ratio = ratio
+        best.test_rms = ratio * result.chosen.test_rms  # what the further set leaves of what the chosen one left
         md = markdown(result)
         assert f"Stopped: the best further candidate ({best.name}) {text}" in md
         assert "-0.0" not in md
-    result.steps = result.steps[-1:]  # as if nothing had been accepted: "No effect needed"
+    result.steps, result.chosen = result.steps[-1:], None  # as if nothing had been accepted: "No effect needed"
     best.ratio = 1.0004
     assert f"(the best, {best.name}, does not cut it)." in markdown(result)
 
@@ -196,3 +196,19 @@ def test_check_joint_range_alone():
     camera = ArmLog(t, [np.array([0.0, 0.5])], t, [np.array([0.0, 0.5])], t_camera=t, camera=[np.array([0.0, -20.0])])
     with pytest.raises(ValueError, match=r"camera joint 0 reaches -20 rad at t = 1 s"):
         check_joint_range(camera, [-1.0], [1.0])
+
+
+def test_gap_cli_suggest_excitation_writes_a_trajectory(tmp_path, capsys):
+    from rtvla.analysis.gap.excitation import read_excitation
+
+    path = tmp_path / "excite.csv"
+    rc = main(["gap", str(FIXTURE), "--scenario", "lag", "--out", str(tmp_path / "gap"), "--max-effects", "2",
+               "--effects", "dead_time,lag_tau", "--suggest-excitation", str(path)])
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert "excitation: the candidates' readings differ by" in out and f"wrote excitation {path}" in out
+    t, q = read_excitation(path)
+    assert q.shape[1] == 6 and t[0] == 0.0 and np.all(np.diff(t) > 0) and t[-1] >= 19.0
+    assert main(["gap", str(FIXTURE), "--scenario", "lag", "--out", str(tmp_path / "gap2"),
+                 "--suggest-excitation", str(tmp_path)]) == 2
+    assert "--suggest-excitation" in capsys.readouterr().err

@@ -12,21 +12,14 @@ from pydrake.common.value import AbstractValue
 from scipy.optimize import Bounds, LinearConstraint, minimize
 
 from rtvla.analysis import bench_retimer
-from rtvla.models.retiming import linear_resample
-from rtvla.models.retiming import (
-    METHODS,
-    AccelSqp,
-    DrakeBackend,
-    InfeasibleRetimingError,
-    OsqpBackend,
-    PaperQp,
-    RetimingError,
-    RetimingLimits,
-    SolverFailedError,
-    make_method,
-    path_derivatives,
-)
-from rtvla.systems.client.chunk_executor import ChunkExecutor, InvalidChunkError, resample
+from rtvla.analysis.retiming_figure import before_after_figure
+from rtvla.diagrams.closed_loop import run
+from rtvla.diagrams.scenario import ScenarioError, load_scenario, validate
+from rtvla.models.chunk_plan import resample
+from rtvla.models.retiming import (METHODS, AccelSqp, DrakeBackend, InfeasibleRetimingError, OsqpBackend, PaperQp,
+                                   RetimingError, RetimingLimits, SolverFailedError, linear_resample, make_method,
+                                   path_derivatives)
+from rtvla.systems.client.chunk_executor import ChunkExecutor, InvalidChunkError
 from rtvla.systems.messages import ActionChunk, SpeedProfile, TimedChunk
 from rtvla.systems.server.temporal_retimer import TemporalRetimer, plan_velocity
 
@@ -53,7 +46,7 @@ def abrupt_chunk(H=50, n=6, j=2, at=22, amp=0.06, width=3, dt=0.0125):
 
 # ------------------------------------------------------------------- limits
 
-def test_limits_default_to_design_section_5():
+def test_limits_default_to_the_reference_configuration():
     L = RetimingLimits()
     assert (L.dt_min, L.dt_max, L.lambda_acc, L.lambda_time) == (0.008, 0.025, 10.0, 1.0)
     np.testing.assert_array_equal(L.v_max_for(6), [3.14, 3.14, 3.14, 6.28, 6.28, 6.28])
@@ -87,17 +80,20 @@ def test_limits_must_fit_the_chunk_and_a_max_is_required_where_used():
 # --------------------------------------------------------------- paper's QP
 
 def paper_cost_terms(w, dt_ref, L=LIMITS):
-    """Independent of the implementation: the paper's cost in z = 1/dt."""
+    """Independent of the implementation: the paper's cost in z = 1/dt, and its gradient."""
     zr = 1 / dt_ref
     d2 = w[2:] + w[:-2] - 2 * w[1:-1]
     c = np.concatenate([[0.0], np.sum(d2 * d2, axis=1)])
 
+    def cost(z):
+        return L.lambda_time * np.sum((z - zr) ** 2) + L.lambda_acc * np.sum(c * z * z)
+
     def grad(z):
         return 2 * L.lambda_time * (z - zr) + 2 * L.lambda_acc * c * z
-    return zr, c, grad
+    return zr, c, cost, grad
 
 
-@pytest.mark.parametrize("lambda_acc", [10.0, 1e5])  # DESIGN's weight; one that makes bounds active
+@pytest.mark.parametrize("lambda_acc", [10.0, 1e5])  # the default weight; one that makes bounds active
 def test_paper_qp_meets_its_optimality_conditions_and_matches_two_other_solvers(fixture, lambda_acc):
     L = RetimingLimits(lambda_acc=lambda_acc)
     osqp_qp, clarabel_qp = PaperQp(L), PaperQp(L, backend=DrakeBackend("clarabel"))
@@ -106,7 +102,7 @@ def test_paper_qp_meets_its_optimality_conditions_and_matches_two_other_solvers(
         r = osqp_qp.retime(w, dt_ref)
         # 1. KKT of min f(z) s.t. lo <= z <= hi (velocity limit folded into hi).
         z = 1 / r.step_durations
-        zr, c, grad = paper_cost_terms(w, dt_ref, L)
+        zr, c, cost, grad = paper_cost_terms(w, dt_ref, L)
         lo = np.full(z.size, 1 / L.dt_max)
         hi = np.minimum(1 / L.dt_min, np.min(L.v_max_for(6) / np.maximum(np.abs(np.diff(w, axis=0)), 1e-300), axis=1))
         g = grad(z) / np.max(np.abs(2 * L.lambda_time * zr))  # relative to the gradient's scale
@@ -119,7 +115,7 @@ def test_paper_qp_meets_its_optimality_conditions_and_matches_two_other_solvers(
         # 2. The separable closed form, and Clarabel (interior point), agree to 1e-6.
         np.testing.assert_allclose(r.step_durations, osqp_qp.closed_form(w, dt_ref), rtol=1e-6)
         np.testing.assert_allclose(r.step_durations, clarabel_qp.retime(w, dt_ref).step_durations, rtol=1e-6)
-        assert r.objective == pytest.approx(osqp_qp.objective(w, dt_ref, r.step_durations))
+        assert r.objective == pytest.approx(cost(z), rel=1e-12)  # the reported cost is the paper's
     if lambda_acc > 1e3:
         assert n_active > 0  # the bounds were exercised
 
@@ -128,7 +124,7 @@ def test_paper_qp_sets_osqp_up_once_per_chunk_shape_and_reports_its_solve(fixtur
     qp = PaperQp()
     for w, dt_ref in chunks(fixture):
         r = qp.retime(w, dt_ref)
-        assert r.status == "solved" and r.iterations > 0 and 0 < r.solve_time < 0.1
+        assert r.status == "solved" and r.iterations > 0 and r.solve_time > 0  # reported; timed by the bench
     assert qp.backend.setups == 1
     w, dt_ref = chunks(fixture)[0]
     qp.retime(w[:20], dt_ref[:19])
@@ -138,6 +134,23 @@ def test_paper_qp_sets_osqp_up_once_per_chunk_shape_and_reports_its_solve(fixtur
 
 
 # ---------------------------------------------------------------- accel_sqp
+
+def accel_sqp_cost(w, dt_ref, dt, L=LIMITS):
+    """Independent of the implementation: accel_sqp's cost with boundary="reference" (entered at the
+    first step's and left at the last step's reference velocity, each through a virtual step as long
+    as the step next to it), term by term."""
+    m = dt.size
+    v = [(w[i + 1] - w[i]) / dt[i] for i in range(m)]
+    v_in, v_out = (w[1] - w[0]) / dt_ref[0], (w[-1] - w[-2]) / dt_ref[-1]
+    acc = [(v[0] - v_in) / dt[0]]
+    acc += [2 * (v[k] - v[k - 1]) / (dt[k - 1] + dt[k]) for k in range(1, m)]
+    acc += [(v_out - v[-1]) / dt[-1]]
+    jerk = [(acc[p + 1] - acc[p]) / dt[p] for p in range(m)]
+    a_max = L.a_max_for(w.shape[1])
+    return (L.lambda_time * sum((dt_ref[i] / dt[i] - 1) ** 2 for i in range(m))
+            + L.lambda_acc * sum(np.sum((a / a_max) ** 2) for a in acc)
+            + L.lambda_jerk * sum(np.sum((j * L.dt_max / a_max) ** 2) for j in jerk))
+
 
 def sqp_problem(m: AccelSqp, w, dt_ref):
     c = m._setup(w, dt_ref)
@@ -154,6 +167,7 @@ def test_accel_sqp_is_a_kkt_point_and_matches_slsqp(fixture, k):
     m = AccelSqp(ftol=1e-13, xtol=1e-10, max_iterations=1000)
     r = m.retime(w, dt_ref)
     assert r.status == "solved"
+    assert r.objective == pytest.approx(accel_sqp_cost(w, dt_ref, r.step_durations), rel=1e-9)
     f, grad, lo, hi = sqp_problem(m, w, dt_ref)
     x = r.step_durations / dt_ref
     # The gradient is the cost's (central differences).
@@ -206,7 +220,7 @@ def test_accel_sqp_enters_at_v_start():
 
 
 def test_accel_sqp_halves_peak_acceleration_and_jerk_on_abrupt_chunks(fixture):
-    """The issue's goal, at equal total duration (keep_duration)."""
+    """The bench's goal (goal_accel_sqp_half), at equal total duration (keep_duration)."""
     m = AccelSqp()
     for w, dt_ref in chunks(fixture, ("abrupt",)):
         u = bench_retimer.smoothness(w, dt_ref)
@@ -435,9 +449,6 @@ def test_a_chunk_is_entered_at_the_velocity_of_the_chunk_it_continues():
 
 @pytest.mark.parametrize("method", ["paper_qp", "accel_sqp"])
 def test_closed_loop_with_the_retimer_never_holds_and_rejects_nothing(method):
-    from rtvla.diagrams.closed_loop import run
-    from rtvla.diagrams.scenario import load_scenario
-
     ep = run(load_scenario("default", f"{{plant: {{kind: lag}}, duration: 3.0, speed: {{factor: 2.0}}, "
                                       f"retimer: {{method: {method}}}}}"))
     s = ep.summary
@@ -454,8 +465,6 @@ def test_closed_loop_with_the_retimer_never_holds_and_rejects_nothing(method):
 # ---------------------------------------------------------- scenario, fixture
 
 def test_retimer_config_gives_the_limits_and_validates_its_fields():
-    from rtvla.diagrams.scenario import ScenarioError, load_scenario, validate
-
     s = load_scenario("default", "{retimer: {method: accel_sqp, keep_duration: false, a_max: [20.0]}}")
     assert s.retimer.limits() == dataclasses.replace(RetimingLimits(), a_max=(20.0,))
     assert s.retimer.options() == {"splice_aware": True, "keep_duration": False}
@@ -481,7 +490,7 @@ def test_the_fixture_is_small_and_is_what_generate_chunks_makes(fixture):
     np.testing.assert_array_equal(fixture["kind"], fresh["kind"])
     assert fixture["waypoints"].shape == (24, 50, 6)
     dt_ref = float(fixture["dt_demo"]) / fixture["speed_factors"]
-    assert dt_ref.min() >= 0.010 - 1e-12 and dt_ref.max() <= 0.018 + 1e-12  # DESIGN §5 dt_ref 10-18 ms
+    assert dt_ref.min() >= 0.010 - 1e-12 and dt_ref.max() <= 0.018 + 1e-12  # dt_ref 10-18 ms (docs/design.md)
 
 
 def test_bench_reports_its_headline_figures(fixture, capsys):
@@ -499,8 +508,6 @@ def test_bench_reports_its_headline_figures(fixture, capsys):
 
 
 def test_the_figure_is_written(tmp_path):
-    from rtvla.analysis.retiming_figure import before_after_figure
-
     path = before_after_figure(tmp_path / "fig.png", overrides="{plant: {kind: lag}, duration: 1.5, "
                                                                "speed: {factor: 2.0}}")
     assert path.stat().st_size > 10_000 and path.read_bytes()[:4] == b"\x89PNG"

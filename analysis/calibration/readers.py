@@ -81,7 +81,9 @@ from typing import Mapping, Optional, Union
 import numpy as np
 import pandas as pd
 
-from rtvla.systems.rigs.led_strip import LedStripLayout as _LEDSTRIP
+from rtvla.analysis.calibration.sway import TrackLine
+from rtvla.models.servo.lag import DEFAULT_SERVO_PERIOD
+from rtvla.systems.rigs.led_strip import LedStripLayout, LedStripLayout as _LEDSTRIP
 
 _LED = _LEDSTRIP()
 
@@ -197,13 +199,19 @@ def text_separator(path: Path):
 
 def _read_table(path: Path, header, what: str = "joint log") -> tuple[pd.DataFrame, bool]:
     suffix = path.suffix.lower()
-    if suffix in (".parquet", ".pq"):
-        return pd.read_parquet(path), True
-    if suffix not in (".csv", ".tsv", ".txt"):
+    if suffix not in (".parquet", ".pq", ".csv", ".tsv", ".txt"):
         raise ValueError(f"{what} {str(path)!r}: unknown format {suffix!r}; use .csv, .tsv, .txt or .parquet")
-    sep = text_separator(path)
-    raw = pd.read_csv(path, header=None, sep=sep, engine="python", dtype=str, skip_blank_lines=True,
-                      comment="#")
+    # The parser's own message ("Expected 3 fields in line 3, saw 4", "No
+    # columns to parse from file", a UTF-8 decode error) does not say which
+    # file it means: say it, as for every other problem with the file.
+    try:
+        if suffix in (".parquet", ".pq"):
+            return pd.read_parquet(path), True
+        sep = text_separator(path)
+        raw = pd.read_csv(path, header=None, sep=sep, engine="python", dtype=str, skip_blank_lines=True,
+                          comment="#")
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError, ValueError, OSError) as e:
+        raise ValueError(f"{what} {str(path)!r}: not a readable table: {' '.join(str(e).split())}") from None
     if raw.empty:
         raise ValueError(f"{what} {str(path)!r}: the file has no rows")
     if header == "auto":
@@ -511,7 +519,7 @@ class SwayLayoutFile:
 
     kind: str = "sway"
     frequency: float = 0.5
-    servo_period: float = 0.004
+    servo_period: float = DEFAULT_SERVO_PERIOD
     time_phase: float = 0.0
     time: SwayTrackFile = dataclasses.field(default_factory=SwayTrackFile)
     command: SwayTrackFile = dataclasses.field(default_factory=SwayTrackFile)
@@ -561,7 +569,6 @@ def led_layout_file(layout, boxes=None) -> LedLayoutFile:
 
 def led_layout_from_file(f: LedLayoutFile):
     """(``LedStripLayout``, boxes or None) from a layout file."""
-    from rtvla.systems.rigs.led_strip import LedStripLayout
 
     names = [x.name for x in dataclasses.fields(LedStripLayout)]
     layout = LedStripLayout(**{k: getattr(f, k) for k in names})
@@ -575,7 +582,5 @@ def sway_layout_file(tracks: Mapping, frequency: float, servo_period: float, tim
 
 
 def sway_tracks_from_file(f: SwayLayoutFile) -> dict:
-    from rtvla.analysis.calibration.sway import TrackLine
-
     return {name: TrackLine(t.row, t.channel, t.col0, t.col1, t.sign)
             for name, t in ((n, getattr(f, n)) for n in ("time", "command", "reported", "tip"))}

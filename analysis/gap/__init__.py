@@ -1,24 +1,32 @@
-"""Where simulation and measurement disagree, and which missing effect explains it (issue 7).
+"""Where simulation and measurement disagree, and which missing effect explains it.
 
 Pipeline (``run_gap``): read a measured multi-joint log (``data.read_arm_log``,
 built on ``calibration.readers.read_joint_log``) -> replay its commands through
 the scenario's LagPlant-equivalent servo model (``model.ServoModel``) ->
-characterise the residual (``fit.characterise``) -> fit and rank the
-candidate effects (``model.EFFECTS``) on a training split, scored on the
-held-out part (``fit.analyse_gap``), adding the best while it explains a
-significant part -> the scenario with the effects in its Drake plant path
+characterise the residual (``fit.characterise``) -> search over sets of the
+candidate effects (``model.EFFECTS``), each set's parameters fitted together
+on a training split and scored on the held-out part (``fit.analyse_gap``: a
+beam, bounds widened where they are only search conveniences, look-alikes)
+-> the scenario with the effects in its Drake plant path
 (``resimulate.scenario_with_effects``, ``rtvla.systems.plant.servo_effects``),
 re-simulated in Drake on the held-out data -> report (``report.write_report``).
 
 Modules: ``model`` (replay model, effects), ``data`` (log format and reader),
 ``fit`` (fitting, ranking, stopping), ``synthetic`` (truth logs with hidden
 effects), ``resimulate`` (Drake re-simulation, the new scenario), ``report``
-(markdown, PNG, YAML), ``bench_gap`` (benchmark).
+(markdown, PNG, YAML), ``words`` (the verdict's words from the fitted numbers,
+bound flags, known equivalences), ``excitation`` (a trajectory that separates
+look-alikes), ``bench_gap`` and ``bench_gap_time`` (benchmarks).
 """
 
 from __future__ import annotations
 
 from pathlib import Path
+
+from rtvla.analysis.gap.data import check_joint_range, read_arm_log
+from rtvla.analysis.gap.fit import analyse_gap, arm_gravity, check_options, prepare
+from rtvla.analysis.gap.resimulate import model_from_scenario
+from rtvla.models import arm as arm_model
 
 
 def run_gap(path, scenario, columns=None, units=None, header="auto", candidates=None,
@@ -30,10 +38,6 @@ def run_gap(path, scenario, columns=None, units=None, header="auto", candidates=
     not a joint angle is a ``ValueError``). ``min_improvement`` (a fraction in [0, 1))
     and ``max_effects`` (an integer >= 1): ``fit.check_options``.
     """
-    from rtvla.analysis.gap.data import check_joint_range, read_arm_log
-    from rtvla.analysis.gap.fit import analyse_gap, arm_gravity, check_options, prepare
-    from rtvla.analysis.gap.resimulate import model_from_scenario
-    from rtvla.models import arm as arm_model
 
     check_options(min_improvement, max_effects)  # before the log is read
     log = read_arm_log(path, columns, units, header=header, num_joints=arm_model.NUM_JOINTS)

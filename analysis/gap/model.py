@@ -17,7 +17,9 @@ It is *not* the MultibodyPlant ``ArmPlant``: the gap is measured against the
 first-order lag the controller assumes. The same effects run in the Drake
 plant path as ``rtvla.systems.plant.servo_effects.ServoEffects`` (a scenario's
 ``plant.effects``), checked against this replay per effect in
-``tests/test_servo_effects.py``.
+``tests/test_servo_effects.py``; both take the effects' arithmetic from
+``rtvla.models.servo.effects`` (this module adds what fitting needs: bounds,
+initial guesses, search grids, the per-log replay).
 
 Effects
 -------
@@ -35,7 +37,6 @@ differ only when a dynamics effect is present too (second order in both).
 
 from __future__ import annotations
 
-import math
 import os
 import sys
 from dataclasses import dataclass, field
@@ -73,6 +74,10 @@ if "numba" not in sys.modules and "NUMBA_CACHE_DIR" not in os.environ:
         os.environ["NUMBA_CACHE_DIR"] = _cache_dir
 
 from numba import njit  # noqa: E402  (after the cache folder is chosen)
+from scipy.signal import lfilter, ss2tf  # noqa: E402
+
+from rtvla.models.servo.effects import Dynamics, per_joint, quantise, split_delay  # noqa: E402
+from rtvla.models.servo.lag import DEFAULT_TAU, pole  # noqa: E402
 
 
 @dataclass(frozen=True)
@@ -93,6 +98,9 @@ class Param:
     fmt_unit: str = ""
     starts: tuple = ()  # extra starting points for the fit (a saturation at init may be inactive)
     polish: bool = False  # refined by a local search after the fit (a threshold with no useful gradient)
+    # (lower, upper) refitted with when a fit ends at a bound that is only a
+    # search convenience; a side equal to the bound above is physics. () : both are.
+    widen: tuple = ()
 
 
 class Effect:
@@ -136,7 +144,7 @@ class DeadTime(Effect):
 
     name = "dead_time"
     stage = "reading"
-    params = (Param("d", "s", -0.04, 0.1, 0.0, 1e3, "ms"),)
+    params = (Param("d", "s", -0.04, 0.1, 0.0, 1e3, "ms", widen=(-0.2, 0.3)),)
     grid = {"d": np.linspace(-0.04, 0.1, 36)}
 
 
@@ -147,7 +155,7 @@ class LagTau(Effect):
 
     name = "lag_tau"
     stage = "dynamics"
-    params = (Param("tau", "s", 0.02, 0.6, 0.15, 1e3, "ms"),)
+    params = (Param("tau", "s", 0.02, 0.6, DEFAULT_TAU, 1e3, "ms", widen=(0.004, 3.0)),)
     grid = {"tau": np.geomspace(0.03, 0.5, 12)}
 
 
@@ -158,8 +166,8 @@ class SecondOrder(Effect):
 
     name = "second_order"
     stage = "dynamics"
-    params = (Param("wn", "rad/s", 2.0, 60.0, 12.0, starts=(25.0,)),
-              Param("zeta", "-", 0.05, 1.5, 0.7, starts=(0.3,)))
+    params = (Param("wn", "rad/s", 2.0, 60.0, 12.0, starts=(25.0,), widen=(0.5, 300.0)),
+              Param("zeta", "-", 0.05, 1.5, 0.7, starts=(0.3,), widen=(0.01, 6.0)))
     grid = {"wn": np.geomspace(4.0, 50.0, 7), "zeta": np.array([0.15, 0.3, 0.5, 0.8, 1.2])}
 
 
@@ -169,7 +177,7 @@ class VelocitySaturation(Effect):
 
     name = "velocity_saturation"
     stage = "dynamics"
-    params = (Param("vmax", "rad/s", 0.05, 6.0, 2.0, starts=(1.0, 0.5), polish=True),)
+    params = (Param("vmax", "rad/s", 0.05, 6.0, 2.0, starts=(1.0, 0.5), polish=True, widen=(0.01, 30.0)),)
     grid = {"vmax": np.geomspace(0.1, 5.0, 30)}  # fine: the fit in the limit is jagged
 
 
@@ -180,7 +188,8 @@ class AccelerationSaturation(Effect):
 
     name = "acceleration_saturation"
     stage = "dynamics"
-    params = (Param("amax", "rad/s^2", 0.5, 80.0, 20.0, starts=(8.0, 3.0), polish=True),)
+    params = (Param("amax", "rad/s^2", 0.5, 80.0, 20.0, starts=(8.0, 3.0), polish=True,
+                    widen=(0.1, 400.0)),)
     grid = {"amax": np.geomspace(0.8, 60.0, 40)}  # fine: the fit in the limit is jagged
 
 
@@ -192,7 +201,7 @@ class CoulombFriction(Effect):
 
     name = "coulomb_friction"
     stage = "dynamics"
-    params = (Param("e_c", "rad", 0.0, 0.05, 0.002, 1e3, "mrad"),)
+    params = (Param("e_c", "rad", 0.0, 0.05, 0.002, 1e3, "mrad", widen=(0.0, 0.2)),)
     grid = {"e_c": np.geomspace(0.0005, 0.04, 12)}
 
 
@@ -203,8 +212,8 @@ class Stiction(Effect):
 
     name = "stiction"
     stage = "dynamics"
-    params = (Param("e_s", "rad", 0.0, 0.05, 0.004, 1e3, "mrad", polish=True),
-              Param("e_c", "rad", 0.0, 0.05, 0.001, 1e3, "mrad"))
+    params = (Param("e_s", "rad", 0.0, 0.05, 0.004, 1e3, "mrad", polish=True, widen=(0.0, 0.2)),
+              Param("e_c", "rad", 0.0, 0.05, 0.001, 1e3, "mrad", widen=(0.0, 0.2)))
     # e_c as a fraction of e_s on the grid (e_c <= e_s)
     grid = {"e_s": np.geomspace(0.001, 0.04, 10), "e_c": np.array([0.0, 0.2, 0.4, 0.7])}
     grid_relative = {"e_c": "e_s"}
@@ -217,7 +226,7 @@ class Backlash(Effect):
 
     name = "backlash"
     stage = "output"
-    params = (Param("b", "rad", 0.0, 0.05, 0.003, 1e3, "mrad"),)
+    params = (Param("b", "rad", 0.0, 0.05, 0.003, 1e3, "mrad", widen=(0.0, 0.2)),)
     grid = {"b": np.geomspace(0.0005, 0.04, 12)}
 
 
@@ -229,7 +238,7 @@ class GravitySag(Effect):
     name = "gravity_sag"
     stage = "output"
     needs_gravity = True
-    params = (Param("c", "rad/(N m)", -0.01, 0.01, 0.0, 1e3, "mrad/(N m)"),)
+    params = (Param("c", "rad/(N m)", -0.01, 0.01, 0.0, 1e3, "mrad/(N m)", widen=(-0.05, 0.05)),)
 
 
 class Quantisation(Effect):
@@ -263,23 +272,6 @@ class Quantisation(Effect):
         return {"delta": deltas, "dither": dither}
 
 
-def quantise(x, delta: float, dither: float = 0.0):
-    """The reading of position ``x`` by an encoder of step ``delta``: rounded
-    (``dither = 0``), else its expected value when the position jitters by
-    ``dither`` (Gaussian) before the rounding (the two steps nearest to x
-    and the one beyond; dither < delta)."""
-    if delta <= 0:
-        return x
-    m = np.round(x / delta)
-    if dither <= 0:
-        return delta * m
-    from scipy.special import ndtr
-
-    up = ndtr((x - (m + 0.5) * delta) / dither)  # P(reading >= m + 1)
-    down = ndtr(((m - 0.5) * delta - x) / dither)  # P(reading <= m - 1)
-    return delta * (m + up - down)
-
-
 def lattice_step(x, tol: float = 0.02) -> float:
     """The step ``delta`` of a lattice that ``x`` lies on (>= 85 % of samples
     within ``tol * delta`` of a multiple), or 0 if there is none."""
@@ -309,7 +301,7 @@ class CameraOffset(Effect):
     stage = "camera"
     shared = True
     needs_camera = True
-    params = (Param("o", "s", -0.1, 0.1, 0.0, 1e3, "ms"),)
+    params = (Param("o", "s", -0.1, 0.1, 0.0, 1e3, "ms", widen=(-0.3, 0.3)),)
     grid = {"o": np.linspace(-0.1, 0.1, 41)}
 
 
@@ -351,34 +343,14 @@ def command_grid(t_cmd, y_cmd, t0: float, period: float, num_steps: int) -> np.n
     return np.asarray(y_cmd)[np.clip(i, 0, None)]
 
 
-def _second_order_matrices(wn, zeta, h):
-    from scipy.linalg import expm
-
-    n = wn.size
-    # The zero-order-hold discretisation of every joint in one batched expm
-    # (bit-equal to one call per joint, which cost ~100x more: the fits call
-    # this thousands of times).
-    M = np.zeros((n, 3, 3))
-    M[:, 0, 1] = h
-    M[:, 1, 0] = -wn ** 2 * h
-    M[:, 1, 1] = -2 * zeta * wn * h
-    M[:, 1, 2] = wn ** 2 * h
-    E = expm(M)
-    return E[:, :2, :2], E[:, :2, 2]
-
-
 # The per-step loops of ``simulate_grid``, compiled with numba: the fits
 # replay a log ~1000 times, and as numpy loops over ~2000 steps these were
 # ~90 % of the workflow's time (each np.clip of a 6-vector costs ~6 us). The
 # arithmetic is the numpy version's, element by element and in the same
 # order (numba contracts nothing into FMAs without fastmath), so results are
-# bit-equal; ``tests/test_gap_model.py`` checks LagPlant bit for bit.
-def _per_joint(v, n: int) -> np.ndarray:
-    """A parameter as the (n,) contiguous float array the kernels index per
-    joint (a value shared by the joints may be given as a scalar)."""
-    return np.ascontiguousarray(np.broadcast_to(np.asarray(v, dtype=float), (n,)))
-
-
+# bit-equal; ``tests/test_gap_model.py`` checks LagPlant bit for bit. Their
+# numbers come from ``rtvla.models.servo.effects.Dynamics``, their arithmetic
+# is ``dynamics_step``'s (the Drake plant path's), one joint at a time.
 @njit(cache=True)
 def _lag_steps(y, q0, a, b, out):  # q[k+1] = a q[k] + b y[k]
     K, n = y.shape
@@ -456,45 +428,35 @@ def simulate_grid(model: ServoModel, y: np.ndarray, q0: np.ndarray, skip=()) -> 
     q = np.array(q0, dtype=float)
     out = np.empty((K + 1, n))
     out[0] = q
-    tau = eff["lag_tau"]["tau"] if "lag_tau" in eff else np.full(n, model.tau)
-    a = np.exp(-h / tau)
-    b = 1.0 - a
-    vs = eff.get("velocity_saturation")
-    acs = eff.get("acceleration_saturation")
-    cf = eff.get("coulomb_friction")
-    st = eff.get("stiction")
-    so = eff.get("second_order")
-    if so is not None:
-        Ad, Bd = _second_order_matrices(_per_joint(so["wn"], n), _per_joint(so["zeta"], n), h)
-        a00, a01, a10, a11 = (np.ascontiguousarray(Ad[:, r, c]) for r, c in ((0, 0), (0, 1), (1, 0), (1, 1)))
-        b0, b1 = np.ascontiguousarray(Bd[:, 0]), np.ascontiguousarray(Bd[:, 1])
-    if so is not None and vs is None and acs is None:
+    d = Dynamics.of(eff, n, model.tau, h)
+    if d.second_order is not None and not d.saturated:
         # Linear second order: a filter per joint on the deviation from the rest pose.
-        from scipy.signal import lfilter, ss2tf
-
         for j in range(n):
-            num, den = ss2tf(Ad[j], Bd[j][:, None], np.array([[1.0, 0.0]]), np.zeros((1, 1)))
+            num, den = ss2tf(d.Ad[j], d.Bd[j][:, None], np.array([[1.0, 0.0]]), np.zeros((1, 1)))
             u = np.append(y[:, j], y[-1, j]) - q[j] if K else np.zeros(1)
             out[:, j] = q[j] + lfilter(num[0], den, u)  # output k = q[k]: no feedthrough
-    elif vs is None and acs is None and cf is None and st is None and so is None:
-        # The nominal lag, in LagPlant's own arithmetic (bit-equal).
-        if "lag_tau" not in eff and n and np.all(tau == model.tau):
-            a = np.full(n, math.exp(-h / model.tau))
+    elif d.linear:
+        a, b = d.a, d.b
+        if "lag_tau" not in eff:  # the nominal lag, in LagPlant's own (scalar) arithmetic: bit-equal
+            a = np.full(n, pole(h, model.tau))
             b = 1.0 - a
-        _lag_steps(y, q, _per_joint(a, n), _per_joint(b, n), out)
+        _lag_steps(y, q, per_joint(a, n), per_joint(b, n), out)
     else:
         zero = np.zeros(n)
-        _servo_steps(y, q, _per_joint(b, n), h,
-                     so is not None, *((a00, a01, a10, a11, b0, b1) if so is not None else (zero,) * 6),
-                     st is not None, _per_joint(st["e_s"], n) if st is not None else zero,
-                     _per_joint(np.minimum(st["e_c"], st["e_s"]), n) if st is not None else zero,
-                     cf is not None, _per_joint(cf["e_c"], n) if cf is not None else zero,
-                     vs is not None, _per_joint(vs["vmax"] * h, n) if vs is not None else zero,
-                     acs is not None, _per_joint(acs["amax"] * h * h, n) if acs is not None else zero, out)
+        opt = lambda x: zero if x is None else x  # noqa: E731  (numba wants an array for an absent effect)
+        _servo_steps(y, q, d.b, h, d.second_order is not None, *(d.second_order or (zero,) * 6),
+                     d.e_s is not None, opt(d.e_s), opt(d.e_c_stiction), d.e_c is not None, opt(d.e_c),
+                     d.dq_max is not None, opt(d.dq_max), d.ddq_max is not None, opt(d.ddq_max), out)
     bl = eff.get("backlash")
     if bl is not None:
-        _backlash(out, _per_joint(0.5 * bl["b"], n))
+        _backlash(out, per_joint(0.5 * bl["b"], n))
     return out
+
+
+# read_grid's indices per (stamps, delay, grid): the fits replay a log ~1000
+# times with the same stamps, and the indices cost more than the replay. The
+# entry holds its stamps array, so an id is not reused while it is cached.
+_READ_INDEX: dict = {}
 
 
 def read_grid(grid: np.ndarray, t0: float, period: float, stamps, delay, extra: float = 0.0) -> np.ndarray:
@@ -505,15 +467,21 @@ def read_grid(grid: np.ndarray, t0: float, period: float, stamps, delay, extra: 
     linearly (a fractional delay, smooth in ``extra``); ``extra = 0`` is exact."""
     stamps = np.asarray(stamps, dtype=float)
     K = grid.shape[0] - 1
-    m = math.floor(extra / period + 1e-9)
-    f = extra / period - m
+    m, f = split_delay(extra, period)
+    m, f = int(m), float(f)
 
     def at(shift_steps):
-        s = (stamps - delay - t0) / period - shift_steps
-        i = np.ceil(s - 1e-9).astype(int)
-        return grid[np.clip(i, 0, K)]
+        key = (id(stamps), stamps.size, float(delay), float(t0), float(period), int(shift_steps), K)
+        hit = _READ_INDEX.get(key)
+        if hit is None:
+            s = (stamps - delay - t0) / period - shift_steps
+            hit = (stamps, np.clip(np.ceil(s - 1e-9).astype(int), 0, K))
+            if len(_READ_INDEX) >= 512:
+                _READ_INDEX.clear()
+            _READ_INDEX[key] = hit
+        return grid[hit[1]]
 
-    if f < 1e-9:
+    if f == 0.0:
         return at(m)
     return (1 - f) * at(m) + f * at(m + 1)
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import numpy as np
 import torch
+from tqdm import tqdm
 
 
 class SpeedMlp(torch.nn.Module):
@@ -74,8 +75,6 @@ def fit(net: SpeedMlp, x: np.ndarray, y: np.ndarray, loss, epochs: int, lr: floa
     ``loss(output, target, weight)`` -> scalar tensor. The network's initial
     weights are drawn from ``torch.Generator`` seeded with ``seed`` (not the
     global RNG), so the result depends on the seed alone."""
-    from tqdm import tqdm
-
     g = torch.Generator().manual_seed(int(seed))
     with torch.no_grad():
         for p in net.body.parameters():

@@ -4,6 +4,9 @@ Commands:
 
 - ``rtvla simulate --scenario NAME [--set YAML] --out DIR``: run one closed-loop
   episode and write its logs (see README, "Output files").
+- ``rtvla serve --scenario NAME [--host H --port P]``: serve the scenario's chunk
+  model over openpi's websocket policy protocol.
+- ``rtvla trace RUN_DIR --rrd FILE``: a rerun recording of a simulated episode.
 - ``rtvla scenarios [NAME]``: list the named scenarios, or print one resolved.
 - ``rtvla calibrate led|sway ...``: estimate the delays from a calibration
   recording and write a YAML of delays that a scenario accepts.
@@ -28,6 +31,7 @@ import os
 import sys
 
 from rtvla.diagrams.scenario import ScenarioError, dump_scenario, load_scenario, scenario_names
+from rtvla.models.servo.lag import DEFAULT_SERVO_PERIOD
 
 
 class OutputPathError(ValueError):
@@ -49,7 +53,30 @@ def _output_folder(path, flag: str = "--out"):
         raise OutputPathError(f"{flag} {str(path)!r}: {str(existing)!r} is a file, not a folder")
     if not os.access(existing, os.W_OK | os.X_OK):
         raise OutputPathError(f"{flag} {str(path)!r}: {str(existing)!r} is not writable")
+    _probe_write(folder, path, flag)
     return folder
+
+
+def _probe_write(folder, path, flag: str) -> None:
+    """Create ``folder`` and a file in it, then remove both: the only test
+    that holds everywhere. Permission bits say yes to root on /proc and /sys,
+    and to anyone on a read-only mount, where the write would fail after the
+    run."""
+    import tempfile
+
+    made = [p for p in (folder, *folder.absolute().parents) if not p.exists()]
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.NamedTemporaryFile(dir=folder, prefix=".rtvla-probe-"):
+            pass
+    except OSError as e:
+        raise OutputPathError(f"{flag} {str(path)!r} cannot be written: {e.strerror or e}") from None
+    finally:
+        for p in made:  # deepest first: leave no folder behind
+            try:
+                p.rmdir()
+            except OSError:
+                pass
 
 
 def _output_file(path, flag: str = "--out"):
@@ -71,6 +98,9 @@ def _simulate(args) -> int:
 
     scenario = load_scenario(args.scenario, args.set)
     _output_folder(args.out)
+    if args.rrd:
+        _output_file(args.rrd, "--rrd")
+        _check_rerun()
     progress = None
     bar = None
     if not args.quiet:
@@ -108,6 +138,57 @@ def _simulate(args) -> int:
     print(f"  chunks spliced {s['n_chunks']}, rejected {s['n_rejected_chunks']}, inferences {s['n_inferences']}")
     for name, path in paths.items():
         print(f"  wrote {name:<8} {path}")
+    if args.rrd:
+        from rtvla.analysis.rerun_recording import write_rrd
+
+        write_rrd(result.log, result.chunks, result.frames, args.rrd, summary=s, name=scenario.name)
+        print(f"  wrote rrd      {args.rrd} (open it with: rerun {args.rrd})")
+    return 0
+
+
+def _check_rerun() -> None:
+    """Before a run: a recording is asked for, so rerun-sdk must be there."""
+    from rtvla.analysis.rerun_recording import RerunMissing, _rerun
+
+    try:
+        _rerun()
+    except RerunMissing as e:
+        raise OutputPathError(f"--rrd: {e}") from None
+
+
+def _trace(args) -> int:
+    from rtvla.analysis.rerun_recording import trace_run_dir
+
+    _output_file(args.rrd, "--rrd")
+    _check_rerun()
+    try:
+        counts = trace_run_dir(args.run_dir, args.rrd)
+    except FileNotFoundError as e:
+        raise OutputPathError(f"rtvla trace: {e}") from None
+    print(f"  wrote rrd {args.rrd}: {len(counts)} entities, {sum(counts.values())} samples "
+          f"(open it with: rerun {args.rrd})")
+    return 0
+
+
+def _serve(args) -> int:
+    from rtvla.diagrams.policy_server import PolicyServer
+
+    scenario = load_scenario(args.scenario, args.set)
+    try:
+        server = PolicyServer(scenario, args.host, args.port, max_connections=args.max_connections,
+                              lifetime=args.lifetime)
+    except OSError as e:
+        print(f"rtvla serve: error: cannot listen on {args.host}:{args.port}: {e}", file=sys.stderr)
+        return 2
+    m = server.metadata
+    print(f"rtvla serve: {m['policy']} policy of scenario {scenario.name} (seed {scenario.seed}, H = {m['horizon']}, "
+          f"action_dim = {m['action_dim']}) on {server.url}", flush=True)
+    try:
+        server.serve_forever()
+    except KeyboardInterrupt:
+        pass
+    print(f"rtvla serve: stopped after {server.connections} connection(s), {server.inferences} inference(s)",
+          flush=True)
     return 0
 
 
@@ -146,12 +227,35 @@ def _candidates(text):
     return names
 
 
+def _gap_excitation(result, path):
+    """``--suggest-excitation FILE``: the trajectory that separates the chosen set from its look-alikes (or,
+    without any, from the runner-up set; without one either, from the nominal model)."""
+    from rtvla.analysis.gap.excitation import suggest_excitation, write_excitation
+
+    chosen = result.chosen.model if result.chosen is not None else result.nominal
+    others = [c.model for c in result.lookalikes]
+    if not others:
+        rest = [c for c in result.ranking if result.chosen is None or c.key != result.chosen.key]
+        others = [rest[0].model] if rest else [result.nominal] if result.chosen is not None else []
+    if not others:
+        raise ValueError("--suggest-excitation: nothing to separate (no effect needed and no candidate set fitted)")
+    exc = suggest_excitation([chosen] + others, result.data)
+    write_excitation(path, exc)
+    print(f"excitation: the candidates' readings differ by {exc.separation * 1e3:.3f} mrad RMS on it "
+          f"({exc.separation_log * 1e3:.3f} mrad on this log); play it, log it, run rtvla gap on the new log")
+    return path
+
+
 def _gap(args) -> int:
     from rtvla.analysis.gap import run_gap
+    from rtvla.analysis.gap.fit import LOOKALIKE_MARGIN
     from rtvla.analysis.gap.report import write_report
+    from rtvla.analysis.gap.words import bound_flags, flag_text
 
     scenario = load_scenario(args.scenario, args.set)
     _output_folder(args.out)
+    if args.suggest_excitation:
+        _output_file(args.suggest_excitation, "--suggest-excitation")
     try:
         result = run_gap(args.measured, scenario, columns=args.columns, units=args.units,
                          header={"auto": "auto", "yes": True, "no": False}[args.header],
@@ -163,8 +267,22 @@ def _gap(args) -> int:
     for w in result.warnings:
         print(f"rtvla gap: warning: {w}", file=sys.stderr)
     paths = write_report(result, args.out, source=args.measured, scenario=scenario)
+    if args.suggest_excitation:
+        try:
+            paths["excitation"] = _gap_excitation(result, args.suggest_excitation)
+        except ValueError as e:
+            print(f"rtvla gap: error: {e}", file=sys.stderr)
+            return 2
     nom, fin = result.table(result.nominal), result.table(result.final)
     before, after = result.drake
+    for alt in result.lookalikes:
+        print(f"look-alike: {alt.name} scores within {100 * LOOKALIKE_MARGIN:.0f} % of {result.chosen.name} "
+              f"({alt.score:.4f} vs {result.chosen.score:.4f}); gap.md gives both")
+    if result.chosen is not None:
+        for e in result.chosen.names:
+            fl = bound_flags(e, result.chosen.params[e], result.chosen.bounds)
+            if fl:
+                print(f"at a bound: {e}: {flag_text(e, fl)}")
     print(f"found: {', '.join(result.found) or 'no effect needed'}; held-out residual RMS "
           f"{nom['pooled_rms'] * 1e3:.3f} -> {fin['pooled_rms'] * 1e3:.3f} mrad (replay), "
           f"{before['pooled_rms'] * 1e3:.3f} -> {after['pooled_rms'] * 1e3:.3f} mrad (re-simulated in Drake)")
@@ -284,7 +402,8 @@ def _sweep(args) -> int:
 
             worker = functools.partial(record_episode, chunk_dir=os.path.join(args.out, "chunks"))
         result = sweep(grid, args.out, jobs=args.jobs, max_tasks_per_child=args.max_tasks_per_child, shard=shard,
-                       progress=not args.quiet, figures=args.figures, worker=worker)
+                       progress=not args.quiet, figures=args.figures, backend=args.backend, address=args.address,
+                       worker=worker)
     except KeyboardInterrupt:
         print(f"rtvla sweep: interrupted; the finished episodes are in {args.out}/episodes: rerun the same "
               f"command to resume", file=sys.stderr)
@@ -378,7 +497,35 @@ def make_parser() -> argparse.ArgumentParser:
                      help="overrides as YAML text, e.g. \"{plant: {kind: lag}, speed: {factor: 3.0}}\"")
     sim.add_argument("--out", required=True, metavar="DIR", help="output folder (created if needed)")
     sim.add_argument("--quiet", action="store_true", help="no progress bar")
+    sim.add_argument("--rrd", metavar="FILE", default=None,
+                     help="also write a rerun recording of the episode (needs pip install \"rtvla[viz]\")")
     sim.set_defaults(func=_simulate)
+    tr = sub.add_parser(
+        "trace", help="a rerun recording (.rrd) of a run folder written by rtvla simulate",
+        description="Write the episode in RUN_DIR (log.parquet, chunks.parquet, frames.parquet) as one rerun "
+                    "recording on the simulation's time line: true, reported and commanded joints, the "
+                    "reference, every chunk as it arrives, splices, speed factors, inference spans, camera "
+                    "frames. Needs pip install \"rtvla[viz]\". Entities: analysis/rerun_recording.py.")
+    tr.add_argument("run_dir", metavar="RUN_DIR", help="a folder written by rtvla simulate --out")
+    tr.add_argument("--rrd", required=True, metavar="FILE", help="the recording to write")
+    tr.set_defaults(func=_trace)
+    srv = sub.add_parser(
+        "serve", help="serve a scenario's chunk model over openpi's websocket policy protocol",
+        description="Serve the scenario's chunk model (the surrogate VLA on its task, or the scripted "
+                    "follower without one) as an openpi policy server: msgpack over a websocket, the metadata "
+                    "first, then one {actions: (H, n)} answer per observation. Observation keys and the "
+                    "action layout: README, 'Real policies'. openpi-client's WebsocketClientPolicy and "
+                    "scenarios with policy: {kind: remote, url: ws://HOST:PORT} are its clients.")
+    srv.add_argument("--scenario", default="default", help="a named scenario or a scenario YAML file")
+    srv.add_argument("--set", metavar="YAML", default=None, help="overrides as YAML text")
+    srv.add_argument("--host", default="127.0.0.1",
+                     help="address to listen on (default 127.0.0.1, this machine only; 0.0.0.0: every interface)")
+    srv.add_argument("--port", type=int, default=8000, help="port (default 8000, openpi's; 0: any free port)")
+    srv.add_argument("--max-connections", type=int, default=0, metavar="N",
+                     help="stop after N connections have closed (default 0: never)")
+    srv.add_argument("--lifetime", type=float, default=0.0, metavar="S",
+                     help="stop after S seconds of wall-clock time (default 0: never)")
+    srv.set_defaults(func=_serve)
     sc = sub.add_parser("scenarios", help="list the named scenarios, or print one resolved",
                         description="Without NAME: list the named scenarios. With NAME: print it as "
                                     "resolved YAML (every field, defaults included), after --set.")
@@ -412,7 +559,7 @@ def make_parser() -> argparse.ArgumentParser:
                       help="joint log: does the CSV have a header line (default: auto)")
     sway.add_argument("--frequency", type=float, metavar="HZ",
                       help="the sway's frequency (film: default from layout.yaml)")
-    sway.add_argument("--servo-period", type=float, metavar="S", help="servo period h (default 0.004)")
+    sway.add_argument("--servo-period", type=float, metavar="S", help=f"servo period h (default {DEFAULT_SERVO_PERIOD:g})")
     sway.add_argument("--t-camera", type=float, metavar="S", help="film: this camera's t_camera (s)")
     sway.add_argument("--t-camera-se", type=float, metavar="S", help="film: its standard error (s)")
     sway.add_argument("--led-frames", metavar="DIR", help="film: LED-strip frames from the same camera, for t_camera")
@@ -450,6 +597,9 @@ def make_parser() -> argparse.ArgumentParser:
     gap.add_argument("--max-effects", type=int, default=3, help="at most this many effects, >= 1 (default 3)")
     gap.add_argument("--effects", metavar="A,B", default=None,
                      help="only try these candidate effects (default: the whole library)")
+    gap.add_argument("--suggest-excitation", metavar="FILE", default=None,
+                     help="also write a command trajectory (CSV: time, commanded[j]) chosen so that the best "
+                          "explanations differ most; play it on the arm and analyse the new log")
     gap.set_defaults(func=_gap)
 
     from rtvla.analysis.rollout import MODES
@@ -496,6 +646,13 @@ def make_parser() -> argparse.ArgumentParser:
                     help="also write the figures into DIR/figures/; where this grid cannot be drawn as it is "
                          "(e.g. several values of an axis the figures do not plot) the sweep still succeeds and "
                          "a warning says why")
+    sw.add_argument("--backend", choices=("local", "ray"), default="local",
+                    help="local: worker processes on this machine (default); ray: Ray tasks, on a local Ray of "
+                         "--jobs CPUs or the cluster at --address (needs pip install \"rtvla[ray]\"); the same "
+                         "store, so either back-end resumes the other's sweep")
+    sw.add_argument("--address", default=None, metavar="ADDR",
+                    help="--backend ray: an existing Ray cluster (auto, HOST:6379 or ray://HOST:10001); its nodes "
+                         "need rtvla installed; --jobs then defaults to the cluster's CPUs")
     _add_episode_args(sw)
     sw.add_argument("--chunks", action="store_true",
                     help="also write every chunk's speed-model features and outcome to OUT/chunks/ "

@@ -8,7 +8,7 @@ it
    the delayed joint reading and the commands sent since
    (``rtvla.models.state_estimator.LagStateEstimator``);
 2. solves the paper's QP for the commands ``y_0 .. y_{M-1}`` of every joint
-   (``rtvla.models.mpc_qp``: condensed per joint, one of several back-ends)
+   (``rtvla.models.mpc``: condensed per joint, one of several back-ends)
    so that the *realised* path ``q`` tracks the reference despite the servo
    lag ``q_{k+1} = a q_k + (1 - a) y_k``;
 3. sends ``y_0``: within the position range, the velocity and acceleration
@@ -58,11 +58,10 @@ Ports:
   used (n). ``code`` is the largest per-joint code of the tick; the counters
   count joint-ticks since the start. A state output port.
 
-Cost per tick: one Python discrete update -- two input evaluations, three
-state views, the estimate, the parameter assembly and the solve (one call into
-the C kernel of the dense back-end): about 80 us median and 105-115 us p99
-for 6 joints at N = 15 or 20 on the dev VM, Drake's dispatch included
-(``rtvla.analysis.bench_mpc``); 0.1-0.5 ms more p99 with the numpy kernel.
+Per tick: one Python discrete update -- two input evaluations, three state
+views, the estimate, the parameter assembly and the solve (one call into the
+C kernel of the dense back-end). Its cost: ``rtvla.analysis.bench_mpc``,
+``docs/results/stage_costs.md``.
 
 Args:
     num_joints: n.
@@ -91,15 +90,17 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from rtvla.models.arguments import whole_number
-from rtvla.models.mpc_qp import (CODE_HOLD, CODE_OPTIMAL, CODE_PLAN, CODE_RELAXED, MpcController, MpcLimits,
-                                 MpcProblem, MpcWeights, priority_interval, safe_step)
+from rtvla.models.mpc.controller import (CODE_HOLD, CODE_OPTIMAL, CODE_PLAN, CODE_RELAXED, MpcController,
+                                         priority_interval, safe_step)
+from rtvla.models.mpc.problem import MpcLimits, MpcProblem, MpcWeights
+from rtvla.models.servo.lag import DEFAULT_TAU
 from rtvla.models.state_estimator import LagStateEstimator
 
 
 class LagMpc(LeafSystem):
     STATUS_FIELDS = ("code", "iterations", "n_optimal", "n_relaxed", "n_fallback", "n_hold")
 
-    def __init__(self, num_joints: int, horizon: int, period: float, tau: float = 0.15, t_proprio: float = 0.05,
+    def __init__(self, num_joints: int, horizon: int, period: float, tau: float = DEFAULT_TAU, t_proprio: float = 0.05,
                  limits: MpcLimits | None = None, weights: MpcWeights = MpcWeights(), backend="dense",
                  solver_horizon: int | None = None, solve_every: int = 1, sample_period: float | None = None,
                  initial_q=None, on_invalid_input: str = "raise", time_budget: float | None = None,
