@@ -22,8 +22,7 @@ Columns of a chunk file (``CHUNK_COLUMNS``, then ``f_<name>`` for every
   demonstration time when the task failed, nan without), ``demo_time`` (s,
   the task's demonstration length).
 
-``load_chunks(folder)`` reads a sweep folder's chunk files (those of the
-episodes in its store) into one table.
+``load_chunks(folder)`` reads every chunk file of a sweep folder into one table.
 """
 
 from __future__ import annotations
@@ -39,8 +38,8 @@ import pandas as pd
 from rtvla.analysis.rollout import EpisodeSpec, RolloutError, build_scenario, episode_row
 from rtvla.diagrams.closed_loop import run
 from rtvla.models.arm_kinematics import ToolKinematics
-from rtvla.models.speed.features import FEATURE_NAMES, FEATURE_VERSION, chunk_features
 from rtvla.models.tasks import get_task
+from rtvla.models.speed.features import FEATURE_NAMES, FEATURE_VERSION, chunk_features
 
 CHUNK_COLUMNS = ("task", "seed", "speed", "chunk_id", "t_request", "t_start", "t_answer", "s_start", "factor",
                  "feature_version", "outcome", "success", "failure_time", "failure_s", "demo_time")
@@ -50,7 +49,6 @@ FEATURE_COLUMNS = tuple(f"f_{n}" for n in FEATURE_NAMES)
 @functools.cache
 def _kinematics():
     # One per worker process: building it costs a MultibodyPlant.
-
     return ToolKinematics()
 
 
@@ -77,7 +75,6 @@ def chunk_rows(spec: EpisodeSpec, splices: list, row: dict, demo_time: float) ->
 
 def record_episode(spec: EpisodeSpec, chunk_dir) -> dict:
     """Run ``spec``'s episode, write its chunk file into ``chunk_dir``, return its row."""
-
     result = run(build_scenario(spec))
     row = episode_row(spec, result.summary, result.log)
     table = chunk_rows(spec, result.splices, row, get_task(spec.task).demo_time)
@@ -91,9 +88,9 @@ def record_episode(spec: EpisodeSpec, chunk_dir) -> dict:
 
 
 def load_chunks(folder) -> pd.DataFrame:
-    """Every chunk of the sweep in ``folder`` (its ``chunks/`` files of the
-    episodes in ``episodes.parquet``), one table; a ``RolloutError`` naming the
-    folder if there are none, or if a file holds another feature version."""
+    """Every chunk of the sweep in ``folder`` (its ``chunks/*.parquet``), one
+    table; a ``RolloutError`` naming the folder if there are none, or if a
+    file holds another feature version."""
     folder = Path(folder)
     files = sorted((folder / "chunks").glob("*.parquet"))
     if not files:

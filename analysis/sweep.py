@@ -374,6 +374,8 @@ def sweep(grid: SweepGrid, out, jobs: int | None = None, max_tasks_per_child: in
     if backend == "ray":
 
         check_installed()
+        if worker is not None:
+            raise RolloutError("a sweep with its own episode worker (e.g. --chunks) runs on the local backend only")
         runner = functools.partial(run_specs_ray, address=address)
         if jobs is None and not address:
             jobs = os.cpu_count() or 1

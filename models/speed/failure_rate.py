@@ -37,9 +37,9 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from rtvla.models.speed.mlp import SpeedMlp, fit, standardisation
+from rtvla.models.speed.mlp import NumpyMlp, SpeedMlp, fit, standardisation
 from rtvla.models.speed.model_file import SpeedModelError, save_model_file
-from rtvla.models.speed.regression import _as_matrix
+from rtvla.models.speed.regression import _as_matrix, feature_mask
 
 DEFAULT_CANDIDATES = (1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0)
 
@@ -48,16 +48,18 @@ DEFAULT_CANDIDATES = (1.0, 1.5, 2.0, 2.5, 3.0, 3.5, 4.0)
 class FailureRateConfig:
     """hidden, epochs, lr, weight_decay, seed: the network and its training;
     window: the label window (s of demonstration time); candidates: the
-    factors scored at run time; threshold: the tolerated failure probability."""
+    factors scored at run time; threshold: the tolerated failure probability;
+    ignore: names of features (``FEATURE_NAMES``) the model must not use."""
 
     hidden: tuple = (32, 32)
     epochs: int = 600
     lr: float = 3e-3
     weight_decay: float = 1e-3
     seed: int = 0
-    window: float = 3.0
+    window: float = 1.5
     candidates: tuple = DEFAULT_CANDIDATES
     threshold: float = 0.1
+    ignore: tuple = ()
 
 
 def failure_labels(s_start, failure_s, window: float) -> np.ndarray:
@@ -70,6 +72,10 @@ def failure_labels(s_start, failure_s, window: float) -> np.ndarray:
     f = np.asarray(failure_s, float)
     d = f - s
     return np.isfinite(d) & (d >= -1e-9) & (d <= window)
+
+
+def _sigmoid(z: np.ndarray) -> np.ndarray:
+    return 0.5 * (1.0 + np.tanh(0.5 * z))  # the logistic function, without overflow for large |z|
 
 
 def _check_settings(candidates, threshold) -> tuple:
@@ -88,21 +94,22 @@ class FailureRateModel:
         self.net = net
         self.hidden = tuple(hidden)
         self.candidates, self.threshold = _check_settings(candidates, threshold)
-        self._log_c = torch.as_tensor(np.log(self.candidates), dtype=torch.float32)[:, None]
+        self._log_c = np.log(self.candidates)
         self.training = dict(training or {})
+        self._f = NumpyMlp(net)
+        self._inp = np.empty((self.candidates.size, net.mean.numel()))
 
     def failure_probability(self, features, factors) -> np.ndarray:
         x = _as_matrix(features)
         f = np.broadcast_to(np.asarray(factors, float), (x.shape[0],))
-        inp = torch.as_tensor(np.column_stack([x, np.log(f)]), dtype=torch.float32)
-        with torch.inference_mode():
-            return torch.sigmoid(self.net(inp)).double().numpy()
+        return _sigmoid(self._f(np.column_stack([x, np.log(f)])))
 
     def probabilities(self, features) -> np.ndarray:
-        x = torch.as_tensor(_as_matrix(features), dtype=torch.float32)
-        with torch.inference_mode():
-            inp = torch.cat([x.expand(self._log_c.shape[0], -1), self._log_c], dim=1)
-            return torch.sigmoid(self.net(inp)).double().numpy()
+        x = _as_matrix(features)
+        inp = self._inp
+        inp[:, :-1] = x[0]
+        inp[:, -1] = self._log_c
+        return _sigmoid(self._f(inp))
 
     def factor(self, features) -> float:
         ok = np.flatnonzero(self.probabilities(features) < self.threshold)
@@ -134,7 +141,7 @@ def train(features, factors, labels, config: FailureRateConfig = FailureRateConf
         raise ValueError(f"failure-rate model: factors and labels must be N = {x.shape[0]} values, factors > 0")
     inp = np.column_stack([x, np.log(f)])
     mean, std = standardisation(inp)
-    net = SpeedMlp(inp.shape[1], config.hidden, mean, std)
+    net = SpeedMlp(inp.shape[1], config.hidden, mean, std, feature_mask(config.ignore, extra=1))
     bce = torch.nn.BCEWithLogitsLoss()
 
     def loss(out, target, w):

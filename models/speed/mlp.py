@@ -1,10 +1,11 @@
 """The small network both speed models use: standardise, two tanh layers, one output.
 
-``SpeedMlp(num_inputs, hidden, mean, std)``: ``forward(x)`` maps (N,
+``SpeedMlp(num_inputs, hidden, mean, std, mask)``: ``forward(x)`` maps (N,
 num_inputs) to (N,) -- a log speed factor for the regression model, a
 failure logit for the failure-rate model. ``mean``/``std`` (from the
-training inputs) are buffers, so they travel in the state dict and a loaded
-model standardises exactly as the trained one did.
+training inputs) and ``mask`` (1 = use the input, 0 = ignore it: it is
+zeroed after standardising) are buffers, so they travel in the state dict
+and a loaded model sees exactly what the trained one did.
 
 ``fit(net, x, y, loss, epochs, lr, weight_decay, seed)``: full-batch Adam
 (the datasets are a few tens of thousands of rows: one batch is fast and
@@ -15,10 +16,11 @@ from __future__ import annotations
 
 import numpy as np
 import torch
+from tqdm import tqdm
 
 
 class SpeedMlp(torch.nn.Module):
-    def __init__(self, num_inputs: int, hidden=(32, 32), mean=None, std=None):
+    def __init__(self, num_inputs: int, hidden=(32, 32), mean=None, std=None, mask=None):
         super().__init__()
         layers, width = [], int(num_inputs)
         for h in hidden:
@@ -30,9 +32,32 @@ class SpeedMlp(torch.nn.Module):
         s = torch.ones(num_inputs) if std is None else torch.as_tensor(np.asarray(std), dtype=torch.float32)
         self.register_buffer("mean", m.clone())
         self.register_buffer("std", s.clone())
+        k = torch.ones(num_inputs) if mask is None else torch.as_tensor(np.asarray(mask, float), dtype=torch.float32)
+        self.register_buffer("mask", k.clone())
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.body((x - self.mean) / self.std)[:, 0]
+        return self.body((x - self.mean) / self.std * self.mask)[:, 0]
+
+
+class NumpyMlp:
+    """The same function as a trained ``SpeedMlp``, in numpy (float64), for
+    inference: at these sizes torch's per-call overhead is most of the speed
+    adapter's 0.5 ms budget, numpy's a small part of it.
+    ``NumpyMlp(net)(x)``: (N, num_inputs) -> (N,)."""
+
+    def __init__(self, net: SpeedMlp):
+        lin = [m for m in net.body if isinstance(m, torch.nn.Linear)]
+        self.layers = [(m.weight.detach().double().numpy().T.copy(), m.bias.detach().double().numpy().copy())
+                       for m in lin]
+        self.scale = (net.mask / net.std).detach().double().numpy()
+        self.shift = net.mean.detach().double().numpy()
+
+    def __call__(self, x: np.ndarray) -> np.ndarray:
+        h = (x - self.shift) * self.scale
+        for w, b in self.layers[:-1]:
+            h = np.tanh(h @ w + b)
+        w, b = self.layers[-1]
+        return (h @ w + b)[:, 0]
 
 
 def standardisation(x: np.ndarray) -> tuple:
@@ -50,8 +75,6 @@ def fit(net: SpeedMlp, x: np.ndarray, y: np.ndarray, loss, epochs: int, lr: floa
     ``loss(output, target, weight)`` -> scalar tensor. The network's initial
     weights are drawn from ``torch.Generator`` seeded with ``seed`` (not the
     global RNG), so the result depends on the seed alone."""
-    from tqdm import tqdm
-
     g = torch.Generator().manual_seed(int(seed))
     with torch.no_grad():
         for p in net.body.parameters():
@@ -65,8 +88,8 @@ def fit(net: SpeedMlp, x: np.ndarray, y: np.ndarray, loss, epochs: int, lr: floa
     wt = None if sample_weight is None else torch.as_tensor(np.asarray(sample_weight), dtype=torch.float32)
     opt = torch.optim.Adam(net.body.parameters(), lr=lr, weight_decay=weight_decay)
     history = []
-    # One thread: for matrices this small, torch's threads only contend
-    # (50x slower with 2 on a loaded 2-core machine); restored after.
+    # One thread: for matrices this small, torch's threads only contend (on a
+    # loaded 2-core machine training ran ~50x slower with 2); restored after.
     threads = torch.get_num_threads()
     torch.set_num_threads(1)
     try:

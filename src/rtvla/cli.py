@@ -657,6 +657,9 @@ def make_parser() -> argparse.ArgumentParser:
     from rtvla import cli_collect
 
     cli_collect.add_parsers(sub)
+    from rtvla import cli_speed
+
+    cli_speed.add_parsers(sub)
     return p
 
 

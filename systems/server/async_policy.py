@@ -22,11 +22,13 @@ that raises ``BadAnswer`` gets a chunk of NaN waypoints published, which the
 executor rejects. Either is recorded in ``failures`` with its reason.
 ``latency`` is anything with ``draw(seed, request_id) -> s``, drawn after the
 model answered (``rtvla.models.remote_policy.MeasuredLatency`` charges the
-measured round trip). A model that can say what it perceived in the frame
-(the surrogate VLA: object positions with their perception noise) also has ``model.perceived_size`` and
-``model.perceived() -> (perceived_size,)``, called right after
-``make_chunk``; each chunk carries that and the joint reading it was made
-from (``ActionChunk.perceived`` / ``reading``), for the speed adapter.
+measured round trip).
+A model that can say what it perceived in the frame (the surrogate VLA:
+object positions with their perception noise) also has
+``model.perceived_size`` and ``model.perceived() -> (perceived_size,)``,
+called right after ``make_chunk``; each chunk carries that and the joint
+reading it was made from (``ActionChunk.perceived`` / ``reading``), for the
+speed adapter.
 
 Timing: the request issued by the executor's update at tick ``t_k`` is seen
 here at ``t_{k+1}`` and a chunk published at tick ``t_j`` is seen by the

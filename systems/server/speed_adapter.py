@@ -77,7 +77,6 @@ class SpeedAdapter(LeafSystem):
         self.cap = float(cap)
         self._kin = None
         if model is not None:
-
             self._kin = kinematics or ToolKinematics()
         self._chunk = self.DeclareAbstractInputPort("chunk", AbstractValue.Make(None))
         self.DeclareAbstractOutputPort(
