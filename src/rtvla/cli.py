@@ -429,7 +429,7 @@ def _bound(args) -> int:
 
 
 def _add_episode_args(a) -> None:
-    from rtvla.analysis.rollout import MODES, PLANTS
+    from rtvla.analysis.rollout import PLANTS
 
     a.add_argument("--episodes", type=int, default=None, help="run seeds 0..N-1 (default 10)")
     a.add_argument("--seeds", metavar="LIST", default=None, help="comma-separated seeds instead of --episodes")
@@ -445,14 +445,8 @@ def _add_episode_args(a) -> None:
     a.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
-def make_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(
-        prog="rtvla",
-        description="rtvla: run VLA-driven robot arms fast, smooth and accurate. A Drake model of the "
-                    "whole deployment stack: delayed camera and joint readings, an asynchronous policy "
-                    "emitting action chunks, speed adapter, temporal retimer, executor, command stage and "
-                    "an arm behind a lagging position servo.")
-    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+def _add_run_parsers(sub) -> None:
+    """The parsers of simulate, trace, serve, scenarios."""
     sim = sub.add_parser(
         "simulate", help="run one closed-loop episode and write its logs",
         description="Run one closed-loop episode of a scenario and write log.parquet (one row per servo "
@@ -500,6 +494,10 @@ def make_parser() -> argparse.ArgumentParser:
     sc.add_argument("name", nargs="?", help="a named scenario or a scenario YAML file")
     sc.add_argument("--set", metavar="YAML", default=None, help="overrides as YAML text")
     sc.set_defaults(func=_scenarios)
+
+
+def _add_calibrate_parser(sub) -> None:
+    """The parsers of calibrate and its rigs."""
     cal = sub.add_parser(
         "calibrate", help="estimate the delays from calibration recordings; write a delays YAML",
         description="Estimate the system's delays (paper, section 3.2) from recordings of the calibration rigs "
@@ -542,6 +540,10 @@ def make_parser() -> argparse.ArgumentParser:
                        help="unit of the stamps in frames.csv (default s)")
         a.add_argument("--out", metavar="YAML", help="write the delays here")
         a.add_argument("--merge", action="store_true", help="update --out, keeping the entries not re-estimated")
+
+
+def _add_gap_parser(sub) -> None:
+    """The parsers of gap."""
     gap = sub.add_parser(
         "gap", help="find where a measured log and the model disagree, and the missing effect",
         description="Replay the commands of a measured joint log through the scenario's servo model (its "
@@ -570,6 +572,9 @@ def make_parser() -> argparse.ArgumentParser:
                           "explanations differ most; play it on the arm and analyse the new log")
     gap.set_defaults(func=_gap)
 
+
+def _add_study_parsers(sub) -> None:
+    """The parsers of rollout, sweep."""
     from rtvla.analysis.rollout import MODES
 
     ro = sub.add_parser(
@@ -628,6 +633,10 @@ def make_parser() -> argparse.ArgumentParser:
     sw.add_argument("--out", required=True, metavar="DIR", help="the sweep's folder; rerun with it to resume")
     sw.set_defaults(func=_sweep)
 
+
+
+def _add_result_parsers(sub) -> None:
+    """The parsers of figures, bound."""
     fg = sub.add_parser(
         "figures", help="failure-distribution and cycle-time figures from an episode table",
         description="Write failure_distribution_<task>.png (where the failures happen at 1x, 2x, 3x, coloured "
@@ -654,11 +663,24 @@ def make_parser() -> argparse.ArgumentParser:
     bd.add_argument("run_dir", metavar="RUN_DIR", help="the run's folder")
     bd.add_argument("--out", metavar="DIR", default=None, help="output folder (default: RUN_DIR)")
     bd.set_defaults(func=_bound)
-    from rtvla import cli_collect
+
+
+def make_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="rtvla",
+        description="rtvla: run VLA-driven robot arms fast, smooth and accurate. A Drake model of the "
+                    "whole deployment stack: delayed camera and joint readings, an asynchronous policy "
+                    "emitting action chunks, speed adapter, temporal retimer, executor, command stage and "
+                    "an arm behind a lagging position servo.")
+    sub = p.add_subparsers(dest="command", metavar="COMMAND")
+    _add_run_parsers(sub)
+    _add_calibrate_parser(sub)
+    _add_gap_parser(sub)
+    _add_study_parsers(sub)
+    _add_result_parsers(sub)
+    from rtvla import cli_collect, cli_speed
 
     cli_collect.add_parsers(sub)
-    from rtvla import cli_speed
-
     cli_speed.add_parsers(sub)
     return p
 
