@@ -714,21 +714,15 @@ def _validate_speed(s: Scenario) -> None:
         _require(bool(s.speed.model) or bool(s.task.name), "speed.model",
                  "must name a model file without a task (rtvla ships one per task)", s.speed.model)
 
+
 def _validate_policy(s: Scenario) -> None:
-    """The task, the speed, the policy and its demonstration."""
+    """The task, the policy and its demonstration."""
     _one_of(s, "policy.kind", ("scripted", "surrogate", "remote"))
     _one_of(s, "task.name", [""] + sorted(tasks()))
     _positive(s, "task.time_limit_factor")
     _nonnegative(s, "speed.transit_factor")
     _require(s.speed.transit_factor == 0 or bool(s.task.name), "speed.transit_factor",
              "needs a task (its phases say where transit is)", s.speed.transit_factor)
-    _one_of(s, "speed.kind", ("constant", "learned"))
-    _positive(s, "speed.cap")
-    if s.speed.kind == "learned":
-        _require(s.speed.transit_factor == 0, "speed.transit_factor", "must be 0 with speed.kind learned",
-                 s.speed.transit_factor)
-        _require(bool(s.speed.model) or bool(s.task.name), "speed.model",
-                 "must name a model file without a task (rtvla ships one per task)", s.speed.model)
     _require(s.policy.kind == "remote" or (s.policy.kind == "surrogate") == bool(s.task.name), "policy.kind",
              "must be 'surrogate' with a task and 'scripted' without one (or 'remote')", s.policy.kind)
     if s.policy.kind == "remote":
