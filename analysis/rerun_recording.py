@@ -65,17 +65,15 @@ def _blueprint(rrb, n: int):
                          collapse_panels=True)
 
 
-def write_rrd(log: pd.DataFrame, chunks: pd.DataFrame, frames: pd.DataFrame, path, summary: dict | None = None,
-              name: str = "rtvla") -> dict[str, int]:
-    """Write the recording; return {entity path: samples}."""
-    rr = _rerun()
-    counts: dict[str, int] = {}
-    rec = rr.RecordingStream("rtvla", recording_id=name)
-    rec.save(str(path))
-    n = num_joints(log)
-    rec.send_blueprint(_blueprint(rr.blueprint, n))
+class _Recording:
+    """The open stream and the samples logged so far per entity."""
 
-    def series(entity, t, values, points=False):
+    def __init__(self, rr, rec):
+        self.rr, self.rec = rr, rec
+        self.counts: dict[str, int] = {}
+
+    def series(self, entity, t, values, points=False):
+        rr, rec = self.rr, self.rec
         t, values = np.asarray(t, float), np.asarray(values, float)
         if t.size == 0:
             return
@@ -83,73 +81,109 @@ def write_rrd(log: pd.DataFrame, chunks: pd.DataFrame, frames: pd.DataFrame, pat
             rec.log(entity, rr.SeriesPoints(markers="circle", marker_sizes=1.5), static=True)
         rec.send_columns(entity, indexes=[rr.TimeColumn(TIMELINE, duration=t)],
                          columns=rr.Scalars.columns(scalars=values))
-        counts[entity] = counts.get(entity, 0) + t.size
+        self.counts[entity] = self.counts.get(entity, 0) + t.size
 
-    def text(t, message, level="INFO"):
-        rec.set_time(TIMELINE, duration=float(t))
-        rec.log("events", rr.TextLog(message, level=level))
-        counts["events"] = counts.get("events", 0) + 1
+    def text(self, t, message, level="INFO"):
+        self.rec.set_time(TIMELINE, duration=float(t))
+        self.rec.log("events", self.rr.TextLog(message, level=level))
+        self.counts["events"] = self.counts.get("events", 0) + 1
+
+
+def write_rrd(log: pd.DataFrame, chunks: pd.DataFrame, frames: pd.DataFrame, path, summary: dict | None = None,
+              name: str = "rtvla") -> dict[str, int]:
+    """Write the recording; return {entity path: samples}."""
+    rr = _rerun()
+    rec = rr.RecordingStream("rtvla", recording_id=name)
+    rec.save(str(path))
+    n = num_joints(log)
+    rec.send_blueprint(_blueprint(rr.blueprint, n))
+    out = _Recording(rr, rec)
 
     t = log["time"].to_numpy()
-    for i in range(n):
-        for kind in PER_TICK:
-            series(f"joint{i}/{kind}", t, log[f"{_SOURCE[kind]}[{i}]"])
-    series("inference/busy", t, log["policy.busy"])
-    if "monitor.progress" in log:
-        series("task/progress", t, log["monitor.progress"])
-
+    _log_ticks(out, log, t, n)
     heads = chunks.drop_duplicates("chunk_id") if len(chunks) else chunks
     got = chunks[chunks["step"] >= 0] if len(chunks) else chunks
     spliced = heads[heads["rejected"] == ""] if len(heads) else heads
     if len(got):
-        answered = got.drop_duplicates("chunk_id")
-        series("inference/latency", answered["t_answer"], answered["t_answer"] - answered["t_request"], points=True)
-        qcols = [f"q[{i}]" for i in range(n)]
-        for cid, rows in got.groupby("chunk_id", sort=True):
-            rec.set_time(TIMELINE, duration=float(rows["t_received"].iloc[0]))
-            for i in range(n):
-                rec.log(f"chunks/joint{i}", rr.LineStrips2D([np.c_[rows["t"], rows[qcols[i]]]]))
-                counts[f"chunks/joint{i}"] = counts.get(f"chunks/joint{i}", 0) + 1
+        _log_chunks(out, got, n)
     if len(spliced):
-        ts = spliced["t_splice"].to_numpy()
-        series("splice/jump", ts, spliced["jump"], points=True)
-        series("splice/late", ts, spliced["late"], points=True)
-        ends = np.append(ts[1:], np.inf)
-        sf_t, sf_v = [], []
-        joint_at = {i: [] for i in range(n)}
-        for (cid, t0), t1 in zip(spliced[["chunk_id", "t_splice"]].itertuples(index=False), ends):
-            rows = got[got["chunk_id"] == cid]
-            tt = rows["t"].to_numpy()
-            for i in range(n):
-                joint_at[i].append(np.interp(t0, tt, rows[f"q[{i}]"].to_numpy()))
-            keep = (tt >= t0 - 1e-12) & (tt < t1) & np.isfinite(rows["speed_factor"].to_numpy())
-            sf_t.append(tt[keep])
-            sf_v.append(rows["speed_factor"].to_numpy()[keep])
-        series("speed/factor", np.concatenate(sf_t), np.concatenate(sf_v))
-        for i in range(n):
-            series(f"joint{i}/splice", ts, joint_at[i], points=True)
+        _log_splices(out, spliced, got, n)
     if len(heads):
         for row in heads[heads["rejected"] != ""].itertuples(index=False):
-            text(row.t_received, f"chunk {row.chunk_id} rejected: {row.rejected}", "WARN")
-
+            out.text(row.t_received, f"chunk {row.chunk_id} rejected: {row.rejected}", "WARN")
     if len(frames):
-        ta = frames["t_available"].to_numpy()
-        series("camera/index", ta, frames["index"])
-        for c in [c for c in frames.columns if c.startswith("content[")]:
-            series(f"camera/content/c{c[8:-1]}", ta, frames[c])
+        _log_frames(out, frames)
+    _log_outcome(out, log, t, summary)
+    rec.flush()
+    rec.disconnect()
+    return out.counts
+
+
+def _log_ticks(out: _Recording, log: pd.DataFrame, t: np.ndarray, n: int) -> None:
+    """The per-tick series: each joint's ``PER_TICK`` values, inference busy, task progress."""
+    for i in range(n):
+        for kind in PER_TICK:
+            out.series(f"joint{i}/{kind}", t, log[f"{_SOURCE[kind]}[{i}]"])
+    out.series("inference/busy", t, log["policy.busy"])
+    if "monitor.progress" in log:
+        out.series("task/progress", t, log["monitor.progress"])
+
+
+def _log_chunks(out: _Recording, got: pd.DataFrame, n: int) -> None:
+    """Each answer's latency, and each received chunk as a line strip per joint at its arrival."""
+    rr, rec = out.rr, out.rec
+    answered = got.drop_duplicates("chunk_id")
+    out.series("inference/latency", answered["t_answer"], answered["t_answer"] - answered["t_request"], points=True)
+    qcols = [f"q[{i}]" for i in range(n)]
+    for cid, rows in got.groupby("chunk_id", sort=True):
+        rec.set_time(TIMELINE, duration=float(rows["t_received"].iloc[0]))
+        for i in range(n):
+            rec.log(f"chunks/joint{i}", rr.LineStrips2D([np.c_[rows["t"], rows[qcols[i]]]]))
+            out.counts[f"chunks/joint{i}"] = out.counts.get(f"chunks/joint{i}", 0) + 1
+
+
+def _log_splices(out: _Recording, spliced: pd.DataFrame, got: pd.DataFrame, n: int) -> None:
+    """At each splice its jump, lateness and the new chunk's joint values; the
+    speed factor of each step in force from that splice to the next."""
+    ts = spliced["t_splice"].to_numpy()
+    out.series("splice/jump", ts, spliced["jump"], points=True)
+    out.series("splice/late", ts, spliced["late"], points=True)
+    ends = np.append(ts[1:], np.inf)
+    sf_t, sf_v = [], []
+    joint_at = {i: [] for i in range(n)}
+    for (cid, t0), t1 in zip(spliced[["chunk_id", "t_splice"]].itertuples(index=False), ends):
+        rows = got[got["chunk_id"] == cid]
+        tt = rows["t"].to_numpy()
+        for i in range(n):
+            joint_at[i].append(np.interp(t0, tt, rows[f"q[{i}]"].to_numpy()))
+        keep = (tt >= t0 - 1e-12) & (tt < t1) & np.isfinite(rows["speed_factor"].to_numpy())
+        sf_t.append(tt[keep])
+        sf_v.append(rows["speed_factor"].to_numpy()[keep])
+    out.series("speed/factor", np.concatenate(sf_t), np.concatenate(sf_v))
+    for i in range(n):
+        out.series(f"joint{i}/splice", ts, joint_at[i], points=True)
+
+
+def _log_frames(out: _Recording, frames: pd.DataFrame) -> None:
+    """Each camera frame's index and content scalars at its arrival."""
+    ta = frames["t_available"].to_numpy()
+    out.series("camera/index", ta, frames["index"])
+    for c in [c for c in frames.columns if c.startswith("content[")]:
+        out.series(f"camera/content/c{c[8:-1]}", ta, frames[c])
+
+
+def _log_outcome(out: _Recording, log: pd.DataFrame, t: np.ndarray, summary: dict | None) -> None:
+    """The events closing the episode: the first policy timeout, the task's outcome."""
     timed_out = log.index[log["executor.policy_timeout"] > 0.5]
     if len(timed_out):
-        text(log.loc[timed_out[0], "time"], "policy timeout: a request went unanswered past the executor's deadline",
-             "ERROR")
+        out.text(log.loc[timed_out[0], "time"],
+                 "policy timeout: a request went unanswered past the executor's deadline", "ERROR")
     if summary and summary.get("outcome") in ("success", "failure"):
         at = summary.get("failure_time") if summary["outcome"] == "failure" else summary.get("cycle_time")
         at = float(at) if at is not None and np.isfinite(at) else float(t[-1])
-        text(at, f"task {summary.get('task')}: {summary['outcome']}"
-                 + (f" in phase {summary.get('failure_phase')} ({summary.get('failure_cause')})"
-                    if summary["outcome"] == "failure" else ""), "INFO" if summary["outcome"] == "success" else "WARN")
-    rec.flush()
-    rec.disconnect()
-    return counts
+        out.text(at, f"task {summary.get('task')}: {summary['outcome']}"
+                     + (f" in phase {summary.get('failure_phase')} ({summary.get('failure_cause')})"
+                        if summary["outcome"] == "failure" else ""), "INFO" if summary["outcome"] == "success" else "WARN")
 
 
 def trace_run_dir(run_dir, path) -> dict[str, int]:

@@ -225,7 +225,23 @@ def fit_candidate(name: str, base: ServoModel, data: GapData, max_nfev: int = 40
     fit_names = [k for k in model.effects if EFFECTS[k].smooth] if refit else []
     if eff.smooth:
         fit_names.append(name)
-    # (effect, param, lower, upper, size): size n (per joint) or 1 (shared by the joints)
+    specs, x0 = _param_specs(model, fit_names, bounds, n)
+    offsets = np.concatenate([[0], np.cumsum([sp[4] for sp in specs])]).astype(int)
+    skip = [k for k in model.effects if not EFFECTS[k].smooth]
+    train = data.mask("train")
+    if specs:
+        build = _model_builder(model, fit_names, specs, offsets, n)
+        fitted = _fit_smooth(name, eff, model, data, build, specs, offsets, x0, skip, train, max_nfev, refit,
+                             bounds)
+    else:
+        fitted = model
+    return _scored(name, eff, base, fitted, data, train, t_start)
+
+
+def _param_specs(model: ServoModel, fit_names: list, bounds: dict, n: int) -> tuple[list, list]:
+    """The parameters to fit, as (effect, param, lower, upper, size) with size
+    n (per joint) or 1 (shared by the joints), and their start values scaled
+    to [0, 1] between the bounds (the model's values, else the ``Param``'s init)."""
     specs = []
     x0 = []
     for en in fit_names:
@@ -236,9 +252,12 @@ def fit_candidate(name: str, base: ServoModel, data: GapData, max_nfev: int = 40
                 else np.full(size, p.init)
             specs.append((en, p.name, lo, hi, size))
             x0.append(np.clip((cur - lo) / (hi - lo), 0.0, 1.0))
-    offsets = np.concatenate([[0], np.cumsum([sp[4] for sp in specs])]).astype(int)
-    skip = [k for k in model.effects if not EFFECTS[k].smooth]
-    train = data.mask("train")
+    return specs, x0
+
+
+def _model_builder(model: ServoModel, fit_names: list, specs: list, offsets: np.ndarray, n: int):
+    """The map from scaled parameters ``z`` to the model they stand for: the
+    effects not fitted as in ``model``, the fitted ones from ``z``."""
 
     def build(z):
         eff_all = {k: v for k, v in model.effects.items() if k not in fit_names}
@@ -250,53 +269,76 @@ def fit_candidate(name: str, base: ServoModel, data: GapData, max_nfev: int = 40
             eff_all[en] = vals[en]
         return ServoModel(model.tau, model.period, model.t_proprio, eff_all)
 
+    return build
+
+
+def _fit_smooth(name, eff, model: ServoModel, data: GapData, build, specs: list, offsets: np.ndarray, x0: list,
+                skip: list, train: list, max_nfev: int, refit: bool, bounds: dict) -> ServoModel:
+    """Least squares from each start on the training residuals, the best
+    solution polished."""
+    n = data.num_joints
+
     def fun(z):
         res = residuals(build(z), data, skip=skip)
         return np.concatenate([r[mk] for r, mk in zip(res, train)])
 
-    if specs:
-        z0 = np.concatenate(x0)
-        rows = [int(m.sum()) for m in train]
-        roff = np.concatenate([[0], np.cumsum(rows)]).astype(int)
-        last = {}
+    z0 = np.concatenate(x0)
+    rows = [int(m.sum()) for m in train]
+    roff = np.concatenate([[0], np.cumsum(rows)]).astype(int)
+    last = {}
 
-        def cached(z):
-            if "z" not in last or not np.array_equal(last["z"], z):
-                last["z"], last["r"] = z.copy(), fun(z)
-            return last["r"]
+    def cached(z):
+        # the Jacobian's r0 is the residual least_squares has just taken at
+        # the same z: one replay saved per iteration
+        if "z" not in last or not np.array_equal(last["z"], z):
+            last["z"], last["r"] = z.copy(), fun(z)
+        return last["r"]
 
-        def jac(z):
-            # Forward differences, one replay per parameter and not per
-            # (parameter, joint): the joints do not interact, so a step of
-            # every joint's value at once gives each joint's column from its
-            # own rows. The same evaluations as scipy's ``jac_sparsity``
-            # grouping, but a dense Jacobian (a few columns, ~10^4 rows)
-            # solved exactly: scipy's sparse path (lsmr, and building the
-            # sparsity) cost more than the replays on a 25 s log.
-            r0 = cached(z)
-            J = np.zeros((r0.size, z.size))
-            for i, sp in enumerate(specs):
-                cols = np.arange(offsets[i], offsets[i + 1])
-                step = np.where(z[cols] + JAC_STEP > 1.0, -JAC_STEP, JAC_STEP)
-                zp = z.copy()
-                zp[cols] += step
-                d = fun(zp) - r0
-                for c in range(len(rows)):  # channel c belongs to joint c % n (readings, then camera)
-                    k = 0 if sp[4] == 1 else c % n
-                    J[roff[c]:roff[c + 1], cols[k]] = d[roff[c]:roff[c + 1]] / step[k]
-            return J
+    jac = _forward_jacobian(fun, cached, specs, offsets, rows, roff, n)
+    best = None
+    direct = eff.start_values(data, model) + grid_start(name, model, data, skip)
+    for z in _starts(z0, specs, offsets, name, direct):
+        sol = least_squares(cached, z, jac=jac, bounds=(0.0, 1.0), x_scale=1.0, max_nfev=max_nfev,
+                            method="trf", tr_solver="exact")
+        if best is None or sol.cost < best.cost:
+            best = sol
+    return _polish(name, build(best.x), data, skip, alternatives=direct if not refit else (),
+                   bounds=bounds)
 
-        best = None
-        direct = eff.start_values(data, model) + grid_start(name, model, data, skip)
-        for z in _starts(z0, specs, offsets, name, direct):
-            sol = least_squares(cached, z, jac=jac, bounds=(0.0, 1.0), x_scale=1.0, max_nfev=max_nfev,
-                                method="trf", tr_solver="exact")
-            if best is None or sol.cost < best.cost:
-                best = sol
-        fitted = _polish(name, build(best.x), data, skip, alternatives=direct if not refit else (),
-                         bounds=bounds)
-    else:
-        fitted = model
+
+def _forward_jacobian(fun, cached, specs: list, offsets: np.ndarray, rows: list, roff: np.ndarray, n: int):
+    """The Jacobian of the training residuals by forward differences, one
+    replay per parameter and not per (parameter, joint)."""
+
+    def jac(z):
+        # Forward differences, one replay per parameter and not per
+        # (parameter, joint): the joints do not interact, so a step of
+        # every joint's value at once gives each joint's column from its
+        # own rows. The same evaluations as scipy's ``jac_sparsity``
+        # grouping, but a dense Jacobian (a few columns, ~10^4 rows)
+        # solved exactly: scipy's sparse path (lsmr, and building the
+        # sparsity) cost more than the replays on a 25 s log.
+        r0 = cached(z)
+        J = np.zeros((r0.size, z.size))
+        for i, sp in enumerate(specs):
+            cols = np.arange(offsets[i], offsets[i + 1])
+            step = np.where(z[cols] + JAC_STEP > 1.0, -JAC_STEP, JAC_STEP)
+            zp = z.copy()
+            zp[cols] += step
+            d = fun(zp) - r0
+            for c in range(len(rows)):  # channel c belongs to joint c % n (readings, then camera)
+                k = 0 if sp[4] == 1 else c % n
+                J[roff[c]:roff[c + 1], cols[k]] = d[roff[c]:roff[c + 1]] / step[k]
+        return J
+
+    return jac
+
+
+def _scored(name: str, eff, base: ServoModel, fitted: ServoModel, data: GapData, train: list,
+            t_start: float) -> FitResult:
+    """The fit's result: effects in their order, RMS on each part, the
+    held-out ratio and the penalised score."""
+    n = data.num_joints
     # restore the order: effects already in the base first
     order = [k for k in base.effects] + [name]
     fitted = ServoModel(fitted.tau, fitted.period, fitted.t_proprio, {k: fitted.effects[k] for k in order})

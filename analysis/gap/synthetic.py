@@ -122,9 +122,8 @@ def make_log(hidden=(), seed: int = 0, duration: float = 12.0, tau: float = DEFA
     """
 
     rng = np.random.default_rng(seed)
-    steps = np.full(int(duration / sample) + 1, sample) + rng.uniform(-jitter, jitter, int(duration / sample) + 1)
-    t = 1.0 + np.cumsum(steps)
-    t = t[t < 1.0 + duration]
+    # one generator, drawn in a fixed order (sampling jitter, path, drops and noise, camera): every seed's log depends on it
+    t = _sample_times(rng, duration, sample, jitter)
     home = np.asarray(arm_model.HOME_Q, dtype=float)[:num_joints]
     if commands is None:
         cmd = command_path(rng, t, home, amplitude, move_times or MOVE_TIMES)
@@ -132,13 +131,7 @@ def make_log(hidden=(), seed: int = 0, duration: float = 12.0, tau: float = DEFA
         tc, qc = (np.asarray(x, dtype=float) for x in commands)
         idx = np.clip(np.searchsorted(tc, t - t[0] + 1e-9, side="right") - 1, 0, tc.size - 1)
         cmd = qc[idx][:, :num_joints]
-    truth = ServoModel(tau, period, t_proprio)
-    for name, values in hidden:
-        truth = truth.with_effect(name, {k: np.full(num_joints, v) for k, v in values.items()})
-    if "quantisation" in truth.effects:
-        # the sensor noise is what jitters the position before the encoder rounds it
-        truth = truth.with_effect("quantisation", {**truth.effects["quantisation"],
-                                                   "dither": np.full(num_joints, noise)})
+    truth = _truth_model(hidden, tau, period, t_proprio, noise, num_joints)
     K = int(math.ceil((t[-1] - t[0]) / period)) + 1
     y = np.column_stack([command_grid(t, cmd[:, j], t[0], period, K) for j in range(num_joints)])
     q0 = cmd[0].copy()
@@ -147,6 +140,37 @@ def make_log(hidden=(), seed: int = 0, duration: float = 12.0, tau: float = DEFA
         gravity = arm_gravity(simulate_grid(ServoModel(tau, period, t_proprio), y, q0))
     data = GapData(t[0], y, q0, [t] * num_joints, [None] * num_joints, t[-1], gravity)
     pred = predict_readings(truth, data, skip=("quantisation",))
+    tc, c, tr, r = _measured_readings(rng, truth, pred, t, cmd, noise, quantum, drop_reading, drop_row, num_joints)
+    log = ArmLog(tc, c, tr, r, f"synthetic seed={seed} hidden={[n for n, _ in hidden]}")
+    if camera:
+        _add_camera_frames(rng, log, truth, data, t, duration, fps, t_camera, camera_noise, drop_frame, num_joints)
+    return SyntheticLog(log, truth, [n for n, _ in hidden])
+
+
+def _sample_times(rng, duration: float, sample: float, jitter: float) -> np.ndarray:
+    """The host's sample stamps: period ``sample`` +- ``jitter``, from 1 s for ``duration``."""
+    steps = np.full(int(duration / sample) + 1, sample) + rng.uniform(-jitter, jitter, int(duration / sample) + 1)
+    t = 1.0 + np.cumsum(steps)
+    return t[t < 1.0 + duration]
+
+
+def _truth_model(hidden, tau: float, period: float, t_proprio: float, noise: float, num_joints: int) -> ServoModel:
+    """The nominal servo with the ``hidden`` effects, the same values on every joint."""
+    truth = ServoModel(tau, period, t_proprio)
+    for name, values in hidden:
+        truth = truth.with_effect(name, {k: np.full(num_joints, v) for k, v in values.items()})
+    if "quantisation" in truth.effects:
+        # the sensor noise is what jitters the position before the encoder rounds it
+        truth = truth.with_effect("quantisation", {**truth.effects["quantisation"],
+                                                   "dither": np.full(num_joints, noise)})
+    return truth
+
+
+def _measured_readings(rng, truth: ServoModel, pred: list, t: np.ndarray, cmd: np.ndarray, noise: float,
+                       quantum: float, drop_reading: float, drop_row: float, num_joints: int) -> tuple:
+    """Per joint (command stamps, commands, reading stamps, readings): the
+    predicted readings with noise and the encoder's rounding, rows and
+    readings dropped (never the first five)."""
     tc, c, tr, r = [], [], [], []
     keep_row = rng.random(t.size) >= drop_row
     keep_row[:5] = True
@@ -163,19 +187,22 @@ def make_log(hidden=(), seed: int = 0, duration: float = 12.0, tau: float = DEFA
         c.append(cmd[keep_row, j])
         tr.append(t[keep])
         r.append(x[keep])
-    log = ArmLog(tc, c, tr, r, f"synthetic seed={seed} hidden={[n for n, _ in hidden]}")
-    if camera:
-        # Exposures on the camera's own clock, phase random; a frame is logged
-        # only while the log runs. The hidden offset moves the stamps, not the exposures.
-        o = float(truth.effects["camera_offset"]["o"][0]) if "camera_offset" in truth.effects else 0.0
-        t_exp = t[0] + rng.uniform(0, 1 / fps) + np.arange(int(duration * fps)) / fps
-        stamps = t_exp + t_camera + o
-        keep = (stamps < t[-1]) & (rng.random(t_exp.size) >= drop_frame)
-        t_exp, stamps = t_exp[keep], stamps[keep]
-        # What the frames saw, in the replay's own camera model (as the
-        # readings above): the link side at stamp - t_camera - o.
-        data.t_camera, data.camera_delay = [stamps] * num_joints, t_camera
-        pred_c = predict_camera(truth, data, link_grid(truth, data))
-        log.t_camera = [stamps] * num_joints
-        log.camera = [p + rng.normal(0.0, camera_noise, p.size) for p in pred_c]
-    return SyntheticLog(log, truth, [n for n, _ in hidden])
+    return tc, c, tr, r
+
+
+def _add_camera_frames(rng, log: ArmLog, truth: ServoModel, data: GapData, t: np.ndarray, duration: float,
+                       fps: float, t_camera: float, camera_noise: float, drop_frame: float, num_joints: int) -> None:
+    """Camera frames into ``log`` (and their stamps into ``data``)."""
+    # Exposures on the camera's own clock, phase random; a frame is logged
+    # only while the log runs. The hidden offset moves the stamps, not the exposures.
+    o = float(truth.effects["camera_offset"]["o"][0]) if "camera_offset" in truth.effects else 0.0
+    t_exp = t[0] + rng.uniform(0, 1 / fps) + np.arange(int(duration * fps)) / fps
+    stamps = t_exp + t_camera + o
+    keep = (stamps < t[-1]) & (rng.random(t_exp.size) >= drop_frame)
+    t_exp, stamps = t_exp[keep], stamps[keep]
+    # What the frames saw, in the replay's own camera model (as the
+    # readings above): the link side at stamp - t_camera - o.
+    data.t_camera, data.camera_delay = [stamps] * num_joints, t_camera
+    pred_c = predict_camera(truth, data, link_grid(truth, data))
+    log.t_camera = [stamps] * num_joints
+    log.camera = [p + rng.normal(0.0, camera_noise, p.size) for p in pred_c]

@@ -63,48 +63,12 @@ def describe(name: str, values: dict, nominal=None) -> str:
     n = int(np.size(np.ravel(np.asarray(next(iter(values.values()))))))
     tau0 = getattr(nominal, "tau", None)
     tp0 = getattr(nominal, "t_proprio", None)
-    parts = []
     if name == "second_order":
-        wn, zeta = _vals(values, "wn", n), _vals(values, "zeta", n)
-        for regime, js in _groups([second_order_regime(w, z) for w, z in zip(wn, zeta)]):
-            w, z = wn[js], zeta[js]
-            if regime == "under":
-                over = 100 * np.exp(-math.pi * z / np.sqrt(1 - z ** 2))
-                fd = w * np.sqrt(1 - z ** 2) / (2 * math.pi)
-                parts.append(f"{_joints(js)}: under-damped (zeta {_range(z, 1, '')}): overshoot of about "
-                             f"{_range(over, 1, '%')} and ringing at {_range(fd, 1, 'Hz')} after fast moves")
-            elif regime == "critical":
-                parts.append(f"{_joints(js)}: critically damped (zeta {_range(z, 1, '')}): no overshoot, a double "
-                             f"pole at {_range(w, 1, 'rad/s')} (time constant {_range(1 / w, 1e3, 'ms')})")
-            else:
-                slow, fast = zip(*(second_order_poles(a, b) for a, b in zip(w, z)))
-                slow, fast = np.array(slow), np.array(fast)
-                parts.append(f"{_joints(js)}: over-damped (zeta {_range(z, 1, '')}), no overshoot or ringing: two "
-                             f"real poles, a lag of {_range(1 / slow, 1e3, 'ms')} plus a faster pole of "
-                             f"{_range(1 / fast, 1e3, 'ms')}, close to that lag with a dead time of about the fast "
-                             f"pole's time constant ({_range(1 / fast, 1e3, 'ms')})")
-        return "A second-order servo instead of the first-order lag: " + "; ".join(parts) + "."
+        return _describe_second_order(values, n)
     if name == "dead_time":
-        d = _vals(values, "d", n)
-        for sign, js in _groups(["neg" if x < 0 else "pos" if x > 0 else "zero" for x in d]):
-            if sign == "pos":
-                parts.append(f"{_joints(js)}: the readings lag the replay by {_range(d[js], 1e3, 'ms')} more than "
-                             f"the scenario's reading delay (a transport delay, a buffered frame)")
-            elif sign == "neg":
-                tp = f" ({tp0 * 1e3:.1f} ms)" if tp0 is not None else ""
-                parts.append(f"{_joints(js)}: a negative dead time ({_range(d[js], 1e3, 'ms')}): the readings arrive "
-                             f"earlier than the scenario says; its reading delay t_proprio{tp} is too long by "
-                             f"{_range(-d[js], 1e3, 'ms')}")
-            else:
-                parts.append(f"{_joints(js)}: no extra delay")
-        return "Dead time: " + "; ".join(parts) + "."
+        return _describe_dead_time(values, n, tp0)
     if name == "lag_tau":
-        tau = _vals(values, "tau", n)
-        ref = tau0 if tau0 is not None else math.nan
-        for kind, js in _groups(["slower" if t > ref else "faster" for t in tau]):
-            parts.append(f"{_joints(js)}: tau = {_range(tau[js], 1e3, 'ms')}, {kind} than the scenario's "
-                         + (f"{ref * 1e3:.1f} ms" if tau0 is not None else "tau"))
-        return "A different first-order lag: " + "; ".join(parts) + "."
+        return _describe_lag_tau(values, n, tau0)
     if name == "velocity_saturation":
         vmax = _range(_vals(values, "vmax", n), 1, "rad/s")
         return (f"Velocity saturation: the joints cannot move faster than {vmax}"
@@ -116,26 +80,12 @@ def describe(name: str, values: dict, nominal=None) -> str:
         return (f"Coulomb friction: a deadband of {_range(_vals(values, 'e_c', n), 1e3, 'mrad')} on the tracking "
                 "error; the joint stops short of its target, offset against the direction of motion.")
     if name == "stiction":
-        es, ec = _vals(values, "e_s", n), np.minimum(_vals(values, "e_c", n), _vals(values, "e_s", n))
-        for kind, js in _groups(["none" if s <= 1.1 * c else "break" for s, c in zip(es, ec)]):
-            if kind == "break":
-                parts.append(f"{_joints(js)}: a stuck joint breaks away at {_range(es[js], 1e3, 'mrad')} of tracking "
-                             f"error and moves with a Coulomb deadband of {_range(ec[js], 1e3, 'mrad')}")
-            else:
-                parts.append(f"{_joints(js)}: no breakaway beyond the Coulomb deadband "
-                             f"({_range(ec[js], 1e3, 'mrad')}): on these joints it is Coulomb friction")
-        return "Stiction: " + "; ".join(parts) + "."
+        return _describe_stiction(values, n)
     if name == "backlash":
         return (f"Backlash: play of {_range(_vals(values, 'b', n), 1e3, 'mrad')} between motor and link; after a "
                 "reversal the link waits until the motor has crossed it.")
     if name == "gravity_sag":
-        c = _vals(values, "c", n)
-        for kind, js in _groups(["sag" if x >= 0 else "over" for x in c]):
-            parts.append(f"{_joints(js)}: " + ("the link sags under its gravity load by "
-                                                if kind == "sag" else "the link rises against its gravity load by ")
-                         + f"{_range(np.abs(c[js]), 1e3, 'mrad/(N m)')}"
-                         + (" (gravity feed-forward too strong)" if kind == "over" else ""))
-        return "Gravity sag: " + "; ".join(parts) + "."
+        return _describe_gravity_sag(values, n)
     if name == "quantisation":
         return f"Encoder quantisation: the readings are multiples of {_range(_vals(values, 'delta', n), 1e3, 'mrad')}."
     if name == "camera_offset":
@@ -144,6 +94,85 @@ def describe(name: str, values: dict, nominal=None) -> str:
         return (f"Camera timing: the frames were exposed {abs(o) * 1e3:.3g} ms {when} than their stamps say under "
                 f"the scenario's t_camera (t_camera {'+' if o >= 0 else '-'} {abs(o) * 1e3:.3g} ms).")
     return EFFECTS[name].describe()
+
+
+def _describe_second_order(values: dict, n: int) -> str:
+    """Per regime (under-, critically, over-damped): what the fitted wn and zeta imply."""
+    parts = []
+    wn, zeta = _vals(values, "wn", n), _vals(values, "zeta", n)
+    for regime, js in _groups([second_order_regime(w, z) for w, z in zip(wn, zeta)]):
+        w, z = wn[js], zeta[js]
+        if regime == "under":
+            over = 100 * np.exp(-math.pi * z / np.sqrt(1 - z ** 2))
+            fd = w * np.sqrt(1 - z ** 2) / (2 * math.pi)
+            parts.append(f"{_joints(js)}: under-damped (zeta {_range(z, 1, '')}): overshoot of about "
+                         f"{_range(over, 1, '%')} and ringing at {_range(fd, 1, 'Hz')} after fast moves")
+        elif regime == "critical":
+            parts.append(f"{_joints(js)}: critically damped (zeta {_range(z, 1, '')}): no overshoot, a double "
+                         f"pole at {_range(w, 1, 'rad/s')} (time constant {_range(1 / w, 1e3, 'ms')})")
+        else:
+            slow, fast = zip(*(second_order_poles(a, b) for a, b in zip(w, z)))
+            slow, fast = np.array(slow), np.array(fast)
+            parts.append(f"{_joints(js)}: over-damped (zeta {_range(z, 1, '')}), no overshoot or ringing: two "
+                         f"real poles, a lag of {_range(1 / slow, 1e3, 'ms')} plus a faster pole of "
+                         f"{_range(1 / fast, 1e3, 'ms')}, close to that lag with a dead time of about the fast "
+                         f"pole's time constant ({_range(1 / fast, 1e3, 'ms')})")
+    return "A second-order servo instead of the first-order lag: " + "; ".join(parts) + "."
+
+
+def _describe_dead_time(values: dict, n: int, tp0) -> str:
+    """Per sign of the fitted dead time; a negative one blames the scenario's t_proprio (``tp0``)."""
+    parts = []
+    d = _vals(values, "d", n)
+    for sign, js in _groups(["neg" if x < 0 else "pos" if x > 0 else "zero" for x in d]):
+        if sign == "pos":
+            parts.append(f"{_joints(js)}: the readings lag the replay by {_range(d[js], 1e3, 'ms')} more than "
+                         f"the scenario's reading delay (a transport delay, a buffered frame)")
+        elif sign == "neg":
+            tp = f" ({tp0 * 1e3:.1f} ms)" if tp0 is not None else ""
+            parts.append(f"{_joints(js)}: a negative dead time ({_range(d[js], 1e3, 'ms')}): the readings arrive "
+                         f"earlier than the scenario says; its reading delay t_proprio{tp} is too long by "
+                         f"{_range(-d[js], 1e3, 'ms')}")
+        else:
+            parts.append(f"{_joints(js)}: no extra delay")
+    return "Dead time: " + "; ".join(parts) + "."
+
+
+def _describe_lag_tau(values: dict, n: int, tau0) -> str:
+    """Per joint group: the fitted tau, slower or faster than the scenario's (``tau0``)."""
+    parts = []
+    tau = _vals(values, "tau", n)
+    ref = tau0 if tau0 is not None else math.nan
+    for kind, js in _groups(["slower" if t > ref else "faster" for t in tau]):
+        parts.append(f"{_joints(js)}: tau = {_range(tau[js], 1e3, 'ms')}, {kind} than the scenario's "
+                     + (f"{ref * 1e3:.1f} ms" if tau0 is not None else "tau"))
+    return "A different first-order lag: " + "; ".join(parts) + "."
+
+
+def _describe_stiction(values: dict, n: int) -> str:
+    """Per joint group: a real breakaway, or none beyond the Coulomb deadband."""
+    parts = []
+    es, ec = _vals(values, "e_s", n), np.minimum(_vals(values, "e_c", n), _vals(values, "e_s", n))
+    for kind, js in _groups(["none" if s <= 1.1 * c else "break" for s, c in zip(es, ec)]):
+        if kind == "break":
+            parts.append(f"{_joints(js)}: a stuck joint breaks away at {_range(es[js], 1e3, 'mrad')} of tracking "
+                         f"error and moves with a Coulomb deadband of {_range(ec[js], 1e3, 'mrad')}")
+        else:
+            parts.append(f"{_joints(js)}: no breakaway beyond the Coulomb deadband "
+                         f"({_range(ec[js], 1e3, 'mrad')}): on these joints it is Coulomb friction")
+    return "Stiction: " + "; ".join(parts) + "."
+
+
+def _describe_gravity_sag(values: dict, n: int) -> str:
+    """Per sign of the fitted compliance: sagging, or rising (feed-forward too strong)."""
+    parts = []
+    c = _vals(values, "c", n)
+    for kind, js in _groups(["sag" if x >= 0 else "over" for x in c]):
+        parts.append(f"{_joints(js)}: " + ("the link sags under its gravity load by "
+                                            if kind == "sag" else "the link rises against its gravity load by ")
+                     + f"{_range(np.abs(c[js]), 1e3, 'mrad/(N m)')}"
+                     + (" (gravity feed-forward too strong)" if kind == "over" else ""))
+    return "Gravity sag: " + "; ".join(parts) + "."
 
 
 def bound_flags(name: str, values: dict, bounds=None) -> list:
