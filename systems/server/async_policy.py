@@ -23,12 +23,11 @@ executor rejects. Either is recorded in ``failures`` with its reason.
 ``latency`` is anything with ``draw(seed, request_id) -> s``, drawn after the
 model answered (``rtvla.models.remote_policy.MeasuredLatency`` charges the
 measured round trip).
-A model that can say what it perceived in the frame (the surrogate VLA:
-object positions with their perception noise) also has
-``model.perceived_size`` and ``model.perceived() -> (perceived_size,)``,
-called right after ``make_chunk``; each chunk carries that and the joint
-reading it was made from (``ActionChunk.perceived`` / ``reading``), for the
-speed adapter.
+A model that can say what it perceived in the frame (the surrogate VLA: object
+positions with their perception noise) also has ``model.perceived_size`` and
+``model.perceived() -> (perceived_size,)``, called right after ``make_chunk``;
+each chunk carries that and the joint reading it was made from
+(``ActionChunk.perceived`` / ``reading``), for the speed adapter.
 
 Timing: the request issued by the executor's update at tick ``t_k`` is seen
 here at ``t_{k+1}`` and a chunk published at tick ``t_j`` is seen by the
@@ -227,7 +226,6 @@ class AsyncPolicy(LeafSystem):
         """``[stamp, q]`` of the reading at ``frame``'s true exposure (see
         ``rtvla.models.joint_history``), from the history plus the newest
         ``reading``; held at the nearest reading outside the history."""
-
         x = self._history(context.get_abstract_state(self._buffers).get_value())
         c, L, w = int(x[0]), self._hist_len, 1 + self.num_joints
         rows = x[1:].reshape(L, w)
