@@ -379,3 +379,17 @@ def test_the_scenario_defaults_are_the_models_defaults():
     lim, ref = c.mpc_limits(PlantConfig().tau), MpcLimits.for_arm()
     for name in ("lower", "upper", "velocity", "acceleration", "deviation"):
         np.testing.assert_array_equal(getattr(lim, name), getattr(ref, name))
+
+
+def test_the_osqp_back_end_prints_nothing_on_stdout(capfd):
+    # OSQP 1.x printed "Polishing not needed ..." from C on every solve without
+    # an active constraint, whatever verbose said: ~15,000 lines in a 10 s run.
+    from rtvla.diagrams.closed_loop import run
+    from rtvla.diagrams.scenario import load_scenario
+
+    result = run(load_scenario("lag", "{duration: 0.5, command: {kind: mpc, backend: osqp}}"))
+    print("python output still reaches stdout")
+    out = capfd.readouterr().out
+    assert "Polishing" not in out
+    assert "python output still reaches stdout" in out
+    assert result.summary["tracking_rms"] > 0

@@ -3,11 +3,28 @@ updated and warm-started every tick."""
 
 from __future__ import annotations
 
+import contextlib
+import io
+
 import numpy as np
 import osqp
 from scipy import sparse
 
 from rtvla.models.mpc.problem import FAILED, INFEASIBLE, MpcLimits, MpcProblem
+
+
+class _Discard(io.TextIOBase):
+    """A stdout that drops what it is given."""
+
+    def write(self, text: str) -> int:
+        return len(text)
+
+
+# OSQP 1.x prints "Polishing not needed - no active set detected at optimal
+# point" (through Python's sys.stdout) even with verbose=False, once per solve
+# that has no active constraint: thousands of lines in a short episode. Its
+# solves run with sys.stdout pointed here (a swap of one attribute per tick).
+_QUIET = _Discard()
 
 
 class OsqpBackend:
@@ -64,7 +81,14 @@ class OsqpBackend:
         Y = np.zeros((n, N))
         status = np.zeros(n, int)
         iters = np.zeros(n, int)
-        for j in range(n):
+        with contextlib.redirect_stdout(_QUIET):
+            self._solve_joints(P, G, CP, Y, status, iters, relax, which)
+        self.last_iterations = iters
+        return Y, status, iters
+
+    def _solve_joints(self, P, G, CP, Y, status, iters, relax, which) -> None:
+        """Each joint's QP into ``Y``, ``status``, ``iters`` (in place)."""
+        for j in range(P.shape[0]):
             if which is not None and not which[j]:
                 continue
             rel = relax is not None and relax[j]
@@ -84,5 +108,3 @@ class OsqpBackend:
                 status[j] = INFEASIBLE
             else:
                 status[j] = FAILED
-        self.last_iterations = iters
-        return Y, status, iters
