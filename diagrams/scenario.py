@@ -686,8 +686,18 @@ def validate(s: Scenario, num_joints: typing.Optional[int] = None) -> None:
 
 
 
+# The largest speed.factor / transit_factor a scenario takes. Far beyond any
+# arm (the retimer's step bounds allow dt_demo / dt_min, about 3x), it keeps
+# the demonstration path, generated for duration x factor, bounded: 1e9 hung
+# its generation with the run at 0 %.
+MAX_SPEED_FACTOR = 100.0
+
+
 def _validate_speed(s: Scenario) -> None:
     """The speed model, its cap, the throttle and the wall-clock pace."""
+    for p in ("speed.factor", "speed.transit_factor"):
+        _require(_get(s, p) <= MAX_SPEED_FACTOR, p, f"must be at most {MAX_SPEED_FACTOR:g} (times the "
+                 f"demonstration's speed)", _get(s, p))
     _nonnegative(s, "task.intervention_time", "realtime_rate")
     _one_of(s, "throttle.kind", ("", "operator", "keyboard"))
     _require(math.isfinite(s.throttle.bound) and s.throttle.bound > 1, "throttle.bound",

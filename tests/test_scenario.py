@@ -40,6 +40,9 @@ def test_overrides_apply_and_round_trip_through_yaml(tmp_path):
     ("{policy: {horizon: 1}}", "policy.horizon"),
     ("{executor: {horizon: 0}}", "executor.horizon"),
     ("{speed: {factor: 0}}", "speed.factor"),
+    ("{speed: {factor: 1e9}}", "speed.factor"),  # hung generating a 1e10 s demonstration
+    ("{task: {name: pick_and_latch}, policy: {kind: surrogate}, speed: {transit_factor: 1e9}}",
+     "speed.transit_factor"),
     ("{duration: 0}", "duration"),
     ("{plant: {kind: rubber}}", "plant.kind"),
     ("{servo_period: 0.0045}", "servo_period"),
