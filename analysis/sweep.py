@@ -34,12 +34,14 @@ At the end (also after a partial run) ``sweep`` writes ``out/episodes.parquet``
 
 from __future__ import annotations
 
+import dataclasses
 import datetime
 import functools
 import itertools
 import json
 import os
 import socket
+import sys
 import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -410,10 +412,34 @@ def sweep(grid: SweepGrid, out, jobs: int | None = None, max_tasks_per_child: in
     return result
 
 
+TABLES_STATUS = "tables.json"  # beside the tables: the grid that made them and how many of its episodes they hold
+
+
+def tables_status(folder) -> dict | None:
+    """The status ``_finish`` wrote beside a sweep's tables (None if there is none):
+    ``grid`` (the grid's fields), ``episodes_in_grid``, ``episodes_in_tables``, ``complete``."""
+    path = Path(folder) / TABLES_STATUS
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return None
+
+
+def _grid_fields(grid) -> dict:
+    return json.loads(json.dumps(dataclasses.asdict(grid), default=list))
+
+
 def _finish(grid, specs, done, out: Path, n_skipped, n_run, n_broken) -> SweepResult:
     rows = [done[s.key_id()] for s in specs if s.key_id() in done]
     paths = {}
     table = rows_table(rows) if rows else pd.DataFrame()
+    before = tables_status(out)
+    if len(table) and before is not None and before.get("grid") != _grid_fields(grid):
+        print(f"sweep: warning: {out}'s tables were written by another grid; they are replaced by this "
+              f"grid's (the store keeps the episodes of both)", file=sys.stderr)
+    if len(table) and len(rows) < len(specs):
+        print(f"sweep: warning: the tables hold {len(rows)} of the grid's {len(specs)} episodes (the sweep "
+              f"stopped early); rerun the same command to finish them", file=sys.stderr)
     if len(table):
         table = table.sort_values(grid.axis_columns + ["seed"], kind="stable").reset_index(drop=True)
         summary = summary_table(table, grid.axis_columns)
@@ -423,6 +449,9 @@ def _finish(grid, specs, done, out: Path, n_skipped, n_run, n_broken) -> SweepRe
         summary.to_parquet(paths["summary"], index=False)
         paths["summary_csv"] = out / "summary.csv"
         summary.to_csv(paths["summary_csv"], index=False)
+        (out / TABLES_STATUS).write_text(json.dumps(
+            {"grid": _grid_fields(grid), "episodes_in_grid": len(specs), "episodes_in_tables": len(rows),
+             "complete": len(rows) == len(specs)}, indent=1))
     else:
         summary = pd.DataFrame(columns=grid.axis_columns + list(SUMMARY_COLUMNS))
     return SweepResult(table=table, summary=summary, n_total=len(specs), n_skipped=n_skipped, n_run=n_run,

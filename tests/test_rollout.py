@@ -16,7 +16,7 @@ from rtvla.analysis.failure_figure import failure_distribution_data, phase_bands
 from rtvla.analysis.figures import reference_slice, write_figures
 from rtvla.analysis.rollout import (DELAY_FIELDS, EpisodeSpec, RolloutError, build_scenario, parse_grid, read_table,
                                     rollout, run_episode)
-from rtvla.analysis.sweep import EpisodeStore, SweepGrid, sweep
+from rtvla.analysis.sweep import EpisodeStore, SweepGrid, sweep, tables_status
 from rtvla.cli import main
 from rtvla.diagrams.scenario import ScenarioError, load_scenario
 from rtvla.models.tasks import get_task
@@ -353,3 +353,38 @@ def test_the_store_takes_the_same_overrides_however_they_are_written(tmp_path):
     EpisodeStore(tmp_path, "{duration:  3.0}")  # the same value: the sweep resumes
     with pytest.raises(RolloutError, match="made with overrides '{duration: 3}'"):
         EpisodeStore(tmp_path, "{duration: 4}")
+
+
+def _stop(spec):
+    raise RuntimeError(f"stopped at seed {spec.seed}")
+
+
+def _finished_row(spec):
+    return {**spec.key(), "success": False, "outcome": "failure", "failure_phase": "grasp_piece0",
+            "failure_kind": "grasp", "failure_precise": True, "failure_cause": "tolerance missed",
+            "failure_progress": 0.08, "cycle_time": float("nan")}
+
+
+def test_an_unfinished_sweep_says_so_and_its_figures_warn(tmp_path, capsys):
+    # Before, the tables of an interrupted sweep were written from the episodes
+    # finished so far without a word, and `rtvla figures` drew from them.
+    out = tmp_path / "sweep"
+    grid = SweepGrid(tasks=("latch",), speeds=(3.0,), seeds=(0, 1), plant="lag", overrides=SHORT)
+    store = EpisodeStore(out, SHORT)
+    first, second = grid.specs()
+    store.put(first, _finished_row(first))
+    with pytest.raises(RuntimeError, match="stopped at seed 1"):
+        sweep(grid, out, jobs=1, progress=False, worker=_stop)
+    assert "the tables hold 1 of the grid's 2 episodes" in capsys.readouterr().err
+    assert tables_status(out)["complete"] is False and len(pd.read_parquet(out / "episodes.parquet")) == 1
+    main(["figures", str(out), "--out", str(tmp_path / "figures")])
+    assert "holds 1 of its sweep's 2 episodes" in capsys.readouterr().err
+
+    store.put(second, _finished_row(second))  # finished: the tables say so, no warning
+    sweep(grid, out, jobs=1, progress=False)
+    assert "warning" not in capsys.readouterr().err and tables_status(out)["complete"] is True
+
+    other = SweepGrid(tasks=("latch",), speeds=(2.0,), seeds=(0,), plant="lag", overrides=SHORT)
+    store.put(other.specs()[0], _finished_row(other.specs()[0]))
+    sweep(other, out, jobs=1, progress=False)  # another grid in the same folder replaces the tables: said
+    assert "tables were written by another grid" in capsys.readouterr().err

@@ -387,9 +387,15 @@ def _sweep(args) -> int:
 def _figures(args) -> int:
     from rtvla.analysis.figures import parse_where, write_figures
     from rtvla.analysis.rollout import read_table
+    from rtvla.analysis.sweep import tables_status
 
     table = read_table(args.table)
     _output_folder(args.out)
+    status = tables_status(args.table if os.path.isdir(args.table) else os.path.dirname(args.table) or ".")
+    if status is not None and not status.get("complete", True):
+        print(f"rtvla figures: warning: {args.table} holds {status['episodes_in_tables']} of its sweep's "
+              f"{status['episodes_in_grid']} episodes (the sweep stopped early): the figures show an "
+              f"unfinished sweep", file=sys.stderr)
     speeds = (1.0, 2.0, 3.0)
     if args.speeds is not None:
         import numpy as np
