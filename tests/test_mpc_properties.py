@@ -236,3 +236,43 @@ def test_the_c_kernel_and_the_numpy_implementation_agree():
             compared += 3
             y2, y1 = y1, a.command
     assert worst <= 1e-9 and compared == 1800
+
+
+# Found by this test: the fallback's last steps onto its goal exceed the
+# acceleration limit by up to ~12 % (the braking profile and the snap onto the
+# goal disagree by a fraction of a tick), also for a goal inside the range.
+# Strict: the day the fallback is mended, this test says so.
+@pytest.mark.xfail(strict=True, reason="safe_step's final approach exceeds the acceleration limit by up to ~12 %")
+@settings(max_examples=50, deadline=None, derandomize=True)
+@given(start=st.floats(0.0, 1.0), beyond=st.floats(0.01, 3.0), side=st.sampled_from([-1.0, 1.0]),
+       v0=st.floats(-1.0, 1.0))
+def test_the_fallback_steering_at_a_target_beyond_the_range_honours_every_limit(start, beyond, side, v0):
+    """Drive ``safe_step`` alone, tick after tick, at a target outside the
+    joint range: the command stays in the range and within the velocity and
+    acceleration limits all the way to rest. Without its clip of the target
+    into the range it steered at the limit and stopped there at several
+    times the acceleration limit."""
+    from rtvla.models.mpc.controller import safe_step
+    from rtvla.models.mpc.problem import MpcLimits
+
+    h = 0.004
+    limits = MpcLimits.for_arm()
+    qmin, qmax, d, V, A = limits.per_tick(h)
+    n = qmin.size
+    # Anywhere in the range, moving at up to the velocity limit, but at least
+    # the braking distance from the edges (else no command can honour both).
+    brake = V * V / (2 * A) + 2 * V
+    y1 = qmin + brake + start * (qmax - qmin - 2 * brake)
+    step = v0 * V
+    y2 = y1 - step
+    target = np.where(side > 0, qmax + beyond, qmin - beyond)
+    ticks = [y2, y1]
+    for _ in range(4000):
+        ticks.append(safe_step(target, ticks[-1], ticks[-2], (qmin, qmax, np.full(n, np.inf), V, A)))
+    y = np.array(ticks)
+    tol = 1e-9
+    assert np.all(y[2:] >= qmin - tol) and np.all(y[2:] <= qmax + tol)
+    assert np.all(np.abs(np.diff(y, axis=0)) <= V + tol)
+    assert np.all(np.abs(np.diff(y, 2, axis=0)) <= A + tol)
+    goal = np.clip(target, qmin, qmax)
+    assert np.allclose(y[-1], goal) and np.allclose(y[-1], y[-2])  # at rest on the range's edge
