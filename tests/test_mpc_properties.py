@@ -242,10 +242,11 @@ def test_the_c_kernel_and_the_numpy_implementation_agree():
 # acceleration limit by up to ~12 % (the braking profile and the snap onto the
 # goal disagree by a fraction of a tick), also for a goal inside the range.
 # Strict: the day the fallback is mended, this test says so.
+# Fixed cases, not hypothesis: a failing property makes hypothesis shrink
+# for minutes, and every case here fails the same way.
 @pytest.mark.xfail(strict=True, reason="safe_step's final approach exceeds the acceleration limit by up to ~12 %")
-@settings(max_examples=50, deadline=None, derandomize=True)
-@given(start=st.floats(0.0, 1.0), beyond=st.floats(0.01, 3.0), side=st.sampled_from([-1.0, 1.0]),
-       v0=st.floats(-1.0, 1.0))
+@pytest.mark.parametrize("start, beyond, side, v0", [(0.5, 1.0, -1.0, 0.0), (0.2, 0.05, 1.0, 1.0),
+                                                     (0.9, 2.5, -1.0, -0.7)])
 def test_the_fallback_steering_at_a_target_beyond_the_range_honours_every_limit(start, beyond, side, v0):
     """Drive ``safe_step`` alone, tick after tick, at a target outside the
     joint range: the command stays in the range and within the velocity and
