@@ -16,8 +16,9 @@ class OutputPathError(ValueError):
 def output_folder(path, flag: str = "--out"):
     """Check that the folder ``path`` can be written to, or created, before
     the work starts: a bad path then fails at once with a clear error, not
-    after a long run whose results it would lose. Nothing is created here
-    (bad arguments found later must leave no folder behind)."""
+    after a long run whose results it would lose. Nothing is left behind:
+    the probe's folder and file are removed (bad arguments found later must
+    leave no folder behind)."""
     folder = Path(path)
     if folder.exists() and not folder.is_dir():
         raise OutputPathError(f"{flag} {str(path)!r} exists and is not a folder")
