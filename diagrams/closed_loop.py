@@ -40,6 +40,7 @@ from rtvla.diagrams.summary import summarize
 from rtvla.diagrams.throttle_wiring import add_throttle
 from rtvla.models import arm
 from rtvla.models.arm_kinematics import ToolKinematics
+from rtvla.models.faults import FaultEvent, fault_counts, faults_before
 from rtvla.models.tasks import get_task
 from rtvla.systems.client.chunk_executor import ChunkExecutor
 from rtvla.systems.client.lag_mpc import LagMpc
@@ -414,6 +415,28 @@ def simulate(loop: ClosedLoop, progress: Callable[[float], None] | None = None,
     return sim, wall
 
 
+def fault_events(loop: ClosedLoop, root_context) -> list[FaultEvent]:
+    """Every fault injected in the episode, in time order: from each system of
+    the diagram that records them (``fault_events(context)``, ``rtvla.models.faults``)."""
+    events = []
+    for system in loop.diagram.GetSystems():
+        if hasattr(system, "fault_events"):
+            events += system.fault_events(system.GetMyContextFromRoot(root_context))
+    return sorted(events, key=lambda e: (e.t_start, e.name))
+
+
+def fault_summary(events: list[FaultEvent], summary: dict) -> dict:
+    """The summary's fault keys: ``n_faults``, ``faults`` ("name:count; ..."),
+    and ``failure_faults``: the faults active shortly before the episode's
+    first failure (``faults_before``), "" without a failure or a fault."""
+    counts = fault_counts(events)
+    records = summary.get("interventions") or []
+    t_fail = records[0]["time"] if records else summary.get("failure_time", float("nan"))
+    return {"n_faults": len(events),
+            "faults": "; ".join(f"{k}:{n}" for k, n in counts.items()),
+            "failure_faults": ", ".join(faults_before(events, t_fail))}
+
+
 def run(s: Scenario, progress: Callable[[float], None] | None = None) -> EpisodeResult:
     """Build and simulate one episode of scenario ``s``; return its logs."""
     loop = build(s)
@@ -429,6 +452,7 @@ def run(s: Scenario, progress: Callable[[float], None] | None = None) -> Episode
     frames = frame_table(log)
     records = loop.monitor.intervention_records(loop.monitor.GetMyContextFromRoot(context)) if loop.monitor else None
     summary = summarize(log, chunks, s, wall_time=wall, interventions=records)
+    summary |= fault_summary(fault_events(loop, context), summary)
     if loop.policy.failures:
         summary["policy_failures"] = "; ".join(f"request {f['request_id']} at t = {f['t']:.3f} s: {f['kind']}: "
                                                f"{f['reason']}" for f in loop.policy.failures)
