@@ -25,6 +25,7 @@ from pathlib import Path
 
 from pydrake.common.yaml import yaml_dump, yaml_dump_typed, yaml_load, yaml_load_typed
 
+from rtvla.diagrams.scenario_faults import FaultsConfig, validate_faults
 from rtvla.models.arguments import nonnegative_finite, one_of, positive_finite
 from rtvla.models.chunk_plan import MODES as EXECUTOR_MODES, ON_INVALID_CHUNK
 from rtvla.models.demo_path import KINDS as DEMO_KINDS
@@ -438,6 +439,7 @@ class Scenario:
     command: CommandConfig = field(default_factory=CommandConfig)
     task: TaskConfig = field(default_factory=TaskConfig)
     throttle: ThrottleConfig = field(default_factory=ThrottleConfig)
+    faults: FaultsConfig = field(default_factory=FaultsConfig)
 
 
 # ------------------------------------------------------------------ loading
@@ -683,6 +685,7 @@ def validate(s: Scenario, num_joints: typing.Optional[int] = None) -> None:
                  s.initial_q)
     _require(all(math.isfinite(x) for x in s.initial_q), "initial_q", "must be finite", s.initial_q)
     _validate_effects(s, num_joints)
+    validate_faults(s, lambda name, message, value: _require(False, name, message, value))
 
 
 
