@@ -158,6 +158,9 @@ def test_bad_input_names_the_value():
     # before, each of these ran: 10 seeds, seed 1 counted twice, --episodes ignored, the empty item dropped
     (["rollout", "--task", "latch", "--speed", "1", "--seeds", ""], "--seeds has no values: ''"),
     (["rollout", "--task", "latch", "--speed", "1", "--seeds", "1,1"], "--seeds: seed 1 is given twice"),
+    (["rollout", "--task", "latch", "--speed", "1", "--seeds", "0-3,2"], "--seeds: seed 2 is given twice"),
+    (["rollout", "--task", "latch", "--speed", "1", "--seeds", "5-3"], "--seeds: the range '5-3' is empty"),
+    (["rollout", "--task", "latch", "--speed", "1", "--seeds", "0-x"], "--seeds: '0-x' is not an integer or a range"),
     (["rollout", "--task", "latch", "--speed", "1", "--seeds", "1", "--episodes", "3"],
      "give --episodes or --seeds, not both"),
     (["sweep", "--task", "latch", "--speeds", "1,,2"], "--speeds: an empty item in '1,,2'"),

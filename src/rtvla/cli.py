@@ -268,12 +268,17 @@ def _seed_list(text: str) -> list:
 
     out = []
     for item in _csv_list(text, "--seeds"):
+        first, dash, last = item.partition("-")
         try:
-            out.append(int(item))
+            seeds = range(int(first), int(last) + 1) if dash and first else [int(item)]
         except ValueError:
-            raise RolloutError(f"--seeds: {item!r} is not an integer") from None
-        if out.count(out[-1]) > 1:  # the same episode twice would count twice
-            raise RolloutError(f"--seeds: seed {out[-1]} is given twice in {text!r}")
+            raise RolloutError(f"--seeds: {item!r} is not an integer or a range A-B") from None
+        if dash and first and not seeds:
+            raise RolloutError(f"--seeds: the range {item!r} is empty (A-B needs A <= B)")
+        for seed in seeds:
+            if seed in out:  # the same episode twice would count twice
+                raise RolloutError(f"--seeds: seed {seed} is given twice in {text!r}")
+            out.append(seed)
     return out
 
 
@@ -438,7 +443,7 @@ def _add_episode_args(a) -> None:
     from rtvla.analysis.rollout import PLANTS
 
     a.add_argument("--episodes", type=int, default=None, help="run seeds 0..N-1 (default 10)")
-    a.add_argument("--seeds", metavar="LIST", default=None, help="comma-separated seeds instead of --episodes")
+    a.add_argument("--seeds", metavar="LIST", default=None, help="seeds instead of --episodes: comma-separated, ranges A-B included (0-9,20)")
     a.add_argument("--plant", default="arm", choices=PLANTS,
                    help="arm: the MultibodyPlant arm (the task scenarios' own); lag: the ideal first-order lag, "
                         "~3x faster to simulate (default arm)")
