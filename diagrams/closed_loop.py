@@ -33,6 +33,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, VectorLogSink
 
 from rtvla.diagrams.chunk_models import chunk_model, latency as policy_latency
+from rtvla.diagrams.fault_wiring import add_frame_guard, add_reading_faults, camera_faults
 from rtvla.diagrams.logs import chunk_table, frame_table, log_frame, policy_failures
 from rtvla.diagrams.plant_path import add_plant_path
 from rtvla.diagrams.scenario import Scenario, ScenarioError, validate
@@ -275,6 +276,8 @@ def _log_signals(plant: PlantPorts, sensor: SensorPorts, camera, server: _Server
          ["camera.index", "camera.t_exposure", "camera.stamp", "camera.t_available"]
          + _indexed("camera.content", camera.world_size)),
     ]
+    if camera.faults is not None:
+        signals.append((camera.GetOutputPort("faults"), ["camera.fault", "camera.n_dropped", "camera.n_frozen"]))
     if mpc is not None:
         signals.append((mpc.GetOutputPort("status"), [f"command.{f}" for f in LagMpc.STATUS_FIELDS]
                         + _indexed("command.code", n) + _indexed("command.q_estimate", n)))
@@ -332,16 +335,18 @@ def build(s: Scenario, record_command_inputs: bool = False) -> ClosedLoop:
                                 name="proprio")
     world = _world(s)
     camera = b.AddNamedSystem("camera", DelayedCamera(n + world.object_vector.size, s.camera.fps,
-                                                       s.delays.t_camera, s.delays.t_readout, s.camera.phase))
+                                                       s.delays.t_camera, s.delays.t_readout, s.camera.phase,
+                                                       faults=camera_faults(s)))
     server = add_server(b, s, chunk_model(s, q0, world.kinematics), world.task, world.kinematics)
     executor = add_executor(b, s, q0)
     command, mpc = add_command(b, s, q0, sample_period)
+    sensor = add_reading_faults(b, s, sensor, command.command, n)  # itself when those faults are off
 
     b.Connect(plant.q_read, sensor.q_true)
     monitor, progress = add_world(b, s, world, plant, camera, executor)
     throttle = connect_speed(b, s, server, world, plant, progress)
     # Server inputs, the seam, and the client.
-    b.Connect(camera.GetOutputPort("frame"), server.policy.GetInputPort("frame"))
+    b.Connect(add_frame_guard(b, s, camera.GetOutputPort("frame")), server.policy.GetInputPort("frame"))
     b.Connect(sensor.reading, server.policy.GetInputPort("joint_reading"))
     b.Connect(executor.GetOutputPort("request"), server.policy.GetInputPort("request"))
     b.Connect(server.retimer.GetOutputPort("timed_chunk"), executor.GetInputPort("timed_chunk"))

@@ -18,12 +18,13 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, Gain, TrajectorySource, VectorLogSink
 from pydrake.trajectories import PiecewisePolynomial
 
+from rtvla.diagrams.fault_wiring import effort_windows
 from rtvla.diagrams.scenario import Scenario
 from rtvla.models import arm
 from rtvla.systems.plant.arm_plant import add_arm_plant
 from rtvla.systems.plant.lag_plant import add_lag_plant
 from rtvla.systems.plant.ports import PlantPorts
-from rtvla.systems.plant.with_effects import add_servo_effects
+from rtvla.systems.plant.with_effects import add_effort_windows, add_servo_effects
 
 
 def add_plant_path(builder: DiagramBuilder, s: Scenario, q0, num_joints: int = arm.NUM_JOINTS,
@@ -31,14 +32,20 @@ def add_plant_path(builder: DiagramBuilder, s: Scenario, q0, num_joints: int = a
     """Add ``s``'s plant (``kind`` overrides ``s.plant.kind``), with its
     ``plant.effects`` around it; returns its ports and its output step (s)."""
     h = s.servo_period
+    # The effort_saturation fault's windows (none when off); only a closed loop's plant has them.
+    windows = effort_windows(s) if kind is None else []
+    scale = s.faults.effort_saturation.scale
     if (kind or s.plant.kind) == "arm":
         plant = add_arm_plant(builder, tau=s.plant.tau, period=h, plant_step=s.plant.plant_step, initial_q=q0,
                               fast_pole=s.plant.fast_pole, gravity_compensation=s.plant.gravity_compensation,
-                              effort_saturation=s.plant.effort_saturation, name=name)
+                              effort_saturation=s.plant.effort_saturation, name=name, effort_windows=windows,
+                              effort_scale=scale)
         sample_period = s.plant.plant_step
     else:
         plant = add_lag_plant(builder, num_joints, tau=s.plant.tau, period=h, initial_q=q0, name=name)
         sample_period = h
+        if windows:
+            plant = add_effort_windows(builder, plant, windows, scale, s.plant.tau, h, q0, name=name)
     if s.plant.effects:  # effects fitted by `rtvla gap`: around the plant, same ports
         plant = add_servo_effects(builder, plant, {e.name: e.params for e in s.plant.effects}, s.plant.tau, h,
                                   sample_period, q0, name=name)

@@ -9,12 +9,91 @@ response, are in the fault's docstring and the README's fault table.
 
 import dataclasses
 import math
-from dataclasses import dataclass
+import typing
+from dataclasses import dataclass, field
+
+
+@dataclass
+class CameraDropFault:
+    """Frames that never arrive (injected by ``DelayedCamera``). rate:
+    probability per frame. Response: the server keeps the newest frame that
+    did arrive, with its own stamp (an older observation, still aligned)."""
+
+    PER: typing.ClassVar[str] = "frame"
+    WINDOWS: typing.ClassVar[tuple] = ()
+    rate: float = 0.0
+
+
+@dataclass
+class CameraFreezeFault:
+    """A frozen driver: the frame carries the previous frame's content with a
+    new stamp (injected by ``DelayedCamera``). rate: probability per frame.
+    Response: the server's ``FrameGuard`` finds the content bit-identical to
+    the previous frame's and treats the frame as dropped."""
+
+    PER: typing.ClassVar[str] = "frame"
+    WINDOWS: typing.ClassVar[tuple] = ()
+    rate: float = 0.0
+
+
+@dataclass
+class ReadingDropFault:
+    """A joint reading that is not delivered (``ReadingFaults``). rate:
+    probability per servo tick. Response: every consumer holds the last
+    reading with its own, older stamp."""
+
+    PER: typing.ClassVar[str] = "tick"
+    WINDOWS: typing.ClassVar[tuple] = ()
+    rate: float = 0.0
+
+
+@dataclass
+class ReadingStaleFault:
+    """A reading that repeats the previous reading's q with a new stamp
+    (``ReadingFaults``). rate: probability per servo tick. Response:
+    ``ReadingGuard`` treats a bit-identical reading as dropped when the
+    commands say the arm must have moved by more than ``resolution``."""
+
+    PER: typing.ClassVar[str] = "tick"
+    WINDOWS: typing.ClassVar[tuple] = ()
+    rate: float = 0.0
+    resolution: float = 1e-6  # rad: motion an encoder resolves (see ReadingGuard)
+
+    def check(self, prefix, error) -> None:
+        r = self.resolution
+        if not (isinstance(r, (int, float)) and math.isfinite(r) and r > 0):
+            error(f"{prefix}.resolution", "must be a finite angle > 0 rad", r)
+
+
+@dataclass
+class EffortSaturationFault:
+    """Windows in which only ``scale`` of the joints' effort limits is
+    available (a weak supply, a hot motor). rate: windows per second
+    (Poisson), ``duration`` [shortest, longest] (s). ArmPlant: servo torques
+    clipped to scale x limit; LagPlant: the servo's acceleration saturated at
+    scale x the arm's torque-equivalent acceleration. The command is not changed."""
+
+    PER: typing.ClassVar[str] = "second"
+    WINDOWS: typing.ClassVar[tuple] = ("duration",)
+    rate: float = 0.0
+    duration: typing.List[float] = field(default_factory=lambda: [0.5, 2.0])
+    scale: float = 0.3
+
+    def check(self, prefix, error) -> None:
+        s = self.scale
+        if not (isinstance(s, (int, float)) and math.isfinite(s) and 0 < s <= 1):
+            error(f"{prefix}.scale", "must be a fraction of the effort limits in (0, 1]", s)
 
 
 @dataclass
 class FaultsConfig:
     """The faults injected in an episode (none by default)."""
+
+    camera_drop: CameraDropFault = field(default_factory=CameraDropFault)
+    camera_freeze: CameraFreezeFault = field(default_factory=CameraFreezeFault)
+    reading_drop: ReadingDropFault = field(default_factory=ReadingDropFault)
+    reading_stale: ReadingStaleFault = field(default_factory=ReadingStaleFault)
+    effort_saturation: EffortSaturationFault = field(default_factory=EffortSaturationFault)
 
 
 def check_rate(value, field_name: str, per: str, error) -> None:

@@ -93,6 +93,7 @@ from rtvla.models import arm as arm_model
 from rtvla.models.arguments import positive_finite
 from rtvla.models.servo.lag import DEFAULT_SERVO_PERIOD, DEFAULT_TAU
 from rtvla.models.arm_servo import ArmServo, design_servo
+from rtvla.systems.plant.effort_limit import EffortLimit
 from rtvla.systems.plant.ports import PlantPorts
 from rtvla.systems.plumbing import concatenate, split
 
@@ -195,6 +196,8 @@ def add_arm_plant(
     gravity_compensation: bool = True,
     effort_saturation: bool = True,
     name: str = "plant",
+    effort_windows=(),
+    effort_scale: float = 1.0,
 ) -> ArmPlantPorts:
     """Add the arm behind a PD position servo to ``builder``; see the module docstring.
 
@@ -211,6 +214,9 @@ def add_arm_plant(
         effort_saturation: keep the URDF effort limits in the plant (the plant
             clamps the servo torque to them); False removes them.
         name: prefix of the leaves' names.
+        effort_windows, effort_scale: the ``effort_saturation`` fault: in
+            each ``(t_start, t_end)`` window only ``effort_scale`` of the
+            effort limits (``EffortLimit``); none: the plant as without.
     """
     tau, period, plant_step, fast_pole = _check_times(tau, period, plant_step, fast_pole)
     n = arm_model.NUM_JOINTS
@@ -245,8 +251,17 @@ def add_arm_plant(
     feedback = builder.AddNamedSystem(f"{name}/pd_feedback", MatrixGain(-np.hstack([np.diag(servo.kp),
                                                                                     np.diag(servo.kd)])))
     builder.Connect(plant.get_state_output_port(), feedback.get_input_port())
-    builder.Connect(hold.get_output_port(), plant.get_actuation_input_port())
-    builder.Connect(feedback.get_output_port(), plant.get_actuation_input_port(instance))
+    if effort_windows:
+        # The fault: the two parts summed and clipped in Python (the
+        # instance's actuation port, unconnected, is zero).
+        limit = builder.AddNamedSystem(f"{name}/effort_limit",
+                                       EffortLimit(limits.effort, effort_windows, effort_scale))
+        builder.Connect(hold.get_output_port(), limit.GetInputPort("feedforward"))
+        builder.Connect(feedback.get_output_port(), limit.GetInputPort("feedback"))
+        builder.Connect(limit.get_output_port(), plant.get_actuation_input_port())
+    else:
+        builder.Connect(hold.get_output_port(), plant.get_actuation_input_port())
+        builder.Connect(feedback.get_output_port(), plant.get_actuation_input_port(instance))
 
     qv = builder.AddNamedSystem(f"{name}/split", split([n, n], ["q", "v"]))
     builder.Connect(plant.get_state_output_port(), qv.get_input_port())

@@ -56,6 +56,9 @@ Args:
     initial_q: the rest pose (rad).
     gravity: ``q -> g(q)`` (N m), required by ``gravity_sag``.
     reading_shift: extra delay added to every joint's dead time (s; see above).
+    windows: ``((t_start, t_end), ...)``: the dynamics effects act only
+        inside these windows (the ``effort_saturation`` fault on LagPlant);
+        outside them the command passes unchanged. Empty: always.
 """
 
 from __future__ import annotations
@@ -68,12 +71,14 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from rtvla.models.arguments import positive_finite, whole_number
 from rtvla.models.servo.effects import (Dynamics, backlash, check_effects, dynamics_step, has_dynamics, quantise,
                                         split_delay)
+from rtvla.models.faults import FaultEvent
 from rtvla.models.servo.lag import pole
+from rtvla.systems.plant.effort_limit import in_window, window_events
 
 
 class ServoEffects(LeafSystem):
     def __init__(self, num_joints: int, effects: dict, tau: float, period: float, sample_period: float = None,
-                 initial_q=None, gravity=None, reading_shift: float = 0.0):
+                 initial_q=None, gravity=None, reading_shift: float = 0.0, windows=()):
         super().__init__()
         n = self.num_joints = whole_number(num_joints, "ServoEffects: num_joints", 1)
         if not (math.isfinite(tau) and tau > 0):
@@ -96,6 +101,8 @@ class ServoEffects(LeafSystem):
             raise ValueError(f"ServoEffects: initial_q must have {n} entries, got {initial_q!r}")
         self.has_dynamics = has_dynamics(eff)
         self._dynamics = Dynamics.of(eff, n, tau, period)
+        self.windows = tuple((float(a), float(b)) for a, b in windows)
+        self._free = Dynamics.of({}, n, tau, period)  # outside the windows: the nominal lag
         # The reading delay in sample steps: whole part m, fraction f.
         d = eff["dead_time"]["d"] + reading_shift if "dead_time" in eff else np.zeros(n)
         if np.any(d < -1e-12):
@@ -147,15 +154,24 @@ class ServoEffects(LeafSystem):
     def _is_servo_tick(self, x) -> bool:
         return int(round(x[0])) % self.ratio == 0
 
+    def _dynamics_now(self, context) -> Dynamics:
+        if not self.windows or in_window(self.windows, context.get_time()):
+            return self._dynamics
+        return self._free
+
+    def fault_events(self, context) -> list[FaultEvent]:
+        """The windows begun so far (``effort_saturation``), if any."""
+        return window_events(self.windows, context.get_time(), detail="servo acceleration saturated")
+
     def _calc_command(self, context, output: BasicVector) -> None:
         y = self._command.Eval(context)
-        if not self.has_dynamics:
+        if not self.has_dynamics or self._dynamics_now(context) is self._free:
             output.SetFromVector(y)
             return
         q = self._q.Eval(context)
         x = context.get_discrete_state_vector().value()
         v, dq_prev, stuck, _, _ = self._parts(x)
-        dq, _, _ = dynamics_step(self._dynamics, q, y, v, dq_prev, stuck)
+        dq, _, _ = dynamics_step(self._dynamics_now(context), q, y, v, dq_prev, stuck)
         output.SetFromVector(q + dq / (1.0 - self.a_nominal))
 
     # ------------------------------------------------------------ link and reading
@@ -198,7 +214,8 @@ class ServoEffects(LeafSystem):
         q = self._q.Eval(context)
         v, dq_prev, stuck, x_bl, hist = self._parts(x)
         if self.has_dynamics and self._is_servo_tick(x):
-            dq, v, stuck = dynamics_step(self._dynamics, q, self._command.Eval(context), v, dq_prev, stuck)
+            dq, v, stuck = dynamics_step(self._dynamics_now(context), q, self._command.Eval(context), v, dq_prev,
+                                         stuck)
             x[1:1 + n], x[1 + n:1 + 2 * n], x[1 + 2 * n:1 + 3 * n] = v, dq, stuck
         link = self._link_from(q, x_bl)
         x[1 + 3 * n:1 + 4 * n] = self._backlash(q, x_bl)

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import DiagramBuilder
 
@@ -38,6 +39,38 @@ def arm_gravity():
         return plant.CalcGravityGeneralizedForces(ctx)
 
     return g
+
+
+def arm_acceleration_limits(scale: float = 1.0) -> np.ndarray:
+    """``scale`` x each joint's torque-equivalent acceleration (rad/s^2): its
+    effort limit over its diagonal inertia (reflected inertia included) at
+    ``HOME_Q`` -- the acceleration the full torque gives that joint alone,
+    ignoring gravity and coupling; the LagPlant's stand-in for an effort limit."""
+    plant = MultibodyPlant(0.0)
+    arm_model.add_arm(plant)
+    plant.Finalize()
+    ctx = plant.CreateDefaultContext()
+    plant.SetPositions(ctx, np.asarray(arm_model.HOME_Q))
+    return float(scale) * arm_model.joint_limits().effort / np.diag(plant.CalcMassMatrix(ctx))
+
+
+def add_effort_windows(builder: DiagramBuilder, plant: PlantPorts, windows, scale: float, tau: float,
+                       period: float, initial_q, name: str = "plant") -> PlantPorts:
+    """The ``effort_saturation`` fault on a LagPlant: a ``ServoEffects``
+    (``"<name>_effort"``) that saturates the servo's acceleration at ``scale``
+    x ``arm_acceleration_limits`` inside ``windows`` only (the lag has no
+    torques to clip)."""
+    effects = {"acceleration_saturation": {"amax": arm_acceleration_limits(scale)}}
+    servo = builder.AddNamedSystem(f"{name}_effort", ServoEffects(plant.num_joints, effects, tau, period, period,
+                                                                initial_q, windows=windows))
+    builder.Connect(servo.GetOutputPort("command_out"), plant.command)
+    builder.Connect(plant.q, servo.GetInputPort("q_plant"))
+
+    def set_initial_q(root_context, q) -> None:
+        plant.set_initial_q(root_context, q)
+        servo.set_initial_q(servo.GetMyMutableContextFromRoot(root_context), q)
+
+    return dataclasses.replace(plant, command=servo.GetInputPort("command"), set_initial_q=set_initial_q)
 
 
 def add_servo_effects(builder: DiagramBuilder, plant: PlantPorts, effects: dict, tau: float, period: float,

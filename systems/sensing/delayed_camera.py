@@ -21,6 +21,15 @@ Ports:
 - output ``last_capture`` (4 + m): ``[index, t_exposure, stamp, t_available,
   content...]`` of the newest exposure (available or not), for logging; index
   -1 before the first exposure. A state output port.
+- output ``faults`` (3), only with a fault rate > 0: ``[code of the newest
+  exposure (0 delivered, 1 dropped, 2 frozen), frames dropped, frames frozen]``.
+
+Faults (``faults=CameraFaults(...)``; rates 0 leave the camera as without):
+``camera_drop`` -- a frame is never stored, so ``frame`` stays on the newest
+frame that did arrive; ``camera_freeze`` -- the frame carries the previous
+exposure's content with its own new stamp. Each is a seeded draw per frame
+index (``rtvla.models.faults``), so ``fault_events`` rebuilds the events from
+the exposure count in the state.
 
 Args:
     world_size: m.
@@ -28,24 +37,47 @@ Args:
     t_camera: exposure-to-stamp delay (s, >= 0).
     t_readout: stamp-to-arrival delay (s, >= 0).
     phase: time of the first exposure (s, in [0, 1/fps)).
+    faults: the frame faults (``CameraFaults``), or None.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
 from rtvla.models.arguments import whole_number
+from rtvla.models.faults import FaultEvent, fault_hits
 from rtvla.systems.messages import Frame
 
 _EPS = 1e-9
+DELIVERED, DROPPED, FROZEN = 0, 1, 2
+
+
+@dataclass(frozen=True)
+class CameraFaults:
+    """The camera's faults: the episode's seed and each fault's probability per frame."""
+
+    seed: int = 0
+    drop_rate: float = 0.0
+    freeze_rate: float = 0.0
+
+    def code(self, index: int) -> int:
+        """What happens to frame ``index``: a drop wins over a freeze; the
+        first frame cannot freeze (there is no previous content to repeat)."""
+        if fault_hits(self.seed, "camera_drop", index, self.drop_rate):
+            return DROPPED
+        if index > 0 and fault_hits(self.seed, "camera_freeze", index, self.freeze_rate):
+            return FROZEN
+        return DELIVERED
 
 
 class DelayedCamera(LeafSystem):
-    def __init__(self, world_size: int, fps: float, t_camera: float, t_readout: float, phase: float = 0.0):
+    def __init__(self, world_size: int, fps: float, t_camera: float, t_readout: float, phase: float = 0.0,
+                 faults: CameraFaults | None = None):
         super().__init__()
         for name, value in (("t_camera", t_camera), ("t_readout", t_readout)):
             if not (math.isfinite(value) and value >= 0):
@@ -73,6 +105,13 @@ class DelayedCamera(LeafSystem):
             "frame", lambda: AbstractValue.Make(None), self._calc_frame,
             prerequisites_of_calc={self.time_ticket(), self.xd_ticket()})
         self.DeclareStateOutputPort("last_capture", self._last)
+        # Faults on: their own state group and port, so that without them the
+        # camera (and the log) is exactly as it was.
+        on = faults is not None and (faults.drop_rate > 0 or faults.freeze_rate > 0)
+        self.faults = faults if on else None
+        if on:
+            self._fault_state = self.DeclareDiscreteState(np.zeros(3))
+            self.DeclareStateOutputPort("faults", self._fault_state)
         self.DeclarePeriodicDiscreteUpdateEvent(1.0 / fps, phase, self._expose)
 
     def exposure_time(self, index: int) -> float:
@@ -90,10 +129,32 @@ class DelayedCamera(LeafSystem):
         last[1] = t_exp
         last[2] = stamp
         last[3] = stamp + self.t_readout
-        last[4:] = self._world.Eval(context)
+        code = self.faults.code(k) if self.faults is not None else DELIVERED
+        if code != FROZEN:  # frozen: the previous exposure's content (still in last[4:]) under the new stamp
+            last[4:] = self._world.Eval(context)
+        x[0] = k + 1.0
+        if self.faults is not None:
+            f = discrete_state.get_mutable_value(self._fault_state)
+            f[0] = code
+            if code != DELIVERED:
+                f[code] += 1.0
+            if code == DROPPED:
+                return  # never stored: the frame never arrives
         a = 1 + (k % self._slots) * self._row
         x[a:a + self._row] = last
-        x[0] = k + 1.0
+
+    def fault_events(self, context) -> list[FaultEvent]:
+        """A ``FaultEvent`` per dropped or frozen frame so far, at the time it would have arrived."""
+        if self.faults is None:
+            return []
+        names = {DROPPED: "camera_drop", FROZEN: "camera_freeze"}
+        events = []
+        for k in range(int(context.get_discrete_state(self._ring).value()[0])):
+            code = self.faults.code(k)
+            if code != DELIVERED:
+                t = self.exposure_time(k) + self.t_camera + self.t_readout
+                events.append(FaultEvent(names[code], t, t, f"frame {k} {names[code].removeprefix('camera_')}"))
+        return events
 
     def _calc_frame(self, context, output):
         ring = context.get_discrete_state(self._ring).value()[1:].reshape(self._slots, self._row)
