@@ -33,7 +33,7 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, VectorLogSink
 
 from rtvla.diagrams.chunk_models import chunk_model, latency as policy_latency
-from rtvla.diagrams.fault_wiring import add_frame_guard, add_reading_faults, camera_faults
+from rtvla.diagrams.fault_wiring import add_frame_guard, add_reading_faults, camera_faults, held_reading_ticks
 from rtvla.diagrams.logs import chunk_table, frame_table, log_frame, policy_failures
 from rtvla.diagrams.plant_path import add_plant_path
 from rtvla.diagrams.scenario import Scenario, ScenarioError, validate
@@ -220,6 +220,7 @@ def add_command(b: DiagramBuilder, s: Scenario, q0, sample_period: float) -> tup
         return add_reference_command(b, n, s.executor.horizon, name="command"), None
     mpc = b.AddNamedSystem("command", LagMpc(n, s.executor.horizon, s.servo_period, t_proprio=s.delays.t_proprio,
                                              sample_period=sample_period, initial_q=q0,
+                                             held_readings=held_reading_ticks(s),
                                              **s.command.lag_mpc_args(s.plant.tau)))
     return CommandPorts(reference=mpc.GetInputPort("reference"), joint_reading=mpc.GetInputPort("joint_reading"),
                         command=mpc.GetOutputPort("command")), mpc

@@ -22,7 +22,7 @@ from rtvla.models.faults import fault_windows
 from rtvla.systems.sensing.delayed_camera import CameraFaults
 from rtvla.systems.sensing.proprio_sensor import SensorPorts
 from rtvla.systems.sensing.reading_faults import ReadingFaults
-from rtvla.systems.sensing.reading_guard import ReadingGuard
+from rtvla.systems.sensing.reading_guard import READING_HOLD_TICKS, ReadingGuard
 from rtvla.systems.server.frame_guard import FrameGuard
 
 
@@ -69,6 +69,14 @@ def add_reading_faults(b: DiagramBuilder, s: Scenario, sensor: SensorPorts, comm
 
     return dataclasses.replace(sensor, reading=reading, set_initial_q=set_initial_q,
                                leaves=sensor.leaves + tuple(x for x in (faults, guard) if x is not None))
+
+
+def held_reading_ticks(s: Scenario) -> int:
+    """Extra ticks of command history the MPC keeps for held readings: as
+    many as the ``ReadingGuard`` keeps (a held reading older than that is
+    replayed as if the oldest command had been held before it)."""
+    f = s.faults
+    return READING_HOLD_TICKS if f.reading_drop.rate > 0 or f.reading_stale.rate > 0 else 0
 
 
 def effort_windows(s: Scenario) -> list[tuple]:

@@ -80,6 +80,9 @@ Args:
     time_budget: wall-clock seconds per solve before the fallback is used
         (None: off; on makes results depend on machine load).
     backend_options: keyword arguments for the back-end.
+    held_readings: extra ticks of command history, so that a reading held
+        that many ticks (dropped readings after it) is still replayed from
+        its own stamp exactly (0: the reading delay's history only).
 """
 
 from __future__ import annotations
@@ -104,7 +107,7 @@ class LagMpc(LeafSystem):
                  limits: MpcLimits | None = None, weights: MpcWeights = MpcWeights(), backend="dense",
                  solver_horizon: int | None = None, solve_every: int = 1, sample_period: float | None = None,
                  initial_q=None, on_invalid_input: str = "raise", time_budget: float | None = None,
-                 backend_options: dict | None = None):
+                 backend_options: dict | None = None, held_readings: int = 0):
         super().__init__()
         n = self.num_joints = whole_number(num_joints, "LagMpc: num_joints", 1)
         horizon = whole_number(horizon, "LagMpc: horizon N", 1)
@@ -132,7 +135,7 @@ class LagMpc(LeafSystem):
         self.estimator = LagStateEstimator(h, tau, t_proprio, sample_period=sample_period)
         self.limits = limits
         self._lt = self.controller.limits_tick
-        self._L = L = max(self.estimator.history, 2)
+        self._L = L = max(self.estimator.history + whole_number(held_readings, "LagMpc: held_readings", 0), 2)
         if self._L != self.estimator.history:
             self.estimator = LagStateEstimator(h, tau, t_proprio, history=L, sample_period=sample_period)
         # Targets for q_0..q_M are the executor's r_1..r_{M+1}, padded with r_N.

@@ -42,16 +42,21 @@ def arm_gravity():
 
 
 def arm_acceleration_limits(scale: float = 1.0) -> np.ndarray:
-    """``scale`` x each joint's torque-equivalent acceleration (rad/s^2): its
-    effort limit over its diagonal inertia (reflected inertia included) at
-    ``HOME_Q`` -- the acceleration the full torque gives that joint alone,
-    ignoring gravity and coupling; the LagPlant's stand-in for an effort limit."""
+    """Each joint's torque-equivalent acceleration (rad/s^2) with ``scale`` of
+    its effort limit: what is left of ``scale x limit`` after holding the arm
+    against gravity, over the joint's diagonal inertia (reflected inertia
+    included), both at ``HOME_Q`` -- the acceleration that torque gives the
+    joint alone, ignoring coupling; the LagPlant's stand-in for an effort
+    limit. Where gravity takes it all, 1e-3 of ``scale x limit / inertia``
+    (the lag cannot sag; it barely moves)."""
     plant = MultibodyPlant(0.0)
     arm_model.add_arm(plant)
     plant.Finalize()
     ctx = plant.CreateDefaultContext()
     plant.SetPositions(ctx, np.asarray(arm_model.HOME_Q))
-    return float(scale) * arm_model.joint_limits().effort / np.diag(plant.CalcMassMatrix(ctx))
+    available = float(scale) * arm_model.joint_limits().effort
+    left = np.maximum(available - np.abs(plant.CalcGravityGeneralizedForces(ctx)), 1e-3 * available)
+    return left / np.diag(plant.CalcMassMatrix(ctx))
 
 
 def add_effort_windows(builder: DiagramBuilder, plant: PlantPorts, windows, scale: float, tau: float,

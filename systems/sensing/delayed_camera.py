@@ -99,7 +99,13 @@ class DelayedCamera(LeafSystem):
         # [count | ring of slots x (4 + m)] in one group and the newest capture
         # in its own (it is the ``last_capture`` state port): an exposure then
         # costs four pybind calls (~2 us each here), not nine.
-        self._ring = self.DeclareDiscreteState(np.concatenate([[0.0], np.full(self._slots * self._row, -1.0)]))
+        # Faults on: one more row, the newest frame that arrived (a dropped
+        # frame leaves a gap, and the frames in flight behind it may reuse
+        # the slot of the last one that arrived).
+        on = faults is not None and (faults.drop_rate > 0 or faults.freeze_rate > 0)
+        self.faults = faults if on else None
+        self._rows = self._slots + (1 if on else 0)
+        self._ring = self.DeclareDiscreteState(np.concatenate([[0.0], np.full(self._rows * self._row, -1.0)]))
         self._last = self.DeclareDiscreteState(np.concatenate([[-1.0, np.nan, np.nan, np.nan], np.zeros(m)]))
         self.DeclareAbstractOutputPort(
             "frame", lambda: AbstractValue.Make(None), self._calc_frame,
@@ -107,8 +113,6 @@ class DelayedCamera(LeafSystem):
         self.DeclareStateOutputPort("last_capture", self._last)
         # Faults on: their own state group and port, so that without them the
         # camera (and the log) is exactly as it was.
-        on = faults is not None and (faults.drop_rate > 0 or faults.freeze_rate > 0)
-        self.faults = faults if on else None
         if on:
             self._fault_state = self.DeclareDiscreteState(np.zeros(3))
             self.DeclareStateOutputPort("faults", self._fault_state)
@@ -138,10 +142,20 @@ class DelayedCamera(LeafSystem):
             f[0] = code
             if code != DELIVERED:
                 f[code] += 1.0
+            self._keep_arrived(x, context.get_time())
             if code == DROPPED:
                 return  # never stored: the frame never arrives
         a = 1 + (k % self._slots) * self._row
         x[a:a + self._row] = last
+
+    def _keep_arrived(self, x, t):
+        """Copy the newest frame that has arrived by ``t`` into the last row, before its slot is reused."""
+        ring = x[1:].reshape(self._rows, self._row)
+        ok = (ring[:, 0] >= 0) & (ring[:, 3] <= t + _EPS)
+        if ok.any():
+            i = int(np.where(ok, ring[:, 0], -1.0).argmax())
+            if ring[i, 0] > ring[-1, 0]:
+                ring[-1] = ring[i]
 
     def fault_events(self, context) -> list[FaultEvent]:
         """A ``FaultEvent`` per dropped or frozen frame so far, at the time it would have arrived."""
@@ -157,7 +171,7 @@ class DelayedCamera(LeafSystem):
         return events
 
     def _calc_frame(self, context, output):
-        ring = context.get_discrete_state(self._ring).value()[1:].reshape(self._slots, self._row)
+        ring = context.get_discrete_state(self._ring).value()[1:].reshape(self._rows, self._row)
         t = context.get_time()
         index = ring[:, 0]
         ok = (index >= 0) & (ring[:, 3] <= t + _EPS)

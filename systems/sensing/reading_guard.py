@@ -34,7 +34,7 @@ from rtvla.models.arguments import positive_finite, whole_number
 from rtvla.models.reading_check import is_stale
 from rtvla.models.servo.lag import pole
 
-_SPARE = 64  # ticks of commands kept beyond the reading delay
+READING_HOLD_TICKS = 64  # ticks of commands kept beyond the reading delay
 
 
 class ReadingGuard(LeafSystem):
@@ -45,7 +45,7 @@ class ReadingGuard(LeafSystem):
         self.a = pole(h, positive_finite(tau, "ReadingGuard: tau"))
         self.resolution = positive_finite(resolution, "ReadingGuard: resolution")
         self.delay_ticks = int(math.floor(t_proprio / h + 1e-9))
-        self.ring = self.delay_ticks + _SPARE
+        self.ring = self.delay_ticks + READING_HOLD_TICKS
         self._reading = self.DeclareVectorInputPort("reading", 1 + n)
         self._command = self.DeclareVectorInputPort("command", n)
         self._state = self.DeclareDiscreteState(np.zeros(3 + n + self.ring * n))
