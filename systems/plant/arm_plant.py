@@ -171,6 +171,22 @@ def _add_hold(builder, name, plant, target, servo: ArmServo):
     return hold
 
 
+def _connect_actuation(builder, name, plant, instance, hold, feedback, effort_windows, effort_scale) -> None:
+    """The servo's two torque parts into the plant: its two actuation ports
+    (summed and clamped by MultibodyPlant), or, with the effort_saturation
+    fault's windows, summed and clipped by an ``EffortLimit`` into the full
+    port (the instance's, unconnected, is zero)."""
+    if not effort_windows:
+        builder.Connect(hold.get_output_port(), plant.get_actuation_input_port())
+        builder.Connect(feedback.get_output_port(), plant.get_actuation_input_port(instance))
+        return
+    limit = builder.AddNamedSystem(f"{name}/effort_limit", EffortLimit(arm_model.joint_limits().effort,
+                                                                       effort_windows, effort_scale))
+    builder.Connect(hold.get_output_port(), limit.GetInputPort("feedforward"))
+    builder.Connect(feedback.get_output_port(), limit.GetInputPort("feedback"))
+    builder.Connect(limit.get_output_port(), plant.get_actuation_input_port())
+
+
 def _check_times(tau, period, plant_step, fast_pole) -> tuple[float, float, float, float]:
     tau = positive_finite(tau, "ArmPlant: tau", unit="")
     period = positive_finite(period, "ArmPlant: period", unit="")
@@ -196,8 +212,7 @@ def add_arm_plant(
     gravity_compensation: bool = True,
     effort_saturation: bool = True,
     name: str = "plant",
-    effort_windows=(),
-    effort_scale: float = 1.0,
+    effort_windows=(), effort_scale: float = 1.0,
 ) -> ArmPlantPorts:
     """Add the arm behind a PD position servo to ``builder``; see the module docstring.
 
@@ -214,9 +229,8 @@ def add_arm_plant(
         effort_saturation: keep the URDF effort limits in the plant (the plant
             clamps the servo torque to them); False removes them.
         name: prefix of the leaves' names.
-        effort_windows, effort_scale: the ``effort_saturation`` fault: in
-            each ``(t_start, t_end)`` window only ``effort_scale`` of the
-            effort limits (``EffortLimit``); none: the plant as without.
+        effort_windows, effort_scale: the ``effort_saturation`` fault: only
+            ``effort_scale`` of the effort limits in each ``(t_start, t_end)``.
     """
     tau, period, plant_step, fast_pole = _check_times(tau, period, plant_step, fast_pole)
     n = arm_model.NUM_JOINTS
@@ -251,17 +265,7 @@ def add_arm_plant(
     feedback = builder.AddNamedSystem(f"{name}/pd_feedback", MatrixGain(-np.hstack([np.diag(servo.kp),
                                                                                     np.diag(servo.kd)])))
     builder.Connect(plant.get_state_output_port(), feedback.get_input_port())
-    if effort_windows:
-        # The fault: the two parts summed and clipped in Python (the
-        # instance's actuation port, unconnected, is zero).
-        limit = builder.AddNamedSystem(f"{name}/effort_limit",
-                                       EffortLimit(limits.effort, effort_windows, effort_scale))
-        builder.Connect(hold.get_output_port(), limit.GetInputPort("feedforward"))
-        builder.Connect(feedback.get_output_port(), limit.GetInputPort("feedback"))
-        builder.Connect(limit.get_output_port(), plant.get_actuation_input_port())
-    else:
-        builder.Connect(hold.get_output_port(), plant.get_actuation_input_port())
-        builder.Connect(feedback.get_output_port(), plant.get_actuation_input_port(instance))
+    _connect_actuation(builder, name, plant, instance, hold, feedback, effort_windows, effort_scale)
 
     qv = builder.AddNamedSystem(f"{name}/split", split([n, n], ["q", "v"]))
     builder.Connect(plant.get_state_output_port(), qv.get_input_port())
