@@ -33,7 +33,8 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, VectorLogSink
 
 from rtvla.diagrams.chunk_models import chunk_model, latency as policy_latency
-from rtvla.diagrams.fault_wiring import add_frame_guard, add_reading_faults, camera_faults, held_reading_ticks
+from rtvla.diagrams.fault_wiring import (add_frame_guard, add_reading_faults, camera_faults, held_frame_age,
+                                        held_reading_ticks)
 from rtvla.diagrams.logs import chunk_table, frame_table, log_frame, policy_failures
 from rtvla.diagrams.plant_path import add_plant_path
 from rtvla.diagrams.scenario import Scenario, ScenarioError, validate
@@ -169,7 +170,7 @@ def add_server(b: DiagramBuilder, s: Scenario, model, task, kinematics=None) -> 
     request and the speed factors into the retimer, which a throttle may
     come between, are the caller's to connect: ``connect_speed``)."""
     align = (dict(t_camera=s.delays.t_camera, t_readout=s.delays.t_readout, t_proprio=s.delays.t_proprio,
-                  fps=s.camera.fps) if s.policy.compensate_delays else None)
+                  fps=s.camera.fps, **held_frame_age(s)) if s.policy.compensate_delays else None)
     policy = b.AddNamedSystem("policy", AsyncPolicy(
         model, s.servo_period, policy_latency(s, model), seed=s.seed,
         align_readings=align))

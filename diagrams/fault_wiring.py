@@ -25,6 +25,11 @@ from rtvla.systems.sensing.reading_faults import ReadingFaults
 from rtvla.systems.sensing.reading_guard import READING_HOLD_TICKS, ReadingGuard
 from rtvla.systems.server.frame_guard import FrameGuard
 
+# Seconds of joint readings the policy keeps beyond the frame delays when
+# frames may be dropped: a newest frame older than that is paired with the
+# oldest reading kept (at a drop rate of 0.5, 30 fps, a 1 s gap is 2^-30 likely).
+HELD_FRAME_AGE = 1.0
+
 
 def camera_faults(s: Scenario) -> CameraFaults | None:
     f = s.faults
@@ -69,6 +74,14 @@ def add_reading_faults(b: DiagramBuilder, s: Scenario, sensor: SensorPorts, comm
 
     return dataclasses.replace(sensor, reading=reading, set_initial_q=set_initial_q,
                                leaves=sensor.leaves + tuple(x for x in (faults, guard) if x is not None))
+
+
+def held_frame_age(s: Scenario) -> dict:
+    """``{"held_frame_age": s}`` for the policy's reading history when frames
+    may be dropped or frozen (the newest frame that arrived may then be older
+    than the delays say; its reading must still be in the history), else ``{}``."""
+    f = s.faults
+    return {"held_frame_age": HELD_FRAME_AGE} if f.camera_drop.rate > 0 or f.camera_freeze.rate > 0 else {}
 
 
 def held_reading_ticks(s: Scenario) -> int:

@@ -261,6 +261,10 @@ def test_all_sensing_faults_off_build_the_same_diagram():
                                                      "effort_saturation: {rate: 20.0}}")))
     names = {x.get_name() for x in on.diagram.GetSystems()}
     assert {"reading_faults", "reading_guard", "frame_guard", "plant_effort"} <= names
+    # Frames may be older: the policy keeps 1 s more readings to pair them; held readings: 64 more commands.
+    assert (on.policy._hist_len - plain.policy._hist_len) * H == pytest.approx(1.0, abs=H)
+    assert on.mpc.command_history(on.mpc.CreateDefaultContext()).shape[0] == \
+        plain.mpc.command_history(plain.mpc.CreateDefaultContext()).shape[0] + 64
 
 
 def test_closed_loop_gathers_the_camera_and_reading_events():
