@@ -160,8 +160,7 @@ class AsyncPolicy(LeafSystem):
                                      f"got {v!r}")
             a = self.align
             # Readings back to the oldest exposure a frame can still be the newest of.
-            # (+ "held_frame_age", s, optional: how much older the newest frame may be when frames are dropped.)
-            held = float(align_readings.get("held_frame_age", 0.0))
+            held = float(align_readings.get("held_frame_age", 0.0))  # s: how much older a frame may be (drops)
             self._hist_len = int(math.ceil((a["t_camera"] + a["t_readout"] + 2.0 / a["fps"] + held) / period)) + 4
         # [pending chunk (P) | published chunk (P) | reading history (1 + L (1 + n)), with
         # compensation] in one numpy array held as abstract state and updated in
