@@ -77,7 +77,7 @@ class EffortSaturationFault:
     WINDOWS: typing.ClassVar[tuple] = ("duration",)
     rate: float = 0.0
     duration: typing.List[float] = field(default_factory=lambda: [0.5, 2.0])
-    scale: float = 0.3
+    scale: float = 0.25  # on the LagPlant the saturation binds below ~0.27 (gravity on joint 1)
 
     def check(self, prefix, error) -> None:
         s = self.scale
