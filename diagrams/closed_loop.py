@@ -33,6 +33,8 @@ from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, VectorLogSink
 
 from rtvla.diagrams.chunk_models import chunk_model, latency as policy_latency
+from rtvla.diagrams.fault_wiring import (add_frame_guard, add_reading_faults, camera_faults, held_frame_age,
+                                        held_reading_ticks)
 from rtvla.diagrams.logs import chunk_table, frame_table, log_frame, policy_failures
 from rtvla.diagrams.plant_path import add_plant_path
 from rtvla.diagrams.scenario import Scenario, ScenarioError, validate
@@ -168,7 +170,7 @@ def add_server(b: DiagramBuilder, s: Scenario, model, task, kinematics=None) -> 
     request and the speed factors into the retimer, which a throttle may
     come between, are the caller's to connect: ``connect_speed``)."""
     align = (dict(t_camera=s.delays.t_camera, t_readout=s.delays.t_readout, t_proprio=s.delays.t_proprio,
-                  fps=s.camera.fps) if s.policy.compensate_delays else None)
+                  fps=s.camera.fps, **held_frame_age(s)) if s.policy.compensate_delays else None)
     policy = b.AddNamedSystem("policy", AsyncPolicy(
         model, s.servo_period, policy_latency(s, model), seed=s.seed,
         align_readings=align))
@@ -219,6 +221,7 @@ def add_command(b: DiagramBuilder, s: Scenario, q0, sample_period: float) -> tup
         return add_reference_command(b, n, s.executor.horizon, name="command"), None
     mpc = b.AddNamedSystem("command", LagMpc(n, s.executor.horizon, s.servo_period, t_proprio=s.delays.t_proprio,
                                              sample_period=sample_period, initial_q=q0,
+                                             held_readings=held_reading_ticks(s),
                                              **s.command.lag_mpc_args(s.plant.tau)))
     return CommandPorts(reference=mpc.GetInputPort("reference"), joint_reading=mpc.GetInputPort("joint_reading"),
                         command=mpc.GetOutputPort("command")), mpc
@@ -275,6 +278,8 @@ def _log_signals(plant: PlantPorts, sensor: SensorPorts, camera, server: _Server
          ["camera.index", "camera.t_exposure", "camera.stamp", "camera.t_available"]
          + _indexed("camera.content", camera.world_size)),
     ]
+    if camera.faults is not None:
+        signals.append((camera.GetOutputPort("faults"), ["camera.fault", "camera.n_dropped", "camera.n_frozen"]))
     if mpc is not None:
         signals.append((mpc.GetOutputPort("status"), [f"command.{f}" for f in LagMpc.STATUS_FIELDS]
                         + _indexed("command.code", n) + _indexed("command.q_estimate", n)))
@@ -332,16 +337,18 @@ def build(s: Scenario, record_command_inputs: bool = False) -> ClosedLoop:
                                 name="proprio")
     world = _world(s)
     camera = b.AddNamedSystem("camera", DelayedCamera(n + world.object_vector.size, s.camera.fps,
-                                                       s.delays.t_camera, s.delays.t_readout, s.camera.phase))
+                                                       s.delays.t_camera, s.delays.t_readout, s.camera.phase,
+                                                       faults=camera_faults(s)))
     server = add_server(b, s, chunk_model(s, q0, world.kinematics), world.task, world.kinematics)
     executor = add_executor(b, s, q0)
     command, mpc = add_command(b, s, q0, sample_period)
+    sensor = add_reading_faults(b, s, sensor, command.command, n)  # itself when those faults are off
 
     b.Connect(plant.q_read, sensor.q_true)
     monitor, progress = add_world(b, s, world, plant, camera, executor)
     throttle = connect_speed(b, s, server, world, plant, progress)
     # Server inputs, the seam, and the client.
-    b.Connect(camera.GetOutputPort("frame"), server.policy.GetInputPort("frame"))
+    b.Connect(add_frame_guard(b, s, camera.GetOutputPort("frame")), server.policy.GetInputPort("frame"))
     b.Connect(sensor.reading, server.policy.GetInputPort("joint_reading"))
     b.Connect(executor.GetOutputPort("request"), server.policy.GetInputPort("request"))
     b.Connect(server.retimer.GetOutputPort("timed_chunk"), executor.GetInputPort("timed_chunk"))

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import numpy as np
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.systems.framework import DiagramBuilder
 
@@ -38,6 +39,43 @@ def arm_gravity():
         return plant.CalcGravityGeneralizedForces(ctx)
 
     return g
+
+
+def arm_acceleration_limits(scale: float = 1.0) -> np.ndarray:
+    """Each joint's torque-equivalent acceleration (rad/s^2) with ``scale`` of
+    its effort limit: what is left of ``scale x limit`` after holding the arm
+    against gravity, over the joint's diagonal inertia (reflected inertia
+    included), both at ``HOME_Q`` -- the acceleration that torque gives the
+    joint alone, ignoring coupling; the LagPlant's stand-in for an effort
+    limit. Where gravity takes it all, 1e-3 of ``scale x limit / inertia``
+    (the lag cannot sag; it barely moves)."""
+    plant = MultibodyPlant(0.0)
+    arm_model.add_arm(plant)
+    plant.Finalize()
+    ctx = plant.CreateDefaultContext()
+    plant.SetPositions(ctx, np.asarray(arm_model.HOME_Q))
+    available = float(scale) * arm_model.joint_limits().effort
+    left = np.maximum(available - np.abs(plant.CalcGravityGeneralizedForces(ctx)), 1e-3 * available)
+    return left / np.diag(plant.CalcMassMatrix(ctx))
+
+
+def add_effort_windows(builder: DiagramBuilder, plant: PlantPorts, windows, scale: float, tau: float,
+                       period: float, initial_q, name: str = "plant") -> PlantPorts:
+    """The ``effort_saturation`` fault on a LagPlant: a ``ServoEffects``
+    (``"<name>_effort"``) that saturates the servo's acceleration at ``scale``
+    x ``arm_acceleration_limits`` inside ``windows`` only (the lag has no
+    torques to clip)."""
+    effects = {"acceleration_saturation": {"amax": arm_acceleration_limits(scale)}}
+    servo = builder.AddNamedSystem(f"{name}_effort", ServoEffects(plant.num_joints, effects, tau, period, period,
+                                                                initial_q, windows=windows))
+    builder.Connect(servo.GetOutputPort("command_out"), plant.command)
+    builder.Connect(plant.q, servo.GetInputPort("q_plant"))
+
+    def set_initial_q(root_context, q) -> None:
+        plant.set_initial_q(root_context, q)
+        servo.set_initial_q(servo.GetMyMutableContextFromRoot(root_context), q)
+
+    return dataclasses.replace(plant, command=servo.GetInputPort("command"), set_initial_q=set_initial_q)
 
 
 def add_servo_effects(builder: DiagramBuilder, plant: PlantPorts, effects: dict, tau: float, period: float,
