@@ -12,10 +12,10 @@ SEEDS=0-12
 CHAIN="retimer: {method: accel_sqp}, command: {kind: mpc}, policy: {compensate_delays: true}, speed: {transit_factor: 4.0}"
 declare -A SPEED=([latch]=2.5 [fixture]=1.5 [shirt]=1.5)
 declare -A RATES=(
-  [camera_drop]=0.05,0.2,0.5          # per frame
-  [camera_freeze]=0.05,0.2,0.5        # per frame
-  [reading_drop]=0.01,0.1,0.3         # per servo tick
-  [reading_stale]=0.01,0.1,0.3        # per servo tick
+  [camera_drop]=0.2,0.5,0.9            # per frame (below 0.5 nothing changes: docs/results/faults_sweep.md)
+  [camera_freeze]=0.2,0.5,0.9          # per frame
+  [reading_drop]=0.1,0.5,0.9           # per servo tick
+  [reading_stale]=0.1,0.5,0.9          # per servo tick
   [effort_saturation]=0.05,0.2,0.5    # windows per second
   [inference_stall]=0.01,0.05,0.2     # per request
   [server_silence]=0.02,0.1,0.3       # windows per second
