@@ -17,11 +17,13 @@ import numpy as np
 from rtvla.diagrams.scenario import Scenario, ScenarioError
 from rtvla.models import arm
 from rtvla.models.demo_path import generate_demo_path
+from rtvla.models.faults import fault_windows
+from rtvla.models.inference_latency import InferenceLatency
 from rtvla.models.remote_policy import MeasuredLatency, RemotePolicy, RemotePolicyError
 from rtvla.models.scripted_policy import ScriptedPathPolicy
+from rtvla.models.server_faults import ServerFaults
 from rtvla.models.surrogate_vla import SurrogateVla, SurrogateVlaParams
 from rtvla.models.tasks import get_task
-from rtvla.systems.server.async_policy import InferenceLatency
 
 
 def initial_q(s: Scenario) -> np.ndarray:
@@ -67,3 +69,14 @@ def latency(s: Scenario, model):
     if lat.kind == "measured":
         return MeasuredLatency(model)
     return InferenceLatency(lat.kind, lat.mean, lat.spread, lat.minimum)
+
+
+def server_faults(s: Scenario) -> ServerFaults:
+    """The policy server's faults of ``s`` (``faults.inference_stall``,
+    ``server_silence``, ``malformed_chunk``), with the silence windows drawn
+    over the episode."""
+    f = s.faults
+    silence = fault_windows(s.seed, "server_silence", f.server_silence.rate, tuple(f.server_silence.duration),
+                            s.duration)
+    return ServerFaults(f.inference_stall.rate, tuple(f.inference_stall.duration), tuple(silence),
+                        f.malformed_chunk.rate, tuple(f.malformed_chunk.kinds), tuple(arm.joint_limits().upper))

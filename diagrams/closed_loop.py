@@ -32,7 +32,7 @@ from pydrake.systems.analysis import Simulator
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, VectorLogSink
 
-from rtvla.diagrams.chunk_models import chunk_model, latency as policy_latency
+from rtvla.diagrams.chunk_models import chunk_model, latency as policy_latency, server_faults
 from rtvla.diagrams.logs import chunk_table, frame_table, log_frame, policy_failures
 from rtvla.diagrams.plant_path import add_plant_path
 from rtvla.diagrams.scenario import Scenario, ScenarioError, validate
@@ -171,7 +171,7 @@ def add_server(b: DiagramBuilder, s: Scenario, model, task, kinematics=None) -> 
                   fps=s.camera.fps) if s.policy.compensate_delays else None)
     policy = b.AddNamedSystem("policy", AsyncPolicy(
         model, s.servo_period, policy_latency(s, model), seed=s.seed,
-        align_readings=align))
+        align_readings=align, faults=server_faults(s)))
     schedule = None
     if task and s.speed.transit_factor > 0:
         schedule = task.speed_schedule(transit=s.speed.transit_factor, other=s.speed.factor)

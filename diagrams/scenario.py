@@ -117,6 +117,7 @@ class CameraConfig:
 class LatencyConfig:
     """Inference latency distribution (see ``InferenceLatency``), in seconds.
 
+    ``kind: lognormal``: heavy-tailed, ``mean`` and ``spread`` those of the latency itself.
     ``kind: measured`` (with ``policy.kind: remote`` only; ``latency: measured``
     is short for it): the simulation waits for each real answer and charges its
     measured wall-clock round trip as the latency, so the episode depends on
@@ -746,7 +747,9 @@ def _validate_policy(s: Scenario) -> None:
         _require(not s.policy.url, "policy.url", "is for policy.kind remote only", s.policy.url)
     _nonnegative(s, "policy.perception_noise", "policy.tail_drift")
     _require(0 <= s.policy.memory < 1, "policy.memory", "must be in [0, 1)", s.policy.memory)
-    _one_of(s, "policy.latency.kind", ("constant", "uniform", "normal", "measured"))
+    _one_of(s, "policy.latency.kind", ("constant", "uniform", "normal", "lognormal", "measured"))
+    _require(s.policy.latency.kind != "lognormal" or s.policy.latency.mean > 0, "policy.latency.mean",
+             "must be > 0 s for a lognormal latency", s.policy.latency.mean)
     _require(s.policy.latency.kind != "measured" or s.policy.kind == "remote", "policy.latency.kind",
              "'measured' needs policy.kind remote (a real answer to time)", s.policy.latency.kind)
     if s.policy.latency.kind == "uniform":

@@ -9,12 +9,62 @@ response, are in the fault's docstring and the README's fault table.
 
 import dataclasses
 import math
-from dataclasses import dataclass
+import typing
+from dataclasses import dataclass, field
+
+from rtvla.models.server_faults import MALFORMED_KINDS
+
+
+@dataclass
+class InferenceStallFault:
+    """Inferences that take far longer. rate: probability per request;
+    ``duration``: [shortest, longest] s added to that request's latency.
+    Injected by the policy server; response: the executor pauses
+    (``executor.pause_after``) and resumes on the next answer."""
+
+    PER: typing.ClassVar[str] = "request"
+    WINDOWS: typing.ClassVar[tuple] = ("duration",)
+    rate: float = 0.0
+    duration: list = field(default_factory=lambda: [0.5, 2.0])
+
+
+@dataclass
+class ServerSilenceFault:
+    """A policy server that answers nothing for a while, then comes back.
+    rate: windows per second; ``duration``: [shortest, longest] s. Requests
+    in a window are lost, like a restart; response: the executor pauses and
+    asks again."""
+
+    PER: typing.ClassVar[str] = "second"
+    WINDOWS: typing.ClassVar[tuple] = ("duration",)
+    rate: float = 0.0
+    duration: list = field(default_factory=lambda: [0.5, 2.0])
+
+
+@dataclass
+class MalformedChunkFault:
+    """Answers that are garbage. rate: probability per answer; ``kinds``: the
+    kinds drawn from, uniformly (``rtvla.models.server_faults``). Response:
+    the executor rejects the chunk with a reason and keeps its plan."""
+
+    PER: typing.ClassVar[str] = "answer"
+    WINDOWS: typing.ClassVar[tuple] = ()
+    rate: float = 0.0
+    kinds: list = field(default_factory=lambda: list(MALFORMED_KINDS))
+
+    def check(self, prefix, error) -> None:
+        if (not isinstance(self.kinds, list) or not self.kinds
+                or any(k not in MALFORMED_KINDS for k in self.kinds)):
+            error(f"{prefix}.kinds", f"must be a non-empty list of {list(MALFORMED_KINDS)}", self.kinds)
 
 
 @dataclass
 class FaultsConfig:
     """The faults injected in an episode (none by default)."""
+
+    inference_stall: InferenceStallFault = field(default_factory=InferenceStallFault)
+    server_silence: ServerSilenceFault = field(default_factory=ServerSilenceFault)
+    malformed_chunk: MalformedChunkFault = field(default_factory=MalformedChunkFault)
 
 
 def check_rate(value, field_name: str, per: str, error) -> None:

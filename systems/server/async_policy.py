@@ -1,38 +1,32 @@
 """AsyncPolicy: a policy server that is triggered, thinks, and answers late.
 
-This is the server half of the seam (docs/design.md, The server/client seam). Every servo tick it checks its
-``request`` input (a real server would check its socket). When a new request
-arrives and it is idle, it takes the observation it has at that instant -- the
-newest camera ``Frame`` and the newest joint reading -- asks its chunk model
-for ``H`` waypoints starting where the plan will be when the chunk starts
-(``s_start`` / ``q_start`` of the request: the end of the prefix that runs
-meanwhile), and publishes the chunk once its inference latency has passed.
-While it thinks, the arm keeps moving on the old plan.
+The server half of the seam (docs/design.md, The server/client seam). Every servo tick it
+checks its ``request`` input (a real server would check its socket). When a new request
+arrives and it is idle, it takes the newest camera ``Frame`` and joint reading, asks its
+chunk model for ``H`` waypoints starting where the plan will be when the chunk starts
+(the request's ``s_start`` / ``q_start``: the end of the prefix that runs meanwhile), and
+publishes the chunk once its inference latency has passed; the arm keeps moving meanwhile.
 
-The chunk model is a plain object (see ``rtvla.models.scripted_policy``)::
+The chunk model is a plain object (``rtvla.models.scripted_policy``): ``horizon``,
+``dt_demo``, ``num_joints`` and ``make_chunk(s_start, q_start, frame_content,
+reading) -> (H, n)``; a scripted follower, a surrogate VLA or a remote policy
+(``rtvla.models.remote_policy``) plug in without touching the timing. One
+that raises ``NoAnswer`` (``rtvla.models.policy_errors``) leaves the request
+unanswered (the executor's deadline makes it a policy timeout); ``BadAnswer``
+publishes a chunk of NaN waypoints, which the executor rejects; either is
+recorded in ``failures``. ``latency``: anything with ``draw(seed, request_id)
+-> s``, drawn after the model answered. A model that says what it perceived
+(``perceived_size``, ``perceived()``) has it carried in each chunk with the
+reading it was made from (``ActionChunk.perceived`` / ``reading``).
 
-    model.horizon, model.dt_demo, model.num_joints
-    model.make_chunk(s_start, q_start, frame_content, reading) -> (H, n) array
+Faults (``faults``, ``rtvla.models.server_faults``): stalls add to a request's
+latency, malformed answers are published as garbage, and in a silence window
+requests and a running inference are lost; each is a ``FaultEvent``
+(``fault_events(context)``).
 
-so a scripted path follower, a surrogate VLA, or a client for a real policy
-server (``rtvla.models.remote_policy``) plug in without touching the timing.
-A model that raises ``rtvla.models.policy_errors.NoAnswer`` leaves the
-request unanswered (the executor's deadline makes it a policy timeout); one
-that raises ``BadAnswer`` gets a chunk of NaN waypoints published, which the
-executor rejects. Either is recorded in ``failures`` with its reason.
-``latency`` is anything with ``draw(seed, request_id) -> s``, drawn after the
-model answered (``rtvla.models.remote_policy.MeasuredLatency`` charges the
-measured round trip).
-A model that can say what it perceived in the frame (the surrogate VLA: object
-positions with their perception noise) also has ``model.perceived_size`` and
-``model.perceived() -> (perceived_size,)``, called right after ``make_chunk``;
-each chunk carries that and the joint reading it was made from
-(``ActionChunk.perceived`` / ``reading``), for the speed adapter.
-
-Timing: the request issued by the executor's update at tick ``t_k`` is seen
-here at ``t_{k+1}`` and a chunk published at tick ``t_j`` is seen by the
-executor at ``t_{j+1}``: one servo tick of transport each way, deterministic.
-The chunk is published at the first tick at or after ``t_seen + latency``.
+Timing: a request issued at tick ``t_k`` is seen here at ``t_{k+1}``, a chunk published at
+``t_j`` is seen by the executor at ``t_{j+1}`` (one tick of transport each way), and the
+chunk is published at the first tick at or after ``t_seen + latency``.
 
 Ports:
 
@@ -46,19 +40,16 @@ Ports:
 - output ``chunk_id`` (1): the newest published chunk's id (0 before the
   first): the notification the executor polls; a state output port.
 
-Delay compensation (``align_readings``): by default the policy pairs the
-newest frame with the newest joint reading, as an uncompensated deployment
-does. With ``align_readings={t_camera, t_readout, t_proprio, fps}`` (the
-calibrated delays) it keeps a short history of readings (recorded every
-tick by the poll) and pairs the frame with the reading of the frame's true
-exposure, interpolated (paper, section 3.2).
+Delay compensation (``align_readings={t_camera, t_readout, t_proprio, fps}``,
+the calibrated delays): the frame is paired with the reading of its true
+exposure, interpolated from a history of readings (paper, section 3.2),
+instead of the newest reading (the uncompensated baseline).
 
 Args:
-    model: the chunk model.
-    period: servo period h (s) at which requests are polled.
-    latency: an ``InferenceLatency``.
-    seed: seeds the latency draws (one independent draw per request id).
+    model: the chunk model. period: servo period h (s) at which requests are polled.
+    latency: an ``InferenceLatency``. seed: seeds the latency (one draw per request id).
     align_readings: the calibrated delays for compensation, or None (baseline).
+    faults: a ``ServerFaults`` (default: none).
 """
 
 from __future__ import annotations
@@ -71,53 +62,19 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
 from rtvla.models.arguments import positive_finite
+from rtvla.models.faults import FaultEvent
+from rtvla.models.inference_latency import InferenceLatency  # noqa: F401 (the latency model's home; re-exported)
 from rtvla.models.joint_history import aligned_reading
 from rtvla.models.policy_errors import BadAnswer, NoAnswer
+from rtvla.models.server_faults import ServerFaults, in_window
 from rtvla.systems.messages import ActionChunk, RequestLayout
 
 _EPS = 1e-9
-_KINDS = ("constant", "uniform", "normal")
-
-
-@dataclass(frozen=True)
-class InferenceLatency:
-    """How long one inference takes (s).
-
-    ``constant``: always ``mean``. ``uniform``: in ``[mean - spread, mean +
-    spread]``. ``normal``: ``mean + spread * N(0, 1)``, clipped to
-    ``[minimum, mean + 4 spread]``. ``minimum`` bounds every draw from below.
-    """
-
-    kind: str = "constant"
-    mean: float = 0.05
-    spread: float = 0.0
-    minimum: float = 0.0
-
-    def __post_init__(self):
-        if self.kind not in _KINDS:
-            raise ValueError(f"InferenceLatency.kind must be one of {_KINDS}, got {self.kind!r}")
-        for name in ("mean", "spread", "minimum"):
-            v = getattr(self, name)
-            if not (math.isfinite(v) and v >= 0):
-                raise ValueError(f"InferenceLatency.{name} must be a finite number >= 0 s, got {v!r}")
-        if self.kind == "uniform" and self.spread > self.mean:
-            raise ValueError(f"InferenceLatency.spread ({self.spread}) must not exceed mean ({self.mean}) for uniform")
-
-    def draw(self, seed: int, request_id: int) -> float:
-        """One latency, a pure function of (seed, request_id)."""
-        if self.kind == "constant":
-            return max(self.mean, self.minimum)
-        rng = np.random.default_rng([int(seed), int(request_id)])
-        if self.kind == "uniform":
-            x = self.mean + self.spread * (2.0 * rng.random() - 1.0)
-        else:
-            x = min(self.mean + self.spread * rng.standard_normal(), self.mean + 4.0 * self.spread)
-        return max(float(x), self.minimum)
 
 
 # Layout of a stored chunk: metadata, then H*n waypoints.
 _META = ("chunk_id", "request_id", "s_start", "t_start", "t_request", "t_answer",
-         "frame_index", "frame_stamp", "reading_stamp")
+         "frame_index", "frame_stamp", "reading_stamp", "short")  # short: a malformed ``shape`` chunk
 _M = len(_META)
 
 
@@ -125,8 +82,9 @@ class AsyncPolicy(LeafSystem):
     STATUS_FIELDS = ("chunk_id", "busy", "served_request_id", "n_inferences", "t_answer_pending", "last_latency")
 
     def __init__(self, model, period: float, latency: InferenceLatency, seed: int = 0,
-                 align_readings: dict | None = None):
+                 align_readings: dict | None = None, faults: ServerFaults | None = None):
         super().__init__()
+        self.faults = faults if faults is not None else ServerFaults()
         self.model = model
         self.horizon = H = int(model.horizon)
         self.num_joints = n = int(model.num_joints)
@@ -162,15 +120,14 @@ class AsyncPolicy(LeafSystem):
             # Readings back to the oldest exposure a frame can still be the newest of.
             self._hist_len = int(math.ceil((a["t_camera"] + a["t_readout"] + 2.0 / a["fps"]) / period)) + 4
         # [pending chunk (P) | published chunk (P) | reading history (1 + L (1 + n)), with
-        # compensation] in one numpy array held as abstract state and updated in
-        # place by the poll. Why not discrete state: Drake copies a leaf's whole
-        # discrete state into and out of every update, every tick, while these
-        # change a few times a second. Nothing reads them but this system; the
-        # chunk output depends on ``chunk_id``, which changes exactly when the
-        # published chunk does; every context has its own array (a clone
-        # deep-copies it).
+        # compensation] in one numpy array held as abstract state, updated in place by the
+        # poll: Drake copies a leaf's whole discrete state into and out of every update, while
+        # these change a few times a second. Only this system reads them; the chunk output
+        # depends on ``chunk_id``, which changes exactly when the published chunk does; a
+        # clone deep-copies the array.
         hist = 1 + self._hist_len * (1 + n) if self.align is not None else 0
         self._buffers = self.DeclareAbstractState(AbstractValue.Make(np.zeros(2 * P + hist)))
+        self._events = self.DeclareAbstractState(AbstractValue.Make([]))
         self.DeclareAbstractOutputPort(
             "chunk", lambda: AbstractValue.Make(None), self._calc_chunk,
             prerequisites_of_calc={self.discrete_state_ticket(self._chunk_id)})
@@ -179,14 +136,15 @@ class AsyncPolicy(LeafSystem):
         self.DeclarePeriodicDiscreteUpdateEvent(period, 0.0, self._poll)
 
     def _poll(self, context, discrete_state):
-        # Hot path (every servo tick): idle, it costs two pybind calls (~2-3 us
-        # each here) and two scalar compares; while busy, one call and the
-        # clock until the answer is due. With compensation it also records the
-        # reading, last (in this event, not one of its own: ~3 us of dispatch
-        # saved), so an inference started this tick sees the history as it was
-        # before this tick, plus the newest reading.
+        # Hot path (every servo tick): idle, two pybind calls and two scalar compares;
+        # busy, one call and the clock until the answer is due. With compensation it also
+        # records the reading, last (in this event: no dispatch of its own), so an inference
+        # started this tick sees the history before this tick plus the newest reading.
         status = discrete_state.get_mutable_value(self._status)
         buf = None
+        if self.faults.silence and in_window(self.faults.silence, context.get_time()):
+            self._silent(context, status)
+            return
         if status.item(1) > 0.5:  # busy
             t = context.get_time()
             if t + _EPS < status.item(4):
@@ -209,6 +167,27 @@ class AsyncPolicy(LeafSystem):
                                   status, buf[:self._size])
         if self.align is not None:
             self._record(context, buf if buf is not None else context.get_abstract_state(self._buffers).get_value())
+
+    def fault_events(self, context) -> list[FaultEvent]:
+        """The faults this server injected so far: stalls and malformed
+        answers as they were drawn, silence windows once begun."""
+        t = context.get_time()
+        windows = [FaultEvent("server_silence", a, b, f"server silent for {b - a:.3f} s")
+                   for a, b in self.faults.silence if a <= t]
+        return list(context.get_abstract_state(self._events).get_value()) + windows
+
+    def _silent(self, context, status):
+        # In a silence window a running inference and a new request are lost (a restart).
+        request_id = int(self._request.Eval(context).item(RequestLayout.REQUEST_ID) + 0.5)
+        t = context.get_time()
+        if status.item(1) > 0.5 and math.isfinite(status.item(4)):
+            self.failures.append({"request_id": int(status[2]), "t": t, "kind": "lost",
+                                  "reason": "the server went silent while thinking"})
+            status[1], status[4] = 0.0, math.inf
+        if request_id > status.item(2) + 0.5:
+            self.failures.append({"request_id": request_id, "t": t, "kind": "lost",
+                                  "reason": "the request came while the server was silent"})
+            status[2] = request_id
 
     def _history(self, buf) -> np.ndarray:
         return buf[2 * self._size:]
@@ -263,7 +242,9 @@ class AsyncPolicy(LeafSystem):
                 f"expected (H, n) = ({self.horizon}, {self.num_joints})")
         latency = self.latency.draw(self.seed, request_id)
         meta = [0.0, request_id, s_start, request[L.T_START], request[L.T_REQUEST], math.nan,
-                -1 if frame is None else frame.index, math.nan if frame is None else frame.stamp, reading[0]]
+                -1 if frame is None else frame.index, math.nan if frame is None else frame.stamp, reading[0], 0.0]
+        if self.faults.active:  # recorded in the abstract state _events, appended in place
+            latency, waypoints = self._inject(context, t, request_id, latency, waypoints, meta)
         pending[:_M] = meta
         # Non-finite values are passed on as they are: rejecting a bad chunk is
         # the executor's job (it keeps the plan it has), as on a real client.
@@ -278,6 +259,25 @@ class AsyncPolicy(LeafSystem):
         status[4] = t + latency
         status[5] = latency
 
+    def _inject(self, context, t, request_id, latency, waypoints, meta):
+        """This request's stall and garbage (``rtvla.models.server_faults``),
+        recorded as FaultEvents; returns the latency and waypoints to publish."""
+        events = context.get_abstract_state(self._events).get_value()  # appended in place, see __init__
+        stall = self.faults.stall(self.seed, request_id)
+        if stall > 0:
+            events.append(FaultEvent("inference_stall", t, t + latency + stall,
+                                     f"request {request_id}: {stall:.3f} s added to its {latency:.3f} s"))
+            latency += stall
+        kind = self.faults.malformed(self.seed, request_id)
+        if kind:
+            events.append(FaultEvent("malformed_chunk", t + latency, t + latency,
+                                     f"the answer to request {request_id} is malformed: {kind}"))
+            waypoints = self.faults.corrupt(waypoints, kind)
+            if kind == "time":
+                meta[3] = self.faults.backwards(meta[4])  # t_start before the request
+            meta[-1] = 1.0 if kind == "shape" else 0.0
+        return latency, waypoints
+
     def _calc_chunk(self, context, output):
         P = self._size
         x = context.get_abstract_state(self._buffers).get_value()[P:2 * P]
@@ -290,9 +290,10 @@ class AsyncPolicy(LeafSystem):
 def chunk_from_vector(x: np.ndarray, horizon: int, num_joints: int, dt_demo: float) -> ActionChunk:
     meta = dict(zip(_META, x[:_M].tolist()))  # Python floats in one conversion, not one per field
     w_end = _M + horizon * num_joints
+    waypoints = x[_M:w_end].reshape(horizon, num_joints)
     return ActionChunk(
         chunk_id=int(round(meta["chunk_id"])), request_id=int(round(meta["request_id"])),
-        waypoints=x[_M:w_end].reshape(horizon, num_joints), dt_demo=dt_demo,
+        waypoints=waypoints[:horizon // 2] if meta["short"] else waypoints, dt_demo=dt_demo,
         reading=x[w_end:w_end + 1 + num_joints], perceived=x[w_end + 1 + num_joints:],
         s_start=meta["s_start"], t_start=meta["t_start"], t_request=meta["t_request"], t_answer=meta["t_answer"],
         frame_index=int(round(meta["frame_index"])), frame_stamp=meta["frame_stamp"],
