@@ -40,7 +40,10 @@ from rtvla.diagrams.summary import summarize
 from rtvla.diagrams.throttle_wiring import add_throttle
 from rtvla.models import arm
 from rtvla.models.arm_kinematics import ToolKinematics
+from rtvla.models.chunk_pause import PauseSettings
 from rtvla.models.faults import FaultEvent, fault_counts, faults_before
+from rtvla.models.inference_latency import InferenceLatency
+from rtvla.models.latency_estimate import LatencyEstimate
 from rtvla.models.tasks import get_task
 from rtvla.systems.client.chunk_executor import ChunkExecutor
 from rtvla.systems.client.lag_mpc import LagMpc
@@ -139,6 +142,11 @@ def plan_capacity(s: Scenario) -> int:
         return s.executor.capacity
     chunk = (s.policy.horizon - 1) * s.policy.dt_demo * max(1.0, 1.0 / s.speed.factor)
     worst_latency = s.policy.latency.mean + 4 * s.policy.latency.spread
+    if s.policy.latency.kind == "lognormal":  # its tail, and a stall the online estimate may learn
+        worst_latency = InferenceLatency("lognormal", s.policy.latency.mean, s.policy.latency.spread,
+                                         s.policy.latency.minimum).worst()
+    if s.executor.latency_estimate == "online" and s.faults.inference_stall.rate > 0:
+        worst_latency += s.faults.inference_stall.duration[1]
     seconds = 2 * chunk + s.executor.trigger_remaining + 2 * max(worst_latency, s.executor.predicted_latency)
     return int(math.ceil(seconds / s.servo_period)) + 8
 
@@ -209,7 +217,10 @@ def add_executor(b: DiagramBuilder, s: Scenario, q0) -> ChunkExecutor:
         arm.NUM_JOINTS, s.servo_period, s.executor.horizon, plan_capacity(s), s.executor.trigger_remaining,
         s.executor.predicted_latency, q0, s.executor.on_invalid_chunk, s.executor.execute_demo,
         mode=s.executor.mode, deadline=s.executor.deadline or math.inf,
-        position_limits=(limits.lower, limits.upper)))
+        position_limits=(limits.lower, limits.upper), chunk_horizon=s.policy.horizon,
+        pause=PauseSettings(s.executor.pause_after, tuple(s.command.mpc_limits(s.plant.tau).acceleration)),
+        latency_estimate=LatencyEstimate(s.executor.latency_estimate, s.executor.latency_quantile,
+                                         int(s.executor.latency_window))))
 
 
 def add_command(b: DiagramBuilder, s: Scenario, q0, sample_period: float) -> tuple[CommandPorts, LagMpc]:
@@ -453,6 +464,9 @@ def run(s: Scenario, progress: Callable[[float], None] | None = None) -> Episode
     records = loop.monitor.intervention_records(loop.monitor.GetMyContextFromRoot(context)) if loop.monitor else None
     summary = summarize(log, chunks, s, wall_time=wall, interventions=records)
     summary |= fault_summary(fault_events(loop, context), summary)
+    # The executor's pauses (rtvla.models.chunk_pause): how many, and how long the plan was paused.
+    summary["n_pauses"] = int(log["executor.n_pauses"].iloc[-1]) if len(log) else 0
+    summary["time_paused"] = float(log["executor.paused"].sum() * s.servo_period) if len(log) else 0.0
     if loop.policy.failures:
         summary["policy_failures"] = "; ".join(f"request {f['request_id']} at t = {f['t']:.3f} s: {f['kind']}: "
                                                f"{f['reason']}" for f in loop.policy.failures)

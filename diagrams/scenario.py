@@ -29,6 +29,7 @@ from rtvla.diagrams.scenario_faults import FaultsConfig, validate_faults
 from rtvla.models.arguments import nonnegative_finite, one_of, positive_finite
 from rtvla.models.chunk_plan import MODES as EXECUTOR_MODES, ON_INVALID_CHUNK
 from rtvla.models.demo_path import KINDS as DEMO_KINDS
+from rtvla.models.latency_estimate import ESTIMATES
 from rtvla.models.mpc import acados_backend
 from rtvla.models.mpc.problem import MpcLimits, MpcWeights
 from rtvla.models.retiming import DEFAULT_A_MAX, DEFAULT_V_MAX, METHODS as RETIMING_METHODS, RetimingLimits
@@ -306,7 +307,17 @@ class ExecutorConfig:
             arrives; ``sync`` -- wait for each chunk, holding still.
         deadline: a request unanswered for this long is a policy timeout
             (s; 0 = no deadline): the executor finishes its plan, holds, and
-            the task fails with cause "policy timeout".
+            the task fails with cause "policy timeout". It counts from the first
+            unanswered request, pauses included: it is the longest silence or
+            stall the client rides out (raise it to ride out longer ones).
+        pause_after: pause when no chunk has come this long past the tick one was
+            due and the plan is running out (s; 0 = never; the authors' client:
+            0.2): brake to rest along the plan, ask again every ``pause_after``,
+            resume from the rest point on the next answer (``rtvla.models.chunk_pause``).
+        latency_estimate: ``fixed`` (plan with ``predicted_latency``) or
+            ``online``: the ``latency_quantile`` of the last ``latency_window``
+            measured round trips, the first request's excluded
+            (``rtvla.models.latency_estimate``).
     """
 
     horizon: int = 15
@@ -317,6 +328,10 @@ class ExecutorConfig:
     on_invalid_chunk: str = "reject"
     mode: str = "rtc"
     deadline: float = 0.5
+    pause_after: float = 0.2
+    latency_estimate: str = "fixed"
+    latency_quantile: float = 0.9
+    latency_window: int = 20
 
 
 @dataclass
@@ -601,6 +616,9 @@ def _check_keys(schema, data: dict, prefix: str, source: str) -> bool:
                     isinstance(v, list) and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in v)
                     for v in value.values()):
                 raise ScenarioError(f"{source}: {where} must map names to lists of numbers, got {value!r}")
+        elif typing.get_origin(t) is list and typing.get_args(t) == (str,):
+            if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+                raise ScenarioError(f"{source}: {where} must be a list of strings, got {value!r}")
         elif typing.get_origin(t) is list:
             if isinstance(value, list):
                 data[key], more = _number_list(value)
@@ -663,7 +681,8 @@ def validate(s: Scenario, num_joints: typing.Optional[int] = None) -> None:
               "camera.fps", "policy.dt_demo", "speed.factor", "demo.amplitude", "demo.move_time")
     _nonnegative(s, "delays.t_camera", "delays.t_readout", "delays.t_proprio", "policy.latency.mean",
                  "policy.latency.spread", "policy.latency.minimum", "executor.trigger_remaining",
-                 "executor.predicted_latency", "demo.dwell_time", "executor.execute_demo", "executor.deadline")
+                 "executor.predicted_latency", "demo.dwell_time", "executor.execute_demo", "executor.deadline",
+                 "executor.pause_after")
     _require(0 <= s.camera.phase < 1.0 / s.camera.fps, "camera.phase", "must be in [0, 1/fps)", s.camera.phase)
     _require(s.seed >= 0, "seed", "must be >= 0", s.seed)
     _require(s.policy.horizon >= 2, "policy.horizon", "(H) must be >= 2", s.policy.horizon)
@@ -676,6 +695,11 @@ def validate(s: Scenario, num_joints: typing.Optional[int] = None) -> None:
     _validate_retimer(s, num_joints)
     _one_of(s, "executor.on_invalid_chunk", ON_INVALID_CHUNK)
     _one_of(s, "executor.mode", EXECUTOR_MODES)
+    _one_of(s, "executor.latency_estimate", ESTIMATES)
+    _require(0 < s.executor.latency_quantile <= 1, "executor.latency_quantile", "must be in (0, 1]",
+             s.executor.latency_quantile)
+    _require(s.executor.latency_window >= 1, "executor.latency_window", "must be >= 1 round trips",
+             s.executor.latency_window)
     _validate_command(s, num_joints)
     if s.plant.kind == "arm":
         r = s.servo_period / s.plant.plant_step

@@ -25,7 +25,7 @@ class InferenceStallFault:
     PER: typing.ClassVar[str] = "request"
     WINDOWS: typing.ClassVar[tuple] = ("duration",)
     rate: float = 0.0
-    duration: list = field(default_factory=lambda: [0.5, 2.0])
+    duration: list[float] = field(default_factory=lambda: [0.5, 2.0])
 
 
 @dataclass
@@ -38,7 +38,7 @@ class ServerSilenceFault:
     PER: typing.ClassVar[str] = "second"
     WINDOWS: typing.ClassVar[tuple] = ("duration",)
     rate: float = 0.0
-    duration: list = field(default_factory=lambda: [0.5, 2.0])
+    duration: list[float] = field(default_factory=lambda: [0.5, 2.0])
 
 
 @dataclass
@@ -50,7 +50,7 @@ class MalformedChunkFault:
     PER: typing.ClassVar[str] = "answer"
     WINDOWS: typing.ClassVar[tuple] = ()
     rate: float = 0.0
-    kinds: list = field(default_factory=lambda: list(MALFORMED_KINDS))
+    kinds: list[str] = field(default_factory=lambda: list(MALFORMED_KINDS))
 
     def check(self, prefix, error) -> None:
         if (not isinstance(self.kinds, list) or not self.kinds

@@ -46,6 +46,32 @@ EPS = 1e-9  # tolerance on floating-point times, far below any servo period
 
 MODES = ("rtc", "naive", "sync")
 ON_INVALID_CHUNK = ("reject", "raise")  # keep the plan and record the rejection, or stop the run
+# A waypoint this far outside the joint range (rad) rejects its chunk; closer,
+# it is clipped into the range at the splice (a policy's small overshoot at a
+# joint's end stop is not garbage).
+LIMIT_TOLERANCE = 0.05
+
+
+# The plan's metadata, the head of the executor's plan array: t0 = time of
+# plan row 0; last = index of the plan's last sample; seen = id of the newest
+# chunk received; trigger = plan index from which the next request goes out
+# (+inf while one is outstanding); answered = newest request id answered;
+# next = plan index of the tick after the last update's (the update at the
+# tick t_k = t0 + (j - 1) h has next = j; a splice rebases it to 0), counted
+# rather than recomputed from the clock on every tick; deadline = plan index
+# at which the outstanding request times out (+inf when none is outstanding);
+# pause = plan index at which it pauses the plan (+inf: none, or the pause is
+# off; ``rtvla.models.chunk_pause``); t_active = the executing chunk's start;
+# accept = the lowest request id whose answer may be spliced (a pause
+# supersedes the requests before it).
+PLAN_META = ("t0", "last", "seen", "trigger", "answered", "next", "deadline", "pause", "t_active", "accept")
+T0, LAST, SEEN, TRIGGER, ANSWERED, NEXT, DEADLINE, PAUSE, T_ACTIVE, ACCEPT = range(len(PLAN_META))
+
+
+def initial_meta() -> np.ndarray:
+    """The metadata of a one-sample plan at rest: nothing outstanding (trigger
+    row 0: the plan has run out), the first update (at t0) for plan row 1."""
+    return np.array([0.0, 0.0, 0.0, 0.0, 0.0, 0.0, math.inf, math.inf, -math.inf, 0.0])
 
 
 class InvalidChunkError(ValueError):
@@ -125,11 +151,19 @@ def plan_settings(num_joints, period, horizon, capacity, trigger_remaining, pred
 
 
 def check_chunk(chunk_id, waypoints: np.ndarray, step_durations: np.ndarray, t_start: float,
-                num_joints: int) -> None:
-    """Raise ``InvalidChunkError`` saying what is wrong with the chunk, if anything."""
+                num_joints: int, horizon: int = 0, position_limits=None, t_request: float = -math.inf,
+                t_active: float = -math.inf) -> None:
+    """Raise ``InvalidChunkError`` saying what is wrong with the chunk, if anything:
+    its shape (``horizon`` > 0: exactly H waypoints), a non-finite waypoint or
+    duration, a waypoint outside ``position_limits`` by more than
+    ``LIMIT_TOLERANCE`` (less is clipped at the splice), or time going
+    backwards: a start before its request (``t_request``) or before the start
+    of the chunk executing (``t_active``)."""
     w, cid = waypoints, chunk_id
-    if w.ndim != 2 or w.shape[1] != num_joints or w.shape[0] < 2:
-        raise InvalidChunkError(f"chunk {cid}: waypoints must be (H >= 2, n = {num_joints}), got {w.shape}")
+    if w.ndim != 2 or w.shape[1] != num_joints or w.shape[0] < 2 or (horizon and w.shape[0] != horizon):
+        want = f"H = {horizon}" if horizon else "H >= 2"
+        raise InvalidChunkError(f"chunk {cid}: wrong shape: waypoints must be ({want}, n = {num_joints}), "
+                                f"got {w.shape}")
     # Once per chunk: ``.all()`` of the test is cheaper than ``np.any`` of
     # its negation; the entry at fault is looked for only if there is one.
     if not np.isfinite(w).all():
@@ -144,6 +178,18 @@ def check_chunk(chunk_id, waypoints: np.ndarray, step_durations: np.ndarray, t_s
         raise InvalidChunkError(f"chunk {cid}: step_durations[{i}] is {float(dt[i])!r}, not a finite duration > 0 s")
     if not math.isfinite(t_start):
         raise InvalidChunkError(f"chunk {cid}: t_start is {t_start!r}")
+    if t_start < t_request - EPS or t_start < t_active - EPS:
+        before = "its request" if t_start < t_request - EPS else "the chunk executing"
+        raise InvalidChunkError(f"chunk {cid}: time going backwards: it starts at t = {t_start:.4f} s, before "
+                                f"{before} (t = {max(t_request, t_active):.4f} s)")
+    if position_limits is not None:
+        lo, hi = position_limits
+        out = (w < lo - LIMIT_TOLERANCE) | (w > hi + LIMIT_TOLERANCE)
+        if out.any():
+            i, j = (int(x) for x in np.argwhere(out)[0])
+            raise InvalidChunkError(f"chunk {cid}: waypoints[{i}, {j}] = {float(w[i, j]):.4f} rad is outside the "
+                                    f"joint range [{float(lo[j]):.4f}, {float(hi[j]):.4f}] by more than "
+                                    f"{LIMIT_TOLERANCE} rad")
 
 
 def trigger_index(last: int, plan_s: np.ndarray, period: float, inv_period: float, trigger_remaining: float,
@@ -205,12 +251,15 @@ def _execution_horizon(times, values, demo_times, execute_demo):
 
 
 def splice(plan_s: np.ndarray, plan_q: np.ndarray, t0: float, last: int, t_next: float, period: float,
-           capacity: int, mode: str, execute_demo: float, position_limits, tc) -> tuple[int, dict]:
+           capacity: int, mode: str, execute_demo: float, position_limits, tc,
+           resume: bool = False) -> tuple[int, dict]:
     """Splice the timed chunk ``tc`` into the plan (in place) for the tick
     ``t_next``; the plan's row 0 becomes ``t_next``. Returns the new plan's
     length and the splice's record (``t_splice``, ``late``, ``jump``,
     ``n_samples``, ``n_clipped``); an ``InvalidChunkError`` (plan untouched)
-    if it does not fit in ``capacity`` rows."""
+    if it does not fit in ``capacity`` rows. ``resume`` (after a pause,
+    ``rtvla.models.chunk_pause``): a late chunk starts from its first
+    waypoint, where the paused plan rests, instead of skipping its past."""
     h = period
     j = int(round((t_next - t0) / h))  # the first tick still to run
     times = tc.times
@@ -218,6 +267,8 @@ def splice(plan_s: np.ndarray, plan_q: np.ndarray, t0: float, last: int, t_next:
         k = int(math.ceil((tc.chunk.t_start - t0) / h - EPS))  # the tick the chunk starts at
         late = max(0.0, (j - k) * h)
         k = max(k, j)
+        if resume:
+            times = times - times[0] + (t0 + k * h)
     else:  # naive / sync: the chunk starts at the next tick, from its first waypoint
         k, late = j, 0.0
         times = times - times[0] + (t0 + j * h)

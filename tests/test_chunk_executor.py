@@ -382,7 +382,7 @@ def test_chunks_are_clipped_into_the_position_limits():
     lo, hi = Q0 - 0.05, Q0 + 0.05
     h = Harness(make_executor(position_limits=(lo, hi)))
     h.at(0.01)
-    w = np.array([Q0, Q0 + 0.04, Q0 + 0.2])
+    w = np.array([Q0, Q0 + 0.04, Q0 + 0.08])  # 0.03 rad beyond: within LIMIT_TOLERANCE, clipped
     h.set_chunk(make_chunk(1, 0.032, w), 1)
     h.at(0.5)
     np.testing.assert_allclose(h.reference()[0], hi, atol=1e-12)
