@@ -3,8 +3,10 @@
 ``executor.latency_estimate: online``: the predicted latency the executor
 plans with is a ``quantile`` of the last ``window`` round trips it measured
 (request to chunk received), the first request's excluded (a cold start is
-no guide to the rest); until one has been measured, the fixed
-``predicted_latency``. ``fixed`` (default): always ``predicted_latency``.
+no guide to the rest) and so are the answers a pause gave up on (a stall is
+the pause's to ride out, not a latency to plan every splice with); until
+there are enough for the quantile (``estimate``), the fixed ``predicted_latency``.
+``fixed`` (default): always ``predicted_latency``.
 
 State: a numpy array ``[count, r_0 .. r_{window-1}]`` (a ring), updated in place.
 """
@@ -33,9 +35,12 @@ def record(state: np.ndarray, round_trip: float, request_id: int) -> None:
 
 
 def estimate(state: np.ndarray, quantile: float, fixed: float) -> float:
-    """The predicted latency (s): the ``quantile`` of the window, or ``fixed`` before any measurement."""
-    c = int(state[0])
-    if c == 0:
+    """The predicted latency (s): the ``quantile`` of the window, or ``fixed``
+    while there are too few round trips for that quantile to mean anything:
+    fewer than 1 / (1 - quantile) (10 for 0.9; a full window for 1)."""
+    c, size = int(state[0]), state.size - 1
+    need = size if quantile >= 1 else min(size, int(math.ceil(1.0 / (1.0 - quantile) - 1e-9)))
+    if c < need:
         return fixed
     samples = state[1:1 + min(c, state.size - 1)]
     return float(np.quantile(samples, quantile))

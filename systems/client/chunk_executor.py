@@ -110,7 +110,7 @@ class ChunkExecutor(LeafSystem):
         # never rolled back, a clone deep-copies it. One array: the hot path pays per pybind call.
         self._plan = self.DeclareAbstractState(AbstractValue.Make(plan0))
         self._ref, self._req, self._status = (self.DeclareDiscreteState(v) for v in (ref0, req0, status0))
-        # Measured round trips (``rtvla.models.latency_estimate``), updated in place per chunk.
+        # Measured round trips (rtvla.models.latency_estimate), updated in place per chunk.
         self._trips = self.DeclareAbstractState(AbstractValue.Make(initial_state(self.latency_estimate.window)))
         for name, group in (("reference", self._ref), ("request", self._req), ("status", self._status)):
             self.DeclareStateOutputPort(name, group)
@@ -149,8 +149,7 @@ class ChunkExecutor(LeafSystem):
         return list(self._log_list(context))
 
     def _log_list(self, context) -> list:
-        # Like VectorLogSink's log: a cache entry never computed (so "out of date", which makes
-        # its value writable) and never overwritten, since nothing is its prerequisite.
+        # Like VectorLogSink's log: a cache entry never computed ("out of date": writable), never overwritten.
         return self._log.get_mutable_cache_entry_value(context).GetMutableValueOrThrow()
 
     def _on_initialize(self, context, discrete_state):
@@ -254,7 +253,9 @@ class ChunkExecutor(LeafSystem):
             meta[self._ANSWERED] = max(meta[self._ANSWERED], tc.chunk.request_id)
             if meta[self._ANSWERED] >= status[_REQUEST_ID] - 0.5:
                 meta[self._DEADLINE] = meta[self._PAUSE] = math.inf  # the outstanding request is answered
-            record_trip(context.get_abstract_state(self._trips).get_value(), t - tc.chunk.t_request, tc.chunk.request_id)
+            if tc.chunk.request_id >= meta[self._ACCEPT] - 0.5:  # not an answer a pause gave up on
+                record_trip(context.get_abstract_state(self._trips).get_value(), t - tc.chunk.t_request,
+                            tc.chunk.request_id)
             entry.update(request_id=tc.chunk.request_id, t_request=tc.chunk.t_request,
                           t_answer=tc.chunk.t_answer, t_start=tc.chunk.t_start, timed_chunk=tc)
         try:
