@@ -47,15 +47,19 @@ def brake_ticks(path_q: np.ndarray, period: float, acceleration) -> int:
     return max(1, min(need, 2 * rows + 1))
 
 
-def brake(plan_s: np.ndarray, plan_q: np.ndarray, j: int, last: int, period: float, acceleration) -> int:
+def brake(plan_s: np.ndarray, plan_q: np.ndarray, j: int, last: int, period: float, acceleration,
+          max_last: int | None = None) -> int:
     """Rewrite the plan (in place) from row ``j`` (the next tick's) so that it
-    comes to rest along rows ``j - 1 .. last``; returns the new last row.
+    comes to rest along rows ``j - 1 .. last``; returns the new last row
+    (at most ``max_last``, the plan buffer's: braking harder if it must).
     Rows after it repeat it (the padding). A plan already at its end is left."""
     if j >= last:
         return last
     start = max(j - 1, 0)
     path_q, path_s = plan_q[start:last + 1].copy(), plan_s[start:last + 1].copy()
     K = brake_ticks(path_q, period, acceleration)
+    if max_last is not None:
+        K = max(1, min(K, max_last - j + 1))
     speed = 1.0 - np.arange(1, K + 1) / K  # rows per tick, after each tick's decrement
     sigma = np.cumsum(speed)  # fractional rows past ``start``, ending at (K - 1) / 2
     sigma = np.minimum(sigma, path_q.shape[0] - 1)
@@ -68,11 +72,12 @@ def brake(plan_s: np.ndarray, plan_q: np.ndarray, j: int, last: int, period: flo
     return new_last
 
 
-def begin_pause(meta, plan_s, plan_q, j: int, period: float, acceleration, request_id: int) -> None:
+def begin_pause(meta, plan_s, plan_q, j: int, period: float, acceleration, request_id: int,
+                max_last: int | None = None) -> None:
     """The pause begins at plan row ``j``: brake the plan (``meta`` is the
     plan's metadata, ``rtvla.models.chunk_plan.PLAN_META``) and supersede the
     requests up to ``request_id``."""
-    meta[LAST] = brake(plan_s, plan_q, j, int(meta[LAST]), period, acceleration)
+    meta[LAST] = brake(plan_s, plan_q, j, int(meta[LAST]), period, acceleration, max_last)
     meta[ACCEPT] = request_id + 1.0
 
 

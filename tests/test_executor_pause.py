@@ -155,3 +155,10 @@ def test_under_faults_the_reference_never_steps_beyond_a_chunk_step(h, online, p
     for rec in ex.splice_log(ctx):
         if not rec["rejected"]:
             assert rec["t_splice"] >= rec["t_received"] + h - 1e-9  # never before the executed actions
+
+
+def test_braking_never_runs_past_the_plan_buffer():
+    q = Q0 + np.outer(np.arange(100) * 0.01, np.ones(3))
+    s = np.arange(100) * 0.02
+    new_last = brake(s, q, 50, 80, 0.004, np.full(3, 1.0), max_last=60)
+    assert new_last == 60 and np.all(q[60:] == q[60])

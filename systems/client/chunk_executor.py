@@ -231,12 +231,12 @@ class ChunkExecutor(LeafSystem):
         req[L.Q_START:] = q_start
 
     def _pause(self, context, discrete_state, x, status, j) -> int:
-        """No chunk came in time: brake the plan to rest along its path (once),
-        then ask again from there (every ``pause_after`` until one comes; the
-        deadline still counts from the first request). Returns the plan's last row."""
+        """No chunk came in time: brake to rest along the plan (once), then ask again from there
+        every ``pause_after`` (the deadline counts from the first request). Returns the last row."""
         meta, plan_s, plan_q = self._views(x)
         if status[_PAUSED] < 0.5:  # the pause begins
-            begin_pause(meta, plan_s, plan_q, j, self.period, self.pause.acceleration, status[_REQUEST_ID])
+            begin_pause(meta, plan_s, plan_q, j, self.period, self.pause.acceleration, status[_REQUEST_ID],
+                        self.capacity - 1)
             status[_PAUSED] = 1.0
             status[_N_PAUSES] += 1.0
         self._send(discrete_state, status, context.get_time(),
