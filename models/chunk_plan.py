@@ -257,21 +257,18 @@ def splice(plan_s: np.ndarray, plan_q: np.ndarray, t0: float, last: int, t_next:
     ``t_next``; the plan's row 0 becomes ``t_next``. Returns the new plan's
     length and the splice's record (``t_splice``, ``late``, ``jump``,
     ``n_samples``, ``n_clipped``); an ``InvalidChunkError`` (plan untouched)
-    if it does not fit in ``capacity`` rows. A late chunk skips the part of
-    it the old plan executed meanwhile; if the plan stopped (it ran out, or
-    ``resume``: a pause, ``rtvla.models.chunk_pause``, rests where the chunk
-    starts) only up to where it stopped, so a late answer does not jump."""
+    if it does not fit in ``capacity`` rows. ``resume`` (after a pause,
+    ``rtvla.models.chunk_pause``): a late chunk starts from its first
+    waypoint, where the paused plan rests, instead of skipping its past."""
     h = period
     j = int(round((t_next - t0) / h))  # the first tick still to run
     times = tc.times
     if mode == "rtc":
         k = int(math.ceil((tc.chunk.t_start - t0) / h - EPS))  # the tick the chunk starts at
         late = max(0.0, (j - k) * h)
-        if late > 0 and (resume or j > last):
-            # The plan stopped before this tick (a pause rests where the chunk starts; a plan
-            # that ran out rests at its end): skip only what it executed -- the past up to
-            # where it stopped -- not the time it stood still, which would jump.
-            times = times + (j - (k if resume else max(k, last))) * h
+        if late > 0 and resume:
+            # A pause rests where the chunk starts: skipping the chunk's past would jump.
+            times = times + (j - k) * h
         k = max(k, j)
     else:  # naive / sync: the chunk starts at the next tick, from its first waypoint
         k, late = j, 0.0

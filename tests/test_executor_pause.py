@@ -104,8 +104,10 @@ class Server:
         return Q0 + np.outer(s, self.v)
 
     def see(self, req: InferenceRequest, t):
-        i = req.request_id - 1
-        kind, latency = self.pattern[i % len(self.pattern)]
+        i = req.request_id - 2
+        # The first answer comes in time: a late one onto the resting start would skip its past
+        # (real-time chunking without a pause, the same with or without faults).
+        kind, latency = self.pattern[i % len(self.pattern)] if i >= 0 else ("ok", 0.02)
         if kind != "lost":
             s = req.s_start + self.dt * np.arange(25)
             self.due.append((t + latency, req, s))
@@ -129,7 +131,10 @@ class Server:
 def test_under_faults_the_reference_never_steps_beyond_a_chunk_step(h, online, pattern):
     pattern = [(k, lat + (0.6 if k == "stall" else 0.0)) for k, lat in pattern]
     server = Server(np.array([0.3, -0.2, 0.1]), 0.02, pattern)
-    ex = ChunkExecutor(3, h, 5, 2000, 0.1, 0.03, Q0, pause=PauseSettings(0.2, (50.0, 50.0, 50.0)),
+    # trigger_remaining 0.3 s > the slowest answer that is not a fault: the plan runs out only in a
+    # fault, and then the pause brakes it (a late answer onto a plan that ran out without a pause
+    # skips the chunk's past, real-time chunking as the bound analysis models it).
+    ex = ChunkExecutor(3, h, 5, 2000, 0.3, 0.03, Q0, pause=PauseSettings(0.2, (50.0, 50.0, 50.0)),
                        latency_estimate=LatencyEstimate("online" if online else "fixed", 0.9, 10))
     sim = Simulator(ex)
     ctx = sim.get_mutable_context()
