@@ -9,7 +9,9 @@ set -euo pipefail
 RUNS=${RUNS:-runs/faults}
 JOBS=${JOBS:-2}
 SEEDS=0-12
-CHAIN="retimer: {method: accel_sqp}, command: {kind: mpc}, policy: {compensate_delays: true}, speed: {transit_factor: 4.0}"
+# executor.deadline 3 s (default 0.5 s): long enough for the pause to ride out the stalls (0.5-2 s) and
+# silences; with the default a stall over 0.5 s ends the episode as a policy timeout.
+CHAIN="retimer: {method: accel_sqp}, command: {kind: mpc}, policy: {compensate_delays: true}, speed: {transit_factor: 4.0}, executor: {deadline: 3.0}"
 declare -A SPEED=([latch]=2.5 [fixture]=1.5 [shirt]=1.5)
 declare -A RATES=(
   [camera_drop]=0.2,0.5,0.9            # per frame (below 0.5 nothing changes: docs/results/faults_sweep.md)
@@ -18,7 +20,7 @@ declare -A RATES=(
   [reading_stale]=0.1,0.5,0.9          # per servo tick
   [effort_saturation]=0.05,0.2,0.5    # windows per second
   [inference_stall]=0.01,0.05,0.2     # per request
-  [server_silence]=0.02,0.1,0.3       # windows per second
+  [server_silence]=0.02,0.05,0.1       # windows per second (each 0.5-2 s)
   [malformed_chunk]=0.05,0.2,0.5      # per answer
   [mpc_failure]=0.01,0.1,0.5          # per servo tick
 )
