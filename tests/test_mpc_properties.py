@@ -238,13 +238,10 @@ def test_the_c_kernel_and_the_numpy_implementation_agree():
     assert worst <= 1e-9 and compared == 1800
 
 
-# Found by this test: the fallback's last steps onto its goal exceed the
-# acceleration limit by up to ~12 % (the braking profile and the snap onto the
-# goal disagree by a fraction of a tick), also for a goal inside the range.
-# Strict: the day the fallback is mended, this test says so.
-# Fixed cases, not hypothesis: a failing property makes hypothesis shrink
-# for minutes, and every case here fails the same way.
-@pytest.mark.xfail(strict=True, reason="safe_step's final approach exceeds the acceleration limit by up to ~12 %")
+# Found by the property below (then hypothesis shrank for minutes on every
+# failure): the former fallback's last steps onto its goal exceeded the
+# acceleration limit by up to 12.5 % (a continuous-time braking rule in a
+# discrete loop). These three were its fixed cases; all three failed that way.
 @pytest.mark.parametrize("start, beyond, side, v0", [(0.5, 1.0, -1.0, 0.0), (0.2, 0.05, 1.0, 1.0),
                                                      (0.9, 2.5, -1.0, -0.7)])
 def test_the_fallback_steering_at_a_target_beyond_the_range_honours_every_limit(start, beyond, side, v0):
@@ -253,9 +250,6 @@ def test_the_fallback_steering_at_a_target_beyond_the_range_honours_every_limit(
     acceleration limits all the way to rest. Without its clip of the target
     into the range it steered at the limit and stopped there at several
     times the acceleration limit."""
-    from rtvla.models.mpc.controller import safe_step
-    from rtvla.models.mpc.problem import MpcLimits
-
     h = 0.004
     limits = MpcLimits.for_arm()
     qmin, qmax, d, V, A = limits.per_tick(h)
@@ -277,3 +271,56 @@ def test_the_fallback_steering_at_a_target_beyond_the_range_honours_every_limit(
     assert np.all(np.abs(np.diff(y, 2, axis=0)) <= A + tol)
     goal = np.clip(target, qmin, qmax)
     assert np.allclose(y[-1], goal) and np.allclose(y[-1], y[-2])  # at rest on the range's edge
+
+
+def _stopping_distance(speed, A):
+    """The least distance (>= 0) a command moving ``speed`` per tick needs to
+    stop with steps changing by at most ``A``: ``sum_j max(speed - j A, 0)``."""
+    k = np.floor(speed / A)
+    return k * speed - A * k * (k + 1) / 2
+
+
+@settings(max_examples=60, deadline=None, derandomize=True)
+@given(seed=st.integers(0, 2 ** 32 - 1), at_speed=st.booleans(), at_edge=st.booleans(),
+       where=st.sampled_from(("inside", "far_outside", "on_an_edge", "here")))
+def test_the_fallback_driven_alone_keeps_range_velocity_and_acceleration_to_rest(seed, at_speed, at_edge, where):
+    """From any state within the limits from which the command can still stop
+    inside the range, ``safe_step`` driven alone tick after tick at a target
+    (inside the range, far outside it, on an edge, or where it is now) keeps
+    the range, the velocity and the acceleration limits every tick and comes
+    to rest on the target clipped into the range. 64 joints per example, each
+    with its own limits (per tick: V up to 50 A, so up to ~50 ticks of braking)."""
+    rng = np.random.default_rng(seed)
+    n = 64
+    qmin = rng.uniform(-3.0, 0.0, n)
+    qmax = qmin + rng.uniform(0.05, 3.0, n)
+    V = rng.uniform(0.002, 0.03, n)
+    A = V * rng.uniform(0.02, 1.0, n)
+    v = V * (rng.choice([-1.0, 1.0], n) if at_speed else rng.uniform(-1.0, 1.0, n))
+    stop = _stopping_distance(np.abs(v), A)
+    # A state that can stop inside the range: its stopping distance fits ahead of it.
+    lo = np.where(v < 0, qmin + stop, qmin)
+    hi = np.where(v > 0, qmax - stop, qmax)
+    ok = lo <= hi
+    v = np.where(ok, v, 0.0)  # a range too short to brake in: start at rest
+    lo, hi = np.where(ok, lo, qmin), np.where(ok, hi, qmax)
+    y1 = np.where(v > 0, hi, lo) if at_edge else lo + (hi - lo) * rng.uniform(size=n)
+    y2 = y1 - v
+    target = {"inside": qmin + (qmax - qmin) * rng.uniform(size=n),
+              "far_outside": np.where(rng.uniform(size=n) < 0.5, qmin - rng.uniform(0.01, 10.0, n),
+                                      qmax + rng.uniform(0.01, 10.0, n)),
+              "on_an_edge": np.where(rng.uniform(size=n) < 0.5, qmin, qmax), "here": y1.copy()}[where]
+    limits_tick = (qmin, qmax, np.full(n, np.inf), V, A)
+    ticks = [y2, y1]
+    bound = int(np.max((qmax - qmin) / V + 2 * V / A)) + 10  # cruise the range, brake twice, settle
+    for _ in range(bound):
+        ticks.append(safe_step(target, ticks[-1], ticks[-2], limits_tick))
+    y = np.array(ticks)
+    rel = 1e-9  # float round-off only, relative to each limit
+    tol = 1e-12 * (1.0 + np.abs(y).max())
+    assert np.all(y[2:] >= qmin - tol) and np.all(y[2:] <= qmax + tol)
+    assert np.all(np.abs(np.diff(y, axis=0)) <= V * (1 + rel) + tol)
+    assert np.all(np.abs(np.diff(y, 2, axis=0)) <= A * (1 + rel) + tol)
+    goal = np.clip(target, qmin, qmax)
+    np.testing.assert_allclose(y[-1], goal, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(y[-1], y[-2], rtol=0, atol=1e-12)

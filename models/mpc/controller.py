@@ -52,21 +52,47 @@ def priority_interval(y1, y2, limits_tick, q0=None):
     return lo, hi
 
 
+def braking_speed(distance, A):
+    """The largest step ``u >= 0`` (rad per tick) from which a command can
+    still stop exactly ``distance`` (>= 0) ahead with steps changing by at most
+    ``A`` per tick: the discrete-time bang-bang profile ``u, u - A, u - 2A, ...,
+    r, 0`` whose last moving step ``r`` is exact (``0 < r <= A``).
+
+    Why this and not the continuous rule ``v <= sqrt(2 A e)`` (or its
+    ``-A/2 + sqrt(A^2/4 + 2 A e)`` variant): in discrete time those leave the
+    last step or two onto the goal a fraction of a tick off the profile, and
+    the snap onto the goal then exceeds ``A`` by up to 12.5 %. Here the
+    distance covered from step ``u`` to rest is ``f(u) = u + sum_j max(u - jA, 0)``,
+    continuous and increasing; ``u = f^-1(distance)``. On ``u in [kA, (k+1)A]``,
+    ``f(u) = (k + 1) u - A k (k + 1) / 2``, so with ``k`` the largest integer
+    with ``A k (k + 1) / 2 <= distance``, ``u = distance / (k + 1) + A k / 2``.
+    Taking ``u`` leaves ``f(u) - u = f(u - A)`` to go, whose braking speed is
+    exactly ``u - A``: so each later step may follow the profile within the
+    acceleration limit, down to the exact last step, and any smaller step
+    (capped by the velocity limit) leaves more room, never less."""
+    x = np.maximum(distance, 0.0) / A
+    k = np.floor(0.5 * (np.sqrt(1.0 + 8.0 * x) - 1.0))
+    # Round-off in the square root can put k one off either way: correct it.
+    k = np.where(0.5 * k * (k + 1.0) > x, k - 1.0, k)
+    k = np.where(0.5 * (k + 1.0) * (k + 2.0) <= x, k + 1.0, k)
+    return A * (x / (k + 1.0) + 0.5 * k)
+
+
 def safe_step(target, y1, y2, limits_tick, q0=None) -> np.ndarray:
     """The fallback command: one rate-limited step from ``y_{-1}`` towards ``target``.
 
-    The step is the velocity from which the command can still brake to rest at
-    ``target`` with the acceleration limit (``v <= -A/2 + sqrt(A^2/4 + 2 A |e|)``
-    per tick, ``e`` the distance to go), capped at the velocity limit, then
-    projected onto ``priority_interval`` -- so it honours the range always and
-    the velocity, acceleration and deviation limits whenever they can be
-    honoured, in that order. ``target`` is clipped into the range first, so
-    the fallback never steers at a limit."""
+    The step is the braking speed towards the goal (``braking_speed``: the
+    largest from which the command can still stop exactly on the goal with
+    the acceleration limit), capped at the velocity limit, then projected onto
+    ``priority_interval`` -- so it honours the range always and the velocity,
+    acceleration and deviation limits whenever they can be honoured, in that
+    order. ``target`` is clipped into the range first, so the fallback never
+    steers at a limit. Driven alone tick after tick from a state that can stop
+    inside the range, it keeps all three hard limits to rest on the goal."""
     qmin, qmax, d, V, A = limits_tick
     goal = np.clip(target, qmin, qmax)
     e = goal - y1
-    vmag = np.minimum(-0.5 * A + np.sqrt(0.25 * A * A + 2.0 * A * np.abs(e)), V)
-    y = y1 + np.sign(e) * np.minimum(vmag, np.abs(e))
+    y = y1 + np.sign(e) * np.minimum(braking_speed(np.abs(e), A), V)
     lo, hi = priority_interval(y1, y2, limits_tick, q0)
     return np.clip(y, lo, hi)
 
