@@ -219,6 +219,8 @@ def add_command(b: DiagramBuilder, s: Scenario, q0, sample_period: float) -> tup
         return add_reference_command(b, n, s.executor.horizon, name="command"), None
     mpc = b.AddNamedSystem("command", LagMpc(n, s.executor.horizon, s.servo_period, t_proprio=s.delays.t_proprio,
                                              sample_period=sample_period, initial_q=q0,
+                                             failure_rate=s.faults.mpc_failure.rate,
+                                             failure_kind=s.faults.mpc_failure.kind, seed=s.seed,
                                              **s.command.lag_mpc_args(s.plant.tau)))
     return CommandPorts(reference=mpc.GetInputPort("reference"), joint_reading=mpc.GetInputPort("joint_reading"),
                         command=mpc.GetOutputPort("command")), mpc

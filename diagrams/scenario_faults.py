@@ -9,12 +9,38 @@ response, are in the fault's docstring and the README's fault table.
 
 import dataclasses
 import math
-from dataclasses import dataclass
+import typing
+from dataclasses import dataclass, field
+
+from rtvla.models.mpc.failure import KINDS
+
+
+@dataclass
+class MpcFailureFault:
+    """The MPC back-end fails on a servo tick (``rtvla.models.mpc.failure``).
+
+    rate: probability per servo tick. kind: ``error`` (the solver errs),
+    ``timeout`` (its answer comes too late for the tick) or ``mixed`` (each
+    failure one or the other, even odds). Response (``LagMpc``): that tick's
+    command is the fallback, the braking rate-limited step (``safe_step``),
+    logged as ``command.code`` 3; without ``command.kind: mpc`` there is no
+    back-end and nothing happens."""
+
+    PER: typing.ClassVar[str] = "servo tick"
+    WINDOWS: typing.ClassVar[tuple] = ()
+    rate: float = 0.0
+    kind: str = "error"
+
+    def check(self, prefix, error) -> None:
+        if self.kind not in KINDS:
+            error(f"{prefix}.kind", f"must be one of {', '.join(KINDS)}", self.kind)
 
 
 @dataclass
 class FaultsConfig:
     """The faults injected in an episode (none by default)."""
+
+    mpc_failure: MpcFailureFault = field(default_factory=MpcFailureFault)
 
 
 def check_rate(value, field_name: str, per: str, error) -> None:

@@ -38,6 +38,12 @@
   before a splice to the splice's first tick, and the largest at every other
   tick (inside chunks); ``splice_jump_ratio`` = their ratio (<= 1: no jump at
   the chunk boundaries). See ``splice_steps``.
+- ``limit_violations``: servo ticks whose command (``command.y``, what the
+  servo is sent) breaks one of the arm's limits (``ARM_LIMITS``, any joint):
+  outside the position range, or its first / second difference over the
+  servo period above the velocity / acceleration limit;
+  ``limit_violations_position`` / ``_velocity`` / ``_acceleration`` count
+  each check apart (a tick may count in several). See ``limit_violations``.
 """
 
 from __future__ import annotations
@@ -45,6 +51,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from rtvla.models.mpc.problem import MpcLimits
 from rtvla.models.tasks import get_task
 from rtvla.systems.world.task_monitor import CAUSES
 
@@ -92,6 +99,38 @@ def splice_steps(log: pd.DataFrame, chunks: pd.DataFrame, period: float) -> tupl
     splice = float(step[at].max()) if at.any() else float("nan")
     inside = float(step[~at].max()) if (~at).any() else float("nan")
     return splice, inside
+
+
+# The arm's limits, whatever the command stage (and whatever limits its
+# scenario gives it): the URDF's position range and velocity limits, and as the
+# acceleration limit the bound the MPC puts on the command's second difference
+# by default (rtvla.models.mpc.problem.DEFAULT_ACCELERATION, chosen from the
+# arm's effort over its inertia: what the arm can do). The retimer's a_max
+# (30 / 60 rad/s^2) is a planning target, not the arm's limit; the baseline
+# reference command enforces no acceleration limit at all.
+ARM_LIMITS = MpcLimits.for_arm()
+# Round-off allowance, relative to each limit (1e-9 rad on the range): a command
+# the MPC clips exactly onto a limit differs from it by float round-off
+# (< 1e-12 relative at the servo period), never by 1e-6.
+LIMIT_RTOL = 1e-6
+
+
+def limit_violations(log: pd.DataFrame, period: float, limits: MpcLimits = ARM_LIMITS) -> dict:
+    """Ticks whose logged command breaks ``limits``: ``limit_violations`` (any
+    check) and one count per check (module docstring). The differences are
+    taken between consecutive log rows (one per servo tick of ``period`` s)."""
+    y = _cols(log, "command.y")
+    pos = np.any((y < limits.lower - 1e-9) | (y > limits.upper + 1e-9), axis=1)
+    vel = np.zeros(len(y), bool)
+    acc = np.zeros(len(y), bool)
+    if len(y) > 1:
+        vel[1:] = np.any(np.abs(np.diff(y, axis=0)) > period * limits.velocity * (1 + LIMIT_RTOL), axis=1)
+    if len(y) > 2:
+        acc[2:] = np.any(np.abs(np.diff(y, 2, axis=0)) > period ** 2 * limits.acceleration * (1 + LIMIT_RTOL),
+                         axis=1)
+    return {"limit_violations": int(np.count_nonzero(pos | vel | acc)),
+            "limit_violations_position": int(pos.sum()), "limit_violations_velocity": int(vel.sum()),
+            "limit_violations_acceleration": int(acc.sum())}
 
 
 def task_outcome(log: pd.DataFrame, scenario, interventions: list | None = None) -> dict:
@@ -169,4 +208,4 @@ def summarize(log: pd.DataFrame, chunks: pd.DataFrame, scenario, wall_time: floa
         "splice_jump_ratio": splice_step / chunk_step if chunk_step > 0 else float("nan"),
         "policy_timeout": bool(len(timed_out)),
         "policy_timeout_time": float(log.loc[timed_out[0], "time"]) if len(timed_out) else float("nan"),
-    }
+    } | limit_violations(log, h)

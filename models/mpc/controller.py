@@ -11,6 +11,7 @@ import numpy as np
 # acados itself (an optional extra) is imported only when that back-end is built.
 from rtvla.models.mpc.acados_backend import AcadosBackend
 from rtvla.models.mpc.dense import DenseActiveSetBackend
+from rtvla.models.mpc.failure import ERROR, TIMEOUT
 from rtvla.models.mpc.osqp_backend import OsqpBackend
 from rtvla.models.mpc.problem import FAILED, INFEASIBLE, OK, MpcLimits, MpcProblem
 
@@ -173,18 +174,28 @@ class MpcController:
         hh = E[:, 4:7].min(axis=1)
         return np.maximum(lh, E[:, 3]), np.minimum(hh, E[:, 7]), lh, hh
 
-    def solve(self, P, fallback_target=None) -> MpcResult:
+    def solve(self, P, fallback_target=None, failure: str = "") -> MpcResult:
         """Commands for parameter matrix ``P`` (n, N+4); ``fallback_target``
-        (n,) is where a fallback joint steers (default ``r_0``)."""
+        (n,) is where a fallback joint steers (default ``r_0``). ``failure``
+        (``rtvla.models.mpc.failure``): ``"error"`` -- the back-end call fails,
+        ``"timeout"`` -- it answers too late for the tick; both give every
+        joint the fallback (``CODE_FALLBACK_FAILED``)."""
         if self.time_budget is not None:
             t0 = time.perf_counter()
         be = self.backend
         exact = getattr(be, "y0_in_interval", False)
         if not exact:
             l0, h0, lh, hh = self.step_bounds(P)
-        Y, status, iters = be.solve(P)
-        over = self.time_budget is not None and time.perf_counter() - t0 > self.time_budget
-        if over:
+        if failure == ERROR:
+            # The call raised: no plan, no iterations; the warm start stays the last tick's.
+            n = P.shape[0]
+            Y, status, iters = np.zeros((n, self.problem.horizon)), np.full(n, FAILED), np.zeros(n, int)
+        elif failure in ("", TIMEOUT):
+            Y, status, iters = be.solve(P)
+        else:
+            raise ValueError(f"MpcController.solve: failure must be '', {ERROR!r} or {TIMEOUT!r}, got {failure!r}")
+        over = failure == TIMEOUT or (self.time_budget is not None and time.perf_counter() - t0 > self.time_budget)
+        if failure == ERROR or over:
             status = np.full(P.shape[0], FAILED)
         elif getattr(be, "last_all_ok", None) if exact else not status.any():
             # The common case: every joint at its optimum.

@@ -79,6 +79,11 @@ Args:
     on_invalid_input: ``"raise"`` or ``"hold"``.
     time_budget: wall-clock seconds per solve before the fallback is used
         (None: off; on makes results depend on machine load).
+    failure_rate, failure_kind, seed: the ``mpc_failure`` fault
+        (``rtvla.models.mpc.failure.tick_failure``): on a servo tick it hits,
+        the back-end errs or times out and the tick gets the fallback
+        (``CODE_FALLBACK_FAILED``; on a tick between solves too: that tick's
+        answer is lost and the plan with it). ``fault_events(context)`` lists them.
     backend_options: keyword arguments for the back-end.
 """
 
@@ -90,8 +95,10 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from rtvla.models.arguments import whole_number
+from rtvla.models.faults import FaultEvent
 from rtvla.models.mpc.controller import (CODE_HOLD, CODE_OPTIMAL, CODE_PLAN, CODE_RELAXED, MpcController,
                                          priority_interval, safe_step)
+from rtvla.models.mpc.failure import KINDS, NAME as FAILURE, tick_failure
 from rtvla.models.mpc.problem import MpcLimits, MpcProblem, MpcWeights
 from rtvla.models.servo.lag import DEFAULT_TAU
 from rtvla.models.state_estimator import LagStateEstimator
@@ -104,8 +111,13 @@ class LagMpc(LeafSystem):
                  limits: MpcLimits | None = None, weights: MpcWeights = MpcWeights(), backend="dense",
                  solver_horizon: int | None = None, solve_every: int = 1, sample_period: float | None = None,
                  initial_q=None, on_invalid_input: str = "raise", time_budget: float | None = None,
-                 backend_options: dict | None = None):
+                 backend_options: dict | None = None, failure_rate: float = 0.0, failure_kind: str = "error",
+                 seed: int = 0):
         super().__init__()
+        if not (0.0 <= failure_rate <= 1.0) or failure_kind not in KINDS:
+            raise ValueError(f"LagMpc: failure_rate must be in [0, 1] and failure_kind one of {KINDS}, "
+                             f"got {failure_rate!r} and {failure_kind!r}")
+        self.failure = (int(seed), float(failure_rate), failure_kind)
         n = self.num_joints = whole_number(num_joints, "LagMpc: num_joints", 1)
         horizon = whole_number(horizon, "LagMpc: horizon N", 1)
         M = horizon if solver_horizon is None else whole_number(solver_horizon, "LagMpc: solver_horizon", 1)
@@ -179,6 +191,20 @@ class LagMpc(LeafSystem):
         mem = context.get_discrete_state(self._mem).get_value()
         return mem[:self._hist_end].reshape(self._L, self.num_joints).copy()
 
+    def fault_events(self, context) -> list[FaultEvent]:
+        """The ``mpc_failure`` ticks so far (tick k at t = k h), derived from the
+        tick count in the state: the draws are a pure function of the tick. A
+        tick with invalid input (``on_invalid_input="hold"``) brakes anyway."""
+        seed, rate, kind = self.failure
+        ticks = int(context.get_discrete_state(self._mem).get_value()[-1]) if rate else 0
+        events = []
+        for k in range(ticks):
+            how = tick_failure(seed, k, rate, kind)
+            if how:
+                events.append(FaultEvent(FAILURE, k * self.period, k * self.period,
+                                         f"servo tick {k}: MPC back-end {how}: fallback"))
+        return events
+
     def _on_initialize(self, context, discrete_state):
         # A new episode: the solver's warm start belongs to the old one.
         self.controller.reset()
@@ -200,7 +226,9 @@ class LagMpc(LeafSystem):
         mem[-1] = tick + 1
         plan = mem[self._hist_end:self._plan_end].reshape(M, n)
         age = int(mem[-2])
-        if self.solve_every > 1 and tick % self.solve_every and age + 1 < M:
+        seed, rate, kind = self.failure
+        failure = tick_failure(seed, tick, rate, kind) if rate else ""
+        if self.solve_every > 1 and tick % self.solve_every and age + 1 < M and not failure:
             # Between solves: the plan's next command, re-projected on the limits.
             lo, hi = priority_interval(hist[-1], hist[-2], self._lt)
             y = np.clip(plan[age + 1], lo, hi)
@@ -220,7 +248,7 @@ class LagMpc(LeafSystem):
                 PT[3 + k:] = ref[-n:]
             # A fallback steers to the last plan's next command if that plan was solved, else to r.
             valid = age + 1 < M and (status[0] <= CODE_RELAXED or status[0] == CODE_PLAN)
-            res = self.controller.solve(self._P, plan[age + 1] if valid else None)
+            res = self.controller.solve(self._P, plan[age + 1] if valid else None, failure)
             y = res.command
             plan[:] = res.plan.T
             mem[-2] = 0.0
