@@ -1,4 +1,6 @@
-"""Property tests of the MPC's QP and its safety logic (hypothesis, >= 2,000 random problems).
+"""Property tests of the MPC's QP and its safety logic: hypothesis (2,000 random
+problems, each against an independent solve) and a seeded numpy loop (30,720
+random problems, limits only); and the fallback driven alone (hypothesis).
 
 Every random problem -- reference, state, previous commands, limits, weights,
 horizon, time constant; infeasible ones on purpose (previous commands moving
@@ -324,3 +326,71 @@ def test_the_fallback_driven_alone_keeps_range_velocity_and_acceleration_to_rest
     goal = np.clip(target, qmin, qmax)
     np.testing.assert_allclose(y[-1], goal, rtol=0, atol=1e-9)
     np.testing.assert_allclose(y[-1], y[-2], rtol=0, atol=1e-12)
+
+
+def _random_joints(rng, n):
+    """``n`` random joints as in ``joint`` (limits, state, previous commands,
+    reference), with the degenerate cases drawn per joint: a command exactly
+    on the range's edge or the velocity limit, a state exactly d_max away,
+    previous commands 3x too fast and a state 3x too far ("wild"), a flat reference."""
+    wild, on_range, on_rate, on_dev, flat = (rng.uniform(size=(5, n)) < 0.3)
+    qmin = rng.uniform(-3.0, 0.0, n)
+    qmax = qmin + rng.uniform(0.05, 3.0, n)
+    v, a, d = rng.uniform(0.1, 8.0, n), rng.uniform(1.0, 400.0, n), rng.uniform(0.005, 1.0, n)
+    y1 = np.where(on_range, qmax, qmin + (qmax - qmin) * rng.uniform(size=n))
+    vel = np.where(on_rate, 1.0, rng.uniform(-1.0, 1.0, n)) * H * v * np.where(wild, 3.0, 1.0)
+    q0 = y1 - np.where(on_dev, d, rng.uniform(-1.0, 1.0, n) * d * np.where(wild, 3.0, 1.0))
+    r0 = np.where(on_range, qmax + 0.1, rng.uniform(qmin - 0.3, qmax + 0.3))
+    slope = np.where(flat, 0.0, rng.uniform(-4.0, 4.0, n))
+    step = np.where(flat, 0.0, rng.uniform(-0.2, 0.2, n))
+    limits = MpcLimits(lower=qmin, upper=qmax, velocity=v, acceleration=a, deviation=d)
+    return limits, q0, y1, y1 - vel, r0, slope, step
+
+
+def test_commands_keep_every_limit_over_ten_thousand_random_problems():
+    """>= 10,000 random problems (a seeded numpy loop: 160 solves of 64 joints,
+    every horizon, weight set and time constant; the problem structure is
+    ``_random_joints``'s), each followed by two warm-started ticks that send the
+    command: every command is inside the range; inside the velocity and then
+    the acceleration interval whenever those can be honoured after the range
+    (the documented priority, which the fallback and the final projection
+    keep); inside the deviation bound whenever the full QP was solved, whose
+    plan then honours every constraint over the horizon, as a relaxed plan
+    honours the hard ones."""
+    rng = np.random.default_rng(20261220)
+    n, problems, codes_seen = 64, 0, collections.Counter()
+    for trial in range(160):
+        N, w, tau = HORIZONS[trial % len(HORIZONS)], trial % len(WEIGHTS), TAUS[(trial // 7) % len(TAUS)]
+        pr = _PROBLEMS.setdefault((N, w, tau), MpcProblem(N, H, tau, WEIGHTS[w]))
+        lim, q0, y1, y2, r0, slope, step = _random_joints(rng, n)
+        ctrl = MpcController(pr, lim, "dense")
+        qmin, qmax, d, V, A = lt = lim.per_tick(H)
+        k = np.arange(N + 1)[:, None]
+        for tick in range(3):
+            r = r0 + slope * H * (k + tick) + step * (k + tick >= N // 2)
+            P = pr.params(q0, y1, y2, r)
+            res = ctrl.solve(P)
+            y, codes = res.command, res.codes
+            scale = 1e-12 * (1.0 + np.abs(y1))
+            assert np.all((y >= qmin) & (y <= qmax))
+            vlo, vhi = np.maximum(qmin, y1 - V), np.minimum(qmax, y1 + V)
+            can_v = vlo <= vhi
+            assert np.all(~can_v | (np.abs(y - y1) <= V + scale))
+            ext = 2 * y1 - y2
+            can_a = can_v & (np.maximum(vlo, ext - A) <= np.minimum(vhi, ext + A))
+            assert np.all(~can_a | (np.abs(y - ext) <= A + scale))
+            opt, rel = codes == CODE_OPTIMAL, codes == CODE_RELAXED
+            assert np.all(~opt | (np.abs(y - q0) <= d + scale))
+            viol = pr.violation(res.plan, P, lt)
+            viol_hard = pr.violation(res.plan, P, lt, relax=np.ones(n, bool))
+            assert viol[opt].max(initial=0.0) <= 1e-8 and viol_hard[rel].max(initial=0.0) <= 1e-8
+            assert not np.any(codes == CODE_FALLBACK_FAILED), "the dense solver failed"
+            codes_seen.update(codes.tolist())
+            problems += n
+            # The next tick: the arm moved through the lag model, the command was sent.
+            q0 = pr.a * q0 + (1 - pr.a) * y
+            y2, y1 = y1, y
+    assert problems >= 10000
+    # Every path was exercised: solved, relaxed, fallback (infeasible hard limits).
+    assert codes_seen[CODE_OPTIMAL] >= 3000 and codes_seen[CODE_RELAXED] >= 300
+    assert codes_seen[CODE_FALLBACK_INFEASIBLE] >= 300, codes_seen
