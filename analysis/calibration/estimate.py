@@ -73,6 +73,11 @@ class SineFit:
         residual: RMS residual (units of x).
         n: samples used.
         span: time covered (s).
+        sample_index: (n,) which of the given samples were used (the finite ones).
+        delay_influence: (n,) the delay's linearised dependence on each used
+            sample (s per unit of x): its error is ``delay_influence @ errors``.
+        residuals: (n,) the fit's residuals, scaled by ``sqrt(n / dof)`` (unbiased
+            in mean square); ``delay_combination_se`` uses both.
     """
 
     name: str
@@ -89,6 +94,9 @@ class SineFit:
     n: int
     span: float
     coefficients: np.ndarray = field(repr=False, default=None)
+    sample_index: np.ndarray = field(repr=False, default=None)
+    delay_influence: np.ndarray = field(repr=False, default=None)
+    residuals: np.ndarray = field(repr=False, default=None)
 
     @property
     def omega(self) -> float:
@@ -131,14 +139,14 @@ def _usable_samples(t, x, frequency, name, min_samples, min_periods):
     if x.shape != t.shape:
         raise ValueError(f"{name}: {x.size} samples for {t.size} times")
     ok = np.isfinite(x)
-    t, x = t[ok], x[ok]
+    t, x, index = t[ok], x[ok], np.flatnonzero(ok)
     if t.size < min_samples:
         raise ValueError(f"{name}: too few samples: {t.size} usable, need at least {min_samples}")
     span = float(t[-1] - t[0])
     if span * frequency < min_periods:
         raise ValueError(f"{name}: samples span {span:.3f} s, less than {min_periods:g} period(s) of the "
                          f"{frequency:g} Hz sway ({min_periods / frequency:.3f} s)")
-    return t, x, span
+    return t, x, span, index
 
 
 def _sine_design(tr, freq, harmonics, drift, span):
@@ -185,7 +193,7 @@ def fit_sine(t, x, frequency: float, *, name: str = "signal", harmonics: int = 3
         ValueError naming the problem: too few samples, too short, non-monotonic
         time, no motion.
     """
-    t, x, span = _usable_samples(t, x, frequency, name, min_samples, min_periods)
+    t, x, span, index = _usable_samples(t, x, frequency, name, min_samples, min_periods)
     f = float(frequency)
     # Time origin: a whole number of (given) periods near the first sample, so
     # that the phase referred to it is the phase referred to t = 0 and the
@@ -214,12 +222,15 @@ def fit_sine(t, x, frequency: float, *, name: str = "signal", harmonics: int = 3
     r = x - A @ coef
     dof = max(t.size - A.shape[1] - (1 if fit_frequency else 0), 1)
     s2 = float(r @ r) / dof
-    cov = s2 * np.linalg.inv(A.T @ A)
+    design = A
     if fit_frequency:
-        J = np.column_stack([A, _sine_design_d_freq(tr, coef, f, harmonics, k0)])
-        covj = s2 * np.linalg.inv(J.T @ J)
-        f_se = math.sqrt(max(covj[-1, -1], 0.0))
-        cov = covj[:-1, :-1]
+        design = np.column_stack([A, _sine_design_d_freq(tr, coef, f, harmonics, k0)])
+    # The coefficients' linear dependence on the samples: coef = pinv @ x.
+    pinv = np.linalg.solve(design.T @ design, design.T)
+    cov = s2 * np.linalg.inv(design.T @ design)
+    if fit_frequency:
+        f_se = math.sqrt(max(cov[-1, -1], 0.0))
+        cov = cov[:-1, :-1]
     a, b = coef[k0], coef[k0 + 1]
     amp = math.hypot(a, b)
     var_a, var_b, cab = cov[k0, k0], cov[k0 + 1, k0 + 1], cov[k0, k0 + 1]
@@ -236,11 +247,38 @@ def fit_sine(t, x, frequency: float, *, name: str = "signal", harmonics: int = 3
     phase_se = math.sqrt(max((b * b * var_a + a * a * var_b - 2 * a * b * cab) / amp ** 4, 0.0))
     delay = float(wrap(-phase / w, 1.0 / f, -0.25 / f))
     delay_se = phase_se / w
+    # d delay / d(a, b) = (b, -a) / (amp^2 w): the delay's influence of each sample.
+    influence = (b * pinv[k0] - a * pinv[k0 + 1]) / (amp * amp * w)
     return SineFit(name=name, frequency=f, amplitude=amp, phase=phase, offset=float(coef[0]), delay=delay,
                    amplitude_se=amp_se, phase_se=phase_se, delay_se=delay_se, frequency_se=f_se,
-                   residual=rms, n=int(t.size), span=span, coefficients=coef)
+                   residual=rms, n=int(t.size), span=span, coefficients=coef, sample_index=index,
+                   delay_influence=influence, residuals=r * math.sqrt(t.size / dof))
 
 
 def combine_se(*terms: float) -> float:
     """Root-sum-square of independent standard errors."""
     return math.sqrt(sum(float(s) ** 2 for s in terms))
+
+
+def delay_combination_se(fits: list[tuple[float, SineFit]], num_samples: int, *independent: float,
+                         residuals: dict | None = None) -> float:
+    """Standard error of ``sum(sign * fit.delay)`` over fits of the *same*
+    samples (tracks of one film, all against the same frame stamps), combined
+    with ``independent`` standard errors.
+
+    Why not ``combine_se`` of the fits' ``delay_se``: an error common to the
+    tracks of a frame -- the frame's stamp jitter, which shifts every track
+    alike -- cancels in a difference of delays and adds up in a sum, which
+    treating the fits as independent misses (a difference of two tracks then
+    reports up to sqrt(2) times its scatter). Here the error of the
+    combination is linearised sample by sample, ``sum_i (sum_k sign_k g_ki r_ki)^2``
+    (the sandwich, or heteroscedasticity-consistent, variance over frames,
+    which are independent of each other); for one fit it is its ``delay_se``
+    to within the scatter of the residuals. ``num_samples``: how many samples
+    (frames) the fits were given; ``residuals``: residuals to use instead of a
+    fit's own, by fit name (a fit's residuals with a known deterministic part removed)."""
+    total = np.zeros(int(num_samples))
+    residuals = residuals or {}
+    for sign, fit in fits:
+        total[fit.sample_index] += sign * fit.delay_influence * residuals.get(fit.name, fit.residuals)
+    return combine_se(math.sqrt(float(total @ total)), *independent)

@@ -43,9 +43,12 @@ marker noise average out the same way. The h/2 corrections are exact for
 staircases sampled at instants spread over the period (a camera whose frame
 rate is not locked to the servo).
 
-Uncertainty: standard error, combining the four fits (assumed independent:
-conservative for differences of tracks, which share the stamp jitter) and
-the standard error of ``t_camera``.
+Uncertainty: standard error of each combination of the fits, linearised
+frame by frame (``delay_combination_se``): the tracks of one frame share its
+stamp jitter, which cancels in their differences (taking the fits as
+independent overstated the errors of t_motion, t_proprio and tau about 2.2x
+when jitter dominates), combined with the standard error of ``t_camera``
+(an independent measurement).
 """
 
 from __future__ import annotations
@@ -56,7 +59,7 @@ from typing import Mapping, Optional, Union
 
 import numpy as np
 
-from rtvla.analysis.calibration.estimate import Estimate, SineFit, check_times, combine_se, fit_sine, wrap
+from rtvla.analysis.calibration.estimate import Estimate, SineFit, check_times, delay_combination_se, fit_sine, wrap
 from rtvla.analysis.calibration.lag_model import propagate, tau_from_phase
 from rtvla.models.servo.lag import ramp_lag
 from rtvla.systems.rigs.sway_rig import TRACKS, SwayRigLayout
@@ -224,17 +227,19 @@ def estimate_sway(stamps, tracks: Mapping[str, np.ndarray], frequency: float, se
     w = 2 * math.pi * f
     T = 1.0 / f
     D = {k: v.delay for k, v in fits.items()}
-    se = {k: v.delay_se for k, v in fits.items()}
     L = float(wrap(D["time"] + time_phase / w - cam.value, T, -T / 4))
-    L_se = combine_se(se["time"], cam.uncertainty)
+    n_frames = stamps.size
+    L_se = delay_combination_se([(1, fits["time"])], n_frames, cam.uncertainty)
     if L < -max(3 * L_se, 1e-3):
         raise ValueError(f"sway: the screen latency comes out negative ({L * 1e3:.2f} ms): the time bar is seen "
                          f"earlier than t_camera = {cam.value * 1e3:.2f} ms allows. Is t_camera that of the camera "
                          f"that filmed the sway, and time_phase the time bar's phase?")
     t_motion = float(wrap(D["tip"] - D["command"] + h_c / 2 + L, T, -T / 4))
-    tm_se = combine_se(se["tip"], se["command"], se["time"], cam.uncertainty)
+    tm_se = delay_combination_se([(1, fits["tip"]), (-1, fits["command"]), (1, fits["time"])], n_frames,
+                                 cam.uncertainty)
     t_p = float(wrap(D["reported"] - D["tip"] - L - h_r / 2, T, -T / 4))
-    tp_se = combine_se(se["reported"], se["tip"], se["time"], cam.uncertainty)
+    tp_se = delay_combination_se([(1, fits["reported"]), (-1, fits["tip"]), (-1, fits["time"])], n_frames,
+                                 cam.uncertainty)
     tau = tau_from_phase(w * t_motion, w, servo_period, "sway: arm tip")
     tau_se = propagate(lambda x: tau_from_phase(w * x, w, servo_period, "sway: arm tip"), t_motion, tm_se)
     n = int(min(v.n for v in fits.values()))
