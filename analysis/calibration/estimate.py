@@ -170,6 +170,13 @@ def _sine_design_d_freq(tr, coef, freq, harmonics, k0):
     return dcol
 
 
+def _linear_maps(design, s2):
+    """``(pinv, cov)``: the least-squares coefficients' linear dependence on
+    the samples (``coef = pinv @ x``) and their covariance at noise variance ``s2``."""
+    normal = design.T @ design
+    return np.linalg.solve(normal, design.T), s2 * np.linalg.inv(normal)
+
+
 def fit_sine(t, x, frequency: float, *, name: str = "signal", harmonics: int = 3, drift: bool = False,
              fit_frequency: bool = False, min_periods: float = 1.0, min_samples: int = 20,
              min_snr: float = 10.0, max_residual: float = 0.5) -> SineFit:
@@ -222,12 +229,8 @@ def fit_sine(t, x, frequency: float, *, name: str = "signal", harmonics: int = 3
     r = x - A @ coef
     dof = max(t.size - A.shape[1] - (1 if fit_frequency else 0), 1)
     s2 = float(r @ r) / dof
-    design = A
-    if fit_frequency:
-        design = np.column_stack([A, _sine_design_d_freq(tr, coef, f, harmonics, k0)])
-    # The coefficients' linear dependence on the samples: coef = pinv @ x.
-    pinv = np.linalg.solve(design.T @ design, design.T)
-    cov = s2 * np.linalg.inv(design.T @ design)
+    design = np.column_stack([A, _sine_design_d_freq(tr, coef, f, harmonics, k0)]) if fit_frequency else A
+    pinv, cov = _linear_maps(design, s2)
     if fit_frequency:
         f_se = math.sqrt(max(cov[-1, -1], 0.0))
         cov = cov[:-1, :-1]
