@@ -342,6 +342,10 @@ class CommandConfig:
         position_margin: the command's range is the joint range shrunk by this (rad).
         on_invalid_input: ``raise`` (stop with a ValueError naming the port)
             or ``hold`` (brake the command to rest) on a non-finite input.
+        on_mpc_failure: the response to a tick whose solve fails
+            (``faults.mpc_failure``): ``brake`` -- the braking rate-limited
+            fallback (the authors' client) -- or ``plan`` -- the last solved
+            plan's next command while it lasts (``LagMpc``).
     """
 
     kind: str = "reference"
@@ -358,6 +362,7 @@ class CommandConfig:
     deviation_limit: list[float] = field(default_factory=list)
     position_margin: float = 0.0
     on_invalid_input: str = "raise"
+    on_mpc_failure: str = "brake"
 
     def mpc_limits(self, tau: float):
         """These fields as ``rtvla.models.mpc.problem.MpcLimits`` (the arm's defaults
@@ -380,7 +385,7 @@ class CommandConfig:
         sample_period, initial_q``."""
         return dict(tau=tau, limits=self.mpc_limits(tau), weights=self.mpc_weights(), backend=self.backend,
                     solver_horizon=self.horizon or None, solve_every=self.solve_every,
-                    on_invalid_input=self.on_invalid_input)
+                    on_invalid_input=self.on_invalid_input, on_mpc_failure=self.on_mpc_failure)
 
 
 @dataclass
@@ -777,6 +782,7 @@ def _validate_command(s: Scenario, num_joints: typing.Optional[int]) -> None:
         if not acados_backend.installed():  # before the run, not as an ImportError inside it
             raise ScenarioError(f"scenario.command.backend is 'acados', but {acados_backend.install_hint()}")
     _one_of(s, "command.on_invalid_input", ("raise", "hold"))
+    _one_of(s, "command.on_mpc_failure", ("brake", "plan"))
     _nonnegative(s, "command.lambda_cmd", "command.lambda_lag", "command.lambda_delta", "command.lambda_delta2",
                  "command.lambda_terminal", "command.position_margin")
     _require(s.command.horizon >= 0, "command.horizon", "must be 0 (the executor's horizon) or >= 1",

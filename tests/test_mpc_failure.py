@@ -10,7 +10,8 @@ import pytest
 from rtvla.diagrams.closed_loop import run
 from rtvla.diagrams.scenario import ScenarioError, load_scenario
 from rtvla.diagrams.summary import ARM_LIMITS, limit_violations
-from rtvla.models.mpc.controller import CODE_FALLBACK_FAILED, MpcController, priority_interval, safe_step
+from rtvla.models.mpc.controller import (CODE_FALLBACK_FAILED, CODE_FALLBACK_INFEASIBLE, CODE_PLAN, MpcController,
+                                         priority_interval, safe_step)
 from rtvla.models.mpc.failure import tick_failure
 from rtvla.models.mpc.problem import MpcLimits, MpcProblem, MpcWeights
 
@@ -19,8 +20,9 @@ CHAIN = ("{speed: {factor: 2.0}, retimer: {method: accel_sqp}, command: {kind: m
          "policy: {compensate_delays: true}, duration: 6.0")
 
 
-def chain(faults: str = ""):
-    return load_scenario("latch", CHAIN + (f", faults: {{mpc_failure: {faults}}}" if faults else "") + "}")
+def chain(faults: str = "", response: str = "brake"):
+    text = CHAIN.replace("command: {kind: mpc}", f"command: {{kind: mpc, on_mpc_failure: {response}}}")
+    return load_scenario("latch", text + (f", faults: {{mpc_failure: {faults}}}" if faults else "") + "}")
 
 
 def test_the_ticks_hit_arrive_at_the_rate_and_do_not_depend_on_the_kind():
@@ -82,6 +84,23 @@ def test_an_episode_with_mpc_failures_falls_back_on_the_ticks_hit_and_keeps_ever
     assert s["n_faults"] == n_events and s["faults"] == f"mpc_failure:{n_events}"
     assert s["limit_violations"] == 0
     assert s["success"] is True or s["outcome"] == "running"
+
+
+def test_with_the_plan_response_a_failed_tick_sends_the_last_solved_plan():
+    brake = run(chain("{rate: 0.2, kind: error}")).summary
+    res = run(chain("{rate: 0.2, kind: error}", response="plan"))
+    log, s = res.log, res.summary
+    ticks = np.rint(log["time"].to_numpy() / H).astype(int)
+    hit = np.array([k > 0 and tick_failure(res.scenario.seed, k - 1, 0.2, "error") != "" for k in ticks])
+    code = log["command.code"].to_numpy()
+    # Each failed tick rides the plan (code 5) -- or brakes once a burst has used up the plan's 15 ticks.
+    assert np.all(np.isin(code[hit], [CODE_PLAN, CODE_FALLBACK_FAILED]))
+    assert np.mean(code[hit] == CODE_PLAN) > 0.99
+    assert np.all(code[~hit] <= CODE_FALLBACK_INFEASIBLE)
+    assert s["limit_violations"] == 0 and s["n_faults"] == brake["n_faults"]
+    assert s["tracking_rms"] < brake["tracking_rms"]
+    with pytest.raises(ScenarioError, match=r"command\.on_mpc_failure"):
+        chain(response="coast")
 
 
 def test_with_the_fault_off_the_episode_is_unchanged():

@@ -1,8 +1,7 @@
 r"""LagMpc: the lag-compensating MPC command stage (paper §4.2, "Spatial Optimization").
 
 Client side, between the executor and the servo, behind the same ports as the
-baseline ``ReferenceCommand``. Every servo tick (or every ``solve_every``-th)
-it
+baseline ``ReferenceCommand``. Every servo tick (or every ``solve_every``-th) it
 
 1. estimates where the arm will be when its new command starts to act, from
    the delayed joint reading and the commands sent since
@@ -42,10 +41,9 @@ the servo samples it), the command the servo applies at ``t_{k+1}`` is aimed
 at the reference for ``t_{k+1}``; the MPC adds no lag of its own.
 
 Bad input: a non-finite value in ``reference`` or ``joint_reading`` raises a
-``ValueError`` naming the port, the entry and the time
-(``on_invalid_input="raise"``, default), or with ``"hold"`` the stage brakes
-its command to rest (``safe_step`` towards the last command, which honours
-the limits), counts the tick in ``status`` and keeps its estimate.
+``ValueError`` naming the port, the entry and the time (``on_invalid_input=
+"raise"``, default), or with ``"hold"`` the stage brakes its command to rest
+(``safe_step`` towards the last command), counts the tick, keeps its estimate.
 
 Ports:
 
@@ -53,15 +51,12 @@ Ports:
 - input  ``joint_reading`` (1 + n): ``[stamp, q...]``.
 - output ``command`` (n, rad): the position command; a state output port
   (no direct feedthrough, so no algebraic loop).
-- output ``status`` (``len(STATUS_FIELDS)`` + 2 n): ``STATUS_FIELDS``, then
-  the per-joint ``CODE_*`` of the last tick (n), then the estimate ``q_0`` it
-  used (n). ``code`` is the largest per-joint code of the tick; the counters
-  count joint-ticks since the start. A state output port.
+- output ``status`` (``len(STATUS_FIELDS)`` + 2 n): ``STATUS_FIELDS``, the
+  per-joint ``CODE_*`` of the last tick (n), the estimate ``q_0`` it used (n).
+  ``code``: the tick's largest; the counters count joint-ticks. A state port.
 
-Per tick: one Python discrete update -- two input evaluations, three state
-views, the estimate, the parameter assembly and the solve (one call into the
-C kernel of the dense back-end). Its cost: ``rtvla.analysis.bench_mpc``,
-``docs/results/stage_costs.md``.
+Per tick: one Python discrete update (cost: ``rtvla.analysis.bench_mpc``,
+``docs/results/stage_costs.md``).
 
 Args:
     num_joints: n.
@@ -77,13 +72,14 @@ Args:
     sample_period: the reading's sampling grid (see ``LagStateEstimator``), or None.
     initial_q: rest pose at t = 0: the command history starts there.
     on_invalid_input: ``"raise"`` or ``"hold"``.
-    time_budget: wall-clock seconds per solve before the fallback is used
-        (None: off; on makes results depend on machine load).
+    time_budget: wall-clock s per solve before the fallback (None: off; on: results depend on load).
     failure_rate, failure_kind, seed: the ``mpc_failure`` fault
         (``rtvla.models.mpc.failure.tick_failure``): on a servo tick it hits,
-        the back-end errs or times out and the tick gets the fallback
-        (``CODE_FALLBACK_FAILED``; on a tick between solves too: that tick's
-        answer is lost and the plan with it). ``fault_events(context)`` lists them.
+        the back-end errs or times out (a tick between solves loses its answer
+        too). ``fault_events(context)`` lists them. The response,
+        ``on_mpc_failure``: ``"brake"`` -- the fallback (``CODE_FALLBACK_FAILED``,
+        the authors' client's rate limiting); ``"plan"`` -- the last solved
+        plan's next command (``CODE_PLAN``) while the plan lasts, then the fallback.
     backend_options: keyword arguments for the back-end.
 """
 
@@ -112,11 +108,13 @@ class LagMpc(LeafSystem):
                  solver_horizon: int | None = None, solve_every: int = 1, sample_period: float | None = None,
                  initial_q=None, on_invalid_input: str = "raise", time_budget: float | None = None,
                  backend_options: dict | None = None, failure_rate: float = 0.0, failure_kind: str = "error",
-                 seed: int = 0):
+                 seed: int = 0, on_mpc_failure: str = "brake"):
         super().__init__()
-        if not (0.0 <= failure_rate <= 1.0) or failure_kind not in KINDS:
-            raise ValueError(f"LagMpc: failure_rate must be in [0, 1] and failure_kind one of {KINDS}, "
-                             f"got {failure_rate!r} and {failure_kind!r}")
+        if not (0.0 <= failure_rate <= 1.0) or failure_kind not in KINDS or on_mpc_failure not in ("brake", "plan"):
+            raise ValueError(f"LagMpc: failure_rate must be in [0, 1], failure_kind one of {KINDS} and "
+                             f"on_mpc_failure 'brake' or 'plan', got {failure_rate!r}, {failure_kind!r}, "
+                             f"{on_mpc_failure!r}")
+        self._ride_plan = on_mpc_failure == "plan"
         self.failure = (int(seed), float(failure_rate), failure_kind)
         n = self.num_joints = whole_number(num_joints, "LagMpc: num_joints", 1)
         horizon = whole_number(horizon, "LagMpc: horizon N", 1)
@@ -228,7 +226,9 @@ class LagMpc(LeafSystem):
         age = int(mem[-2])
         seed, rate, kind = self.failure
         failure = tick_failure(seed, tick, rate, kind) if rate else ""
-        if self.solve_every > 1 and tick % self.solve_every and age + 1 < M and not failure:
+        # A failed tick rides the last solved plan (on_mpc_failure="plan") while it lasts.
+        ride = failure and self._ride_plan and age + 1 < M and (status[0] <= CODE_RELAXED or status[0] == CODE_PLAN)
+        if (self.solve_every > 1 and tick % self.solve_every and age + 1 < M and not failure) or ride:
             # Between solves: the plan's next command, re-projected on the limits.
             lo, hi = priority_interval(hist[-1], hist[-2], self._lt)
             y = np.clip(plan[age + 1], lo, hi)
