@@ -1,4 +1,6 @@
-"""Property tests of the MPC's QP and its safety logic (hypothesis, >= 2,000 random problems).
+"""Property tests of the MPC's QP and its safety logic: hypothesis (2,000 random
+problems, each against an independent solve) and a seeded numpy loop (30,720
+random problems, limits only); and the fallback driven alone (hypothesis).
 
 Every random problem -- reference, state, previous commands, limits, weights,
 horizon, time constant; infeasible ones on purpose (previous commands moving
@@ -238,13 +240,10 @@ def test_the_c_kernel_and_the_numpy_implementation_agree():
     assert worst <= 1e-9 and compared == 1800
 
 
-# Found by this test: the fallback's last steps onto its goal exceed the
-# acceleration limit by up to ~12 % (the braking profile and the snap onto the
-# goal disagree by a fraction of a tick), also for a goal inside the range.
-# Strict: the day the fallback is mended, this test says so.
-# Fixed cases, not hypothesis: a failing property makes hypothesis shrink
-# for minutes, and every case here fails the same way.
-@pytest.mark.xfail(strict=True, reason="safe_step's final approach exceeds the acceleration limit by up to ~12 %")
+# Found by the property below (then hypothesis shrank for minutes on every
+# failure): the former fallback's last steps onto its goal exceeded the
+# acceleration limit by up to 12.5 % (a continuous-time braking rule in a
+# discrete loop). These three were its fixed cases; all three failed that way.
 @pytest.mark.parametrize("start, beyond, side, v0", [(0.5, 1.0, -1.0, 0.0), (0.2, 0.05, 1.0, 1.0),
                                                      (0.9, 2.5, -1.0, -0.7)])
 def test_the_fallback_steering_at_a_target_beyond_the_range_honours_every_limit(start, beyond, side, v0):
@@ -253,9 +252,6 @@ def test_the_fallback_steering_at_a_target_beyond_the_range_honours_every_limit(
     acceleration limits all the way to rest. Without its clip of the target
     into the range it steered at the limit and stopped there at several
     times the acceleration limit."""
-    from rtvla.models.mpc.controller import safe_step
-    from rtvla.models.mpc.problem import MpcLimits
-
     h = 0.004
     limits = MpcLimits.for_arm()
     qmin, qmax, d, V, A = limits.per_tick(h)
@@ -277,3 +273,124 @@ def test_the_fallback_steering_at_a_target_beyond_the_range_honours_every_limit(
     assert np.all(np.abs(np.diff(y, 2, axis=0)) <= A + tol)
     goal = np.clip(target, qmin, qmax)
     assert np.allclose(y[-1], goal) and np.allclose(y[-1], y[-2])  # at rest on the range's edge
+
+
+def _stopping_distance(speed, A):
+    """The least distance (>= 0) a command moving ``speed`` per tick needs to
+    stop with steps changing by at most ``A``: ``sum_j max(speed - j A, 0)``."""
+    k = np.floor(speed / A)
+    return k * speed - A * k * (k + 1) / 2
+
+
+@settings(max_examples=60, deadline=None, derandomize=True)
+@given(seed=st.integers(0, 2 ** 32 - 1), at_speed=st.booleans(), at_edge=st.booleans(),
+       where=st.sampled_from(("inside", "far_outside", "on_an_edge", "here")))
+def test_the_fallback_driven_alone_keeps_range_velocity_and_acceleration_to_rest(seed, at_speed, at_edge, where):
+    """From any state within the limits from which the command can still stop
+    inside the range, ``safe_step`` driven alone tick after tick at a target
+    (inside the range, far outside it, on an edge, or where it is now) keeps
+    the range, the velocity and the acceleration limits every tick and comes
+    to rest on the target clipped into the range. 64 joints per example, each
+    with its own limits (per tick: V up to 50 A, so up to ~50 ticks of braking)."""
+    rng = np.random.default_rng(seed)
+    n = 64
+    qmin = rng.uniform(-3.0, 0.0, n)
+    qmax = qmin + rng.uniform(0.05, 3.0, n)
+    V = rng.uniform(0.002, 0.03, n)
+    A = V * rng.uniform(0.02, 1.0, n)
+    v = V * (rng.choice([-1.0, 1.0], n) if at_speed else rng.uniform(-1.0, 1.0, n))
+    stop = _stopping_distance(np.abs(v), A)
+    # A state that can stop inside the range: its stopping distance fits ahead of it.
+    lo = np.where(v < 0, qmin + stop, qmin)
+    hi = np.where(v > 0, qmax - stop, qmax)
+    ok = lo <= hi
+    v = np.where(ok, v, 0.0)  # a range too short to brake in: start at rest
+    lo, hi = np.where(ok, lo, qmin), np.where(ok, hi, qmax)
+    y1 = np.where(v > 0, hi, lo) if at_edge else lo + (hi - lo) * rng.uniform(size=n)
+    y2 = y1 - v
+    target = {"inside": qmin + (qmax - qmin) * rng.uniform(size=n),
+              "far_outside": np.where(rng.uniform(size=n) < 0.5, qmin - rng.uniform(0.01, 10.0, n),
+                                      qmax + rng.uniform(0.01, 10.0, n)),
+              "on_an_edge": np.where(rng.uniform(size=n) < 0.5, qmin, qmax), "here": y1.copy()}[where]
+    limits_tick = (qmin, qmax, np.full(n, np.inf), V, A)
+    ticks = [y2, y1]
+    bound = int(np.max((qmax - qmin) / V + 2 * V / A)) + 10  # cruise the range, brake twice, settle
+    for _ in range(bound):
+        ticks.append(safe_step(target, ticks[-1], ticks[-2], limits_tick))
+    y = np.array(ticks)
+    rel = 1e-9  # float round-off only, relative to each limit
+    tol = 1e-12 * (1.0 + np.abs(y).max())
+    assert np.all(y[2:] >= qmin - tol) and np.all(y[2:] <= qmax + tol)
+    assert np.all(np.abs(np.diff(y, axis=0)) <= V * (1 + rel) + tol)
+    assert np.all(np.abs(np.diff(y, 2, axis=0)) <= A * (1 + rel) + tol)
+    goal = np.clip(target, qmin, qmax)
+    np.testing.assert_allclose(y[-1], goal, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(y[-1], y[-2], rtol=0, atol=1e-12)
+
+
+def _random_joints(rng, n):
+    """``n`` random joints as in ``joint`` (limits, state, previous commands,
+    reference), with the degenerate cases drawn per joint: a command exactly
+    on the range's edge or the velocity limit, a state exactly d_max away,
+    previous commands 3x too fast and a state 3x too far ("wild"), a flat reference."""
+    wild, on_range, on_rate, on_dev, flat = (rng.uniform(size=(5, n)) < 0.3)
+    qmin = rng.uniform(-3.0, 0.0, n)
+    qmax = qmin + rng.uniform(0.05, 3.0, n)
+    v, a, d = rng.uniform(0.1, 8.0, n), rng.uniform(1.0, 400.0, n), rng.uniform(0.005, 1.0, n)
+    y1 = np.where(on_range, qmax, qmin + (qmax - qmin) * rng.uniform(size=n))
+    vel = np.where(on_rate, 1.0, rng.uniform(-1.0, 1.0, n)) * H * v * np.where(wild, 3.0, 1.0)
+    q0 = y1 - np.where(on_dev, d, rng.uniform(-1.0, 1.0, n) * d * np.where(wild, 3.0, 1.0))
+    r0 = np.where(on_range, qmax + 0.1, rng.uniform(qmin - 0.3, qmax + 0.3))
+    slope = np.where(flat, 0.0, rng.uniform(-4.0, 4.0, n))
+    step = np.where(flat, 0.0, rng.uniform(-0.2, 0.2, n))
+    limits = MpcLimits(lower=qmin, upper=qmax, velocity=v, acceleration=a, deviation=d)
+    return limits, q0, y1, y1 - vel, r0, slope, step
+
+
+def test_commands_keep_every_limit_over_ten_thousand_random_problems():
+    """>= 10,000 random problems (a seeded numpy loop: 160 solves of 64 joints,
+    every horizon, weight set and time constant; the problem structure is
+    ``_random_joints``'s), each followed by two warm-started ticks that send the
+    command: every command is inside the range; inside the velocity and then
+    the acceleration interval whenever those can be honoured after the range
+    (the documented priority, which the fallback and the final projection
+    keep); inside the deviation bound whenever the full QP was solved, whose
+    plan then honours every constraint over the horizon, as a relaxed plan
+    honours the hard ones."""
+    rng = np.random.default_rng(20261220)
+    n, problems, codes_seen = 64, 0, collections.Counter()
+    for trial in range(160):
+        N, w, tau = HORIZONS[trial % len(HORIZONS)], trial % len(WEIGHTS), TAUS[(trial // 7) % len(TAUS)]
+        pr = _PROBLEMS.setdefault((N, w, tau), MpcProblem(N, H, tau, WEIGHTS[w]))
+        lim, q0, y1, y2, r0, slope, step = _random_joints(rng, n)
+        ctrl = MpcController(pr, lim, "dense")
+        qmin, qmax, d, V, A = lt = lim.per_tick(H)
+        k = np.arange(N + 1)[:, None]
+        for tick in range(3):
+            r = r0 + slope * H * (k + tick) + step * (k + tick >= N // 2)
+            P = pr.params(q0, y1, y2, r)
+            res = ctrl.solve(P)
+            y, codes = res.command, res.codes
+            scale = 1e-12 * (1.0 + np.abs(y1))
+            assert np.all((y >= qmin) & (y <= qmax))
+            vlo, vhi = np.maximum(qmin, y1 - V), np.minimum(qmax, y1 + V)
+            can_v = vlo <= vhi
+            assert np.all(~can_v | (np.abs(y - y1) <= V + scale))
+            ext = 2 * y1 - y2
+            can_a = can_v & (np.maximum(vlo, ext - A) <= np.minimum(vhi, ext + A))
+            assert np.all(~can_a | (np.abs(y - ext) <= A + scale))
+            opt, rel = codes == CODE_OPTIMAL, codes == CODE_RELAXED
+            assert np.all(~opt | (np.abs(y - q0) <= d + scale))
+            viol = pr.violation(res.plan, P, lt)
+            viol_hard = pr.violation(res.plan, P, lt, relax=np.ones(n, bool))
+            assert viol[opt].max(initial=0.0) <= 1e-8 and viol_hard[rel].max(initial=0.0) <= 1e-8
+            assert not np.any(codes == CODE_FALLBACK_FAILED), "the dense solver failed"
+            codes_seen.update(codes.tolist())
+            problems += n
+            # The next tick: the arm moved through the lag model, the command was sent.
+            q0 = pr.a * q0 + (1 - pr.a) * y
+            y2, y1 = y1, y
+    assert problems >= 10000
+    # Every path was exercised: solved, relaxed, fallback (infeasible hard limits).
+    assert codes_seen[CODE_OPTIMAL] >= 3000 and codes_seen[CODE_RELAXED] >= 300
+    assert codes_seen[CODE_FALLBACK_INFEASIBLE] >= 300, codes_seen

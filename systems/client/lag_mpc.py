@@ -1,8 +1,7 @@
 r"""LagMpc: the lag-compensating MPC command stage (paper §4.2, "Spatial Optimization").
 
 Client side, between the executor and the servo, behind the same ports as the
-baseline ``ReferenceCommand``. Every servo tick (or every ``solve_every``-th)
-it
+baseline ``ReferenceCommand``. Every servo tick (or every ``solve_every``-th) it
 
 1. estimates where the arm will be when its new command starts to act, from
    the delayed joint reading and the commands sent since
@@ -42,10 +41,9 @@ the servo samples it), the command the servo applies at ``t_{k+1}`` is aimed
 at the reference for ``t_{k+1}``; the MPC adds no lag of its own.
 
 Bad input: a non-finite value in ``reference`` or ``joint_reading`` raises a
-``ValueError`` naming the port, the entry and the time
-(``on_invalid_input="raise"``, default), or with ``"hold"`` the stage brakes
-its command to rest (``safe_step`` towards the last command, which honours
-the limits), counts the tick in ``status`` and keeps its estimate.
+``ValueError`` naming the port, the entry and the time (``on_invalid_input=
+"raise"``, default), or with ``"hold"`` the stage brakes its command to rest
+(``safe_step`` towards the last command), counts the tick, keeps its estimate.
 
 Ports:
 
@@ -53,15 +51,12 @@ Ports:
 - input  ``joint_reading`` (1 + n): ``[stamp, q...]``.
 - output ``command`` (n, rad): the position command; a state output port
   (no direct feedthrough, so no algebraic loop).
-- output ``status`` (``len(STATUS_FIELDS)`` + 2 n): ``STATUS_FIELDS``, then
-  the per-joint ``CODE_*`` of the last tick (n), then the estimate ``q_0`` it
-  used (n). ``code`` is the largest per-joint code of the tick; the counters
-  count joint-ticks since the start. A state output port.
+- output ``status`` (``len(STATUS_FIELDS)`` + 2 n): ``STATUS_FIELDS``, the
+  per-joint ``CODE_*`` of the last tick (n), the estimate ``q_0`` it used (n).
+  ``code``: the tick's largest; the counters count joint-ticks. A state port.
 
-Per tick: one Python discrete update -- two input evaluations, three state
-views, the estimate, the parameter assembly and the solve (one call into the
-C kernel of the dense back-end). Its cost: ``rtvla.analysis.bench_mpc``,
-``docs/results/stage_costs.md``.
+Per tick: one Python discrete update (cost: ``rtvla.analysis.bench_mpc``,
+``docs/results/stage_costs.md``).
 
 Args:
     num_joints: n.
@@ -77,12 +72,15 @@ Args:
     sample_period: the reading's sampling grid (see ``LagStateEstimator``), or None.
     initial_q: rest pose at t = 0: the command history starts there.
     on_invalid_input: ``"raise"`` or ``"hold"``.
-    time_budget: wall-clock seconds per solve before the fallback is used
-        (None: off; on makes results depend on machine load).
+    time_budget: wall-clock s per solve before the fallback (None: off; on: results depend on load).
+    failure_rate, failure_kind, seed: the ``mpc_failure`` fault (``rtvla.models.mpc.failure``):
+        on a tick it hits, the back-end errs or times out (between solves too);
+        ``fault_events(context)`` lists them. ``on_mpc_failure``: ``"brake"``, the fallback
+        (``CODE_FALLBACK_FAILED``, the authors' client's rate limiting), or ``"plan"``, the
+        last solved plan's next command (``CODE_PLAN``) while it lasts, then the fallback.
     backend_options: keyword arguments for the back-end.
-    held_readings: extra ticks of command history, so that a reading held
-        that many ticks (dropped readings after it) is still replayed from
-        its own stamp exactly (0: the reading delay's history only).
+    held_readings: extra ticks of command history: a reading held that long
+        (dropped readings after it) is still replayed from its own stamp.
 """
 
 from __future__ import annotations
@@ -93,8 +91,10 @@ import numpy as np
 from pydrake.systems.framework import LeafSystem
 
 from rtvla.models.arguments import whole_number
+from rtvla.models.faults import FaultEvent
 from rtvla.models.mpc.controller import (CODE_HOLD, CODE_OPTIMAL, CODE_PLAN, CODE_RELAXED, MpcController,
                                          priority_interval, safe_step)
+from rtvla.models.mpc.failure import KINDS, NAME as FAILURE, tick_failure
 from rtvla.models.mpc.problem import MpcLimits, MpcProblem, MpcWeights
 from rtvla.models.servo.lag import DEFAULT_TAU
 from rtvla.models.state_estimator import LagStateEstimator
@@ -107,8 +107,15 @@ class LagMpc(LeafSystem):
                  limits: MpcLimits | None = None, weights: MpcWeights = MpcWeights(), backend="dense",
                  solver_horizon: int | None = None, solve_every: int = 1, sample_period: float | None = None,
                  initial_q=None, on_invalid_input: str = "raise", time_budget: float | None = None,
-                 backend_options: dict | None = None, held_readings: int = 0):
+                 backend_options: dict | None = None, failure_rate: float = 0.0, failure_kind: str = "error",
+                 seed: int = 0, on_mpc_failure: str = "brake", held_readings: int = 0):
         super().__init__()
+        if not (0.0 <= failure_rate <= 1.0) or failure_kind not in KINDS or on_mpc_failure not in ("brake", "plan"):
+            raise ValueError(f"LagMpc: failure_rate must be in [0, 1], failure_kind one of {KINDS} and "
+                             f"on_mpc_failure 'brake' or 'plan', got {failure_rate!r}, {failure_kind!r}, "
+                             f"{on_mpc_failure!r}")
+        self._ride_plan = on_mpc_failure == "plan"
+        self.failure = (int(seed), float(failure_rate), failure_kind)
         n = self.num_joints = whole_number(num_joints, "LagMpc: num_joints", 1)
         horizon = whole_number(horizon, "LagMpc: horizon N", 1)
         M = horizon if solver_horizon is None else whole_number(solver_horizon, "LagMpc: solver_horizon", 1)
@@ -182,6 +189,20 @@ class LagMpc(LeafSystem):
         mem = context.get_discrete_state(self._mem).get_value()
         return mem[:self._hist_end].reshape(self._L, self.num_joints).copy()
 
+    def fault_events(self, context) -> list[FaultEvent]:
+        """The ``mpc_failure`` ticks so far (tick k at t = k h), derived from the
+        tick count in the state: the draws are a pure function of the tick. A
+        tick with invalid input (``on_invalid_input="hold"``) brakes anyway."""
+        seed, rate, kind = self.failure
+        ticks = int(context.get_discrete_state(self._mem).get_value()[-1]) if rate else 0
+        events = []
+        for k in range(ticks):
+            how = tick_failure(seed, k, rate, kind)
+            if how:
+                events.append(FaultEvent(FAILURE, k * self.period, k * self.period,
+                                         f"servo tick {k}: MPC back-end {how}: fallback"))
+        return events
+
     def _on_initialize(self, context, discrete_state):
         # A new episode: the solver's warm start belongs to the old one.
         self.controller.reset()
@@ -203,7 +224,11 @@ class LagMpc(LeafSystem):
         mem[-1] = tick + 1
         plan = mem[self._hist_end:self._plan_end].reshape(M, n)
         age = int(mem[-2])
-        if self.solve_every > 1 and tick % self.solve_every and age + 1 < M:
+        seed, rate, kind = self.failure
+        failure = tick_failure(seed, tick, rate, kind) if rate else ""
+        # A failed tick rides the last solved plan (on_mpc_failure="plan") while it lasts.
+        ride = failure and self._ride_plan and age + 1 < M and (status[0] <= CODE_RELAXED or status[0] == CODE_PLAN)
+        if (self.solve_every > 1 and tick % self.solve_every and age + 1 < M and not failure) or ride:
             # Between solves: the plan's next command, re-projected on the limits.
             lo, hi = priority_interval(hist[-1], hist[-2], self._lt)
             y = np.clip(plan[age + 1], lo, hi)
@@ -223,7 +248,7 @@ class LagMpc(LeafSystem):
                 PT[3 + k:] = ref[-n:]
             # A fallback steers to the last plan's next command if that plan was solved, else to r.
             valid = age + 1 < M and (status[0] <= CODE_RELAXED or status[0] == CODE_PLAN)
-            res = self.controller.solve(self._P, plan[age + 1] if valid else None)
+            res = self.controller.solve(self._P, plan[age + 1] if valid else None, failure)
             y = res.command
             plan[:] = res.plan.T
             mem[-2] = 0.0
