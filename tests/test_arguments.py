@@ -13,15 +13,16 @@ from pydrake.systems.framework import DiagramBuilder
 from rtvla.models import arm
 from rtvla.models.arguments import positive_finite, whole_number
 from rtvla.models.demo_path import generate_demo_path
+from rtvla.models.inference_latency import InferenceLatency
 from rtvla.models.scripted_policy import ScriptedPathPolicy
-from rtvla.systems.server.async_policy import AsyncPolicy, InferenceLatency
 from rtvla.systems.client.chunk_executor import ChunkExecutor
-from rtvla.systems.sensing.delayed_camera import DelayedCamera
 from rtvla.systems.client.lag_mpc import LagMpc
-from rtvla.systems.plant.lag_plant import add_lag_plant
-from rtvla.systems.sensing.proprio_sensor import add_proprio_sensor
 from rtvla.systems.client.reference_command import add_reference_command
+from rtvla.systems.plant.lag_plant import add_lag_plant
 from rtvla.systems.plant.servo_effects import ServoEffects
+from rtvla.systems.sensing.delayed_camera import DelayedCamera
+from rtvla.systems.sensing.proprio_sensor import add_proprio_sensor
+from rtvla.systems.server.async_policy import AsyncPolicy
 
 
 def re_repr(value) -> str:

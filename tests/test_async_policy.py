@@ -6,9 +6,10 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.analysis import Simulator
 
 from rtvla.models.demo_path import generate_demo_path
+from rtvla.models.inference_latency import InferenceLatency
 from rtvla.models.scripted_policy import ScriptedPathPolicy
-from rtvla.systems.server.async_policy import AsyncPolicy, InferenceLatency
 from rtvla.systems.messages import ActionChunk, Frame, RequestLayout
+from rtvla.systems.server.async_policy import AsyncPolicy
 
 H = 0.004
 Q0 = np.array([0.0, 0.5, -0.5])

@@ -48,8 +48,7 @@ instead of the newest reading (the uncompensated baseline).
 Args:
     model: the chunk model. period: servo period h (s) at which requests are polled.
     latency: an ``InferenceLatency``. seed: seeds the latency (one draw per request id).
-    align_readings: the calibrated delays for compensation, or None (baseline).
-    faults: a ``ServerFaults`` (default: none).
+    align_readings: the calibrated delays for compensation, or None (baseline). faults: ``ServerFaults`` or None.
 """
 
 from __future__ import annotations
@@ -63,7 +62,7 @@ from pydrake.systems.framework import LeafSystem
 
 from rtvla.models.arguments import positive_finite
 from rtvla.models.faults import FaultEvent
-from rtvla.models.inference_latency import InferenceLatency  # noqa: F401 (the latency model's home; re-exported)
+from rtvla.models.inference_latency import InferenceLatency
 from rtvla.models.joint_history import aligned_reading
 from rtvla.models.policy_errors import BadAnswer, NoAnswer
 from rtvla.models.server_faults import ServerFaults, in_window
