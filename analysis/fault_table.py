@@ -138,6 +138,26 @@ def totals(table: pd.DataFrame, rows: pd.DataFrame) -> dict:
             "faults": sorted(set(faulted["fault"])), "rows": int(len(rows))}
 
 
+def markdown(rows: pd.DataFrame) -> str:
+    """The table as markdown: success as k/n, times in s to 0.01, the rest as they are."""
+    head = ["task", "fault", "rate", "success", "mean cycle (s)", "time lost (s)", "success lost",
+            "limit violations", "faults / episode", "failures naming the fault"]
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for _, r in rows.iterrows():
+        cells = [r["task"], r["fault"], f"{r['rate']:g}", f"{r['successes']}/{r['episodes']}",
+                 _fmt2(r["mean_cycle_time"]), _fmt2(r["time_lost"]), _fmt2(r["success_lost"]),
+                 str(r["limit_violations"]), f"{r['faults_per_episode']:.1f}",
+                 f"{r['failures_naming_fault']}/{r['failures']}" if r["fault"] != "none" else "-"]
+        lines.append("| " + " | ".join(str(c) for c in cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def _fmt2(v) -> str:
+    if v is None or (isinstance(v, float) and math.isnan(v)):
+        return "-"
+    return "0.00" if abs(v) < 0.005 else f"{v:.2f}"  # no "-0.00"
+
+
 def _fmt(v) -> str:
     if isinstance(v, float):
         return "-" if math.isnan(v) else f"{v:.3g}"
@@ -149,6 +169,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("folders", nargs="+", help="sweep folders (each with episodes.parquet)")
     ap.add_argument("--out", help="write the table here (.csv)")
+    ap.add_argument("--markdown", help="also write it here as a markdown table")
     args = ap.parse_args(argv)
     try:
         table = read_sweeps(args.folders)
@@ -160,6 +181,9 @@ def main(argv=None) -> int:
     if args.out:
         rows.to_csv(args.out, index=False)
         print(f"wrote {args.out}")
+    if args.markdown:
+        Path(args.markdown).write_text(markdown(rows))
+        print(f"wrote {args.markdown}")
     print(json.dumps(totals(table, rows) | {"episodes_missing": missing_episodes(args.folders)}))
     return 0
 

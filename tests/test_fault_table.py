@@ -5,7 +5,7 @@ import math
 import pandas as pd
 import pytest
 
-from rtvla.analysis.fault_table import FaultTableError, fault_table, label_faults, totals
+from rtvla.analysis.fault_table import FaultTableError, fault_table, label_faults, markdown, totals
 
 
 def _row(seed, success, cycle, rate=None, fault="camera_drop", violations=0, n_faults=0, named=""):
@@ -47,3 +47,12 @@ def test_a_row_with_two_faults_on_is_refused():
 def test_a_rate_of_zero_is_the_baseline():
     table = label_faults(pd.DataFrame([_row(0, True, 20.0, rate=0.0)]))
     assert list(table["fault"]) == ["none"]
+
+
+def test_the_markdown_table_has_a_row_per_task_fault_and_rate():
+    rows = [_row(0, True, 20.0), _row(0, False, 0, rate=0.1, n_faults=6, named="camera_drop")]
+    text = markdown(fault_table(label_faults(pd.DataFrame(rows))))
+    lines = text.splitlines()
+    assert len(lines) == 4
+    assert lines[2].startswith("| pick_and_latch | none | 0 | 1/1 | 20.00 |")
+    assert lines[3].endswith("| 0 | 6.0 | 1/1 |")
