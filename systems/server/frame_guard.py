@@ -26,11 +26,28 @@ computed from the input and that state, so it adds no delay.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
 from rtvla.models.arguments import positive_finite
+
+
+@dataclass(frozen=True)
+class _GuardState:
+    """The guard's abstract state: never mutated, only replaced. The
+    simulator copies abstract state every tick, and pydrake copies a Python
+    value with ``copy.deepcopy``: of a frame and a growing list of detections
+    that cost ~10x the rest of a fixture episode at a freeze rate of 0.9.
+    Being immutable, the value can be shared instead of copied."""
+
+    last: object = None
+    detections: tuple = ()
+
+    def __deepcopy__(self, memo):
+        return self
 
 
 def is_frozen(frame, last) -> bool:
@@ -44,13 +61,13 @@ class FrameGuard(LeafSystem):
         super().__init__()
         self.period = positive_finite(period, "FrameGuard: period")
         self._in = self.DeclareAbstractInputPort("frame", AbstractValue.Make(None))
-        self._state = self.DeclareAbstractState(AbstractValue.Make((None, ())))
+        self._state = self.DeclareAbstractState(AbstractValue.Make(_GuardState()))
         self.DeclareAbstractOutputPort("frame", lambda: AbstractValue.Make(None), self._calc)
         self.DeclarePeriodicUnrestrictedUpdateEvent(self.period, 0.0, self._update)
 
     def _passed(self, context):
         frame = self._in.Eval(context)
-        last, _ = context.get_abstract_state(self._state).get_value()
+        last = context.get_abstract_state(self._state).get_value().last
         return (last, True) if is_frozen(frame, last) else (frame, False)
 
     def _calc(self, context, output):
@@ -58,11 +75,11 @@ class FrameGuard(LeafSystem):
 
     def _update(self, context, state):
         frame, frozen = self._passed(context)
-        _, detections = context.get_abstract_state(self._state).get_value()
+        detections = context.get_abstract_state(self._state).get_value().detections
         if frozen and (not detections or detections[-1][1] != self._in.Eval(context).index):
             detections = detections + ((context.get_time(), self._in.Eval(context).index),)
-        state.get_mutable_abstract_state(self._state).set_value((frame, detections))
+        state.get_mutable_abstract_state(self._state).set_value(_GuardState(frame, detections))
 
     def detections(self, context) -> list[tuple[float, int]]:
         """``(t, frame index)`` of every frozen frame found, when first seen."""
-        return list(context.get_abstract_state(self._state).get_value()[1])
+        return list(context.get_abstract_state(self._state).get_value().detections)
