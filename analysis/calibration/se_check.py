@@ -52,7 +52,8 @@ def se_versus_scatter(n_sets: int, staircase: bool) -> dict:
     values, ses = {k: [] for k in QUANTITIES}, {k: [] for k in QUANTITIES}
     for seed in range(n_sets):
         stamps, tracks = synthetic_sway(seed, staircase)
-        e = estimate_sway(stamps, tracks, F, H, Estimate("t_camera", TRUTH["t_camera"], 0.0, 600))
+        e = estimate_sway(stamps, tracks, F, H, Estimate("t_camera", TRUTH["t_camera"], 0.0, 600),
+                          held_bars=staircase)
         for k in QUANTITIES:
             values[k].append(getattr(e, k).value)
             ses[k].append(getattr(e, k).uncertainty)

@@ -61,6 +61,7 @@ import numpy as np
 
 from rtvla.analysis.calibration.estimate import Estimate, SineFit, check_times, delay_combination_se, fit_sine, wrap
 from rtvla.analysis.calibration.lag_model import propagate, tau_from_phase
+from rtvla.analysis.calibration.staircase import exposure_clock, held_part
 from rtvla.models.servo.lag import ramp_lag
 from rtvla.systems.rigs.sway_rig import TRACKS, SwayRigLayout
 
@@ -184,7 +185,8 @@ class SwayEstimate:
 def estimate_sway(stamps, tracks: Mapping[str, np.ndarray], frequency: float, servo_period: float,
                   t_camera: Union[Estimate, float], *, time_phase: float = 0.0,
                   command_hold: Optional[float] = None, reading_hold: Optional[float] = None,
-                  harmonics: int = 3, fit_frequency: bool = False, min_frames: int = MIN_FRAMES) -> SwayEstimate:
+                  harmonics: int = 3, fit_frequency: bool = False, held_bars: bool = True,
+                  min_frames: int = MIN_FRAMES) -> SwayEstimate:
     """Screen latency, t_proprio, t_motion and tau from the four tracks.
 
     Args:
@@ -200,6 +202,10 @@ def estimate_sway(stamps, tracks: Mapping[str, np.ndarray], frequency: float, se
             reading (s); default ``servo_period``.
         harmonics: harmonics fitted per track.
         fit_frequency: refine f on the time bar (a camera clock at another rate).
+        held_bars: the command and reported bars are staircases (each value
+            held from its servo tick ``k h`` plus L, as on the rig's screen):
+            their deterministic staircase is modelled (``staircase``). False:
+            a screen that shows them smooth, ``h / 2`` late.
         min_frames: fewest frames accepted.
     """
     stamps = check_times(stamps, "sway frames: stamp")
@@ -226,6 +232,8 @@ def estimate_sway(stamps, tracks: Mapping[str, np.ndarray], frequency: float, se
         fits[name] = fit_sine(stamps, tracks[name], f, name=f"sway track {name!r}", **kw)
     w = 2 * math.pi * f
     T = 1.0 / f
+    held = _fit_held_bars(stamps, tracks, fits, time_phase, {"command": h_c, "reported": h_r}, kw) \
+        if held_bars else None
     D = {k: v.delay for k, v in fits.items()}
     L = float(wrap(D["time"] + time_phase / w - cam.value, T, -T / 4))
     n_frames = stamps.size
@@ -236,10 +244,10 @@ def estimate_sway(stamps, tracks: Mapping[str, np.ndarray], frequency: float, se
                          f"that filmed the sway, and time_phase the time bar's phase?")
     t_motion = float(wrap(D["tip"] - D["command"] + h_c / 2 + L, T, -T / 4))
     tm_se = delay_combination_se([(1, fits["tip"]), (-1, fits["command"]), (1, fits["time"])], n_frames,
-                                 cam.uncertainty)
+                                 cam.uncertainty, exclude=held)
     t_p = float(wrap(D["reported"] - D["tip"] - L - h_r / 2, T, -T / 4))
     tp_se = delay_combination_se([(1, fits["reported"]), (-1, fits["tip"]), (-1, fits["time"])], n_frames,
-                                 cam.uncertainty)
+                                 cam.uncertainty, exclude=held)
     tau = tau_from_phase(w * t_motion, w, servo_period, "sway: arm tip")
     tau_se = propagate(lambda x: tau_from_phase(w * x, w, servo_period, "sway: arm tip"), t_motion, tm_se)
     n = int(min(v.n for v in fits.values()))
@@ -251,3 +259,24 @@ def estimate_sway(stamps, tracks: Mapping[str, np.ndarray], frequency: float, se
         t_motion=mk("t_motion", t_motion, tm_se, f"tip behind the command bar at {f:g} Hz (phase delay)"),
         tau=mk("tau", tau, tau_se, f"first-order lag (step {servo_period:g} s) with the tip's phase at {f:g} Hz"),
         ramp_lag=ramp_lag(tau, servo_period), frequency=f, fits=fits)
+
+
+def _fit_held_bars(stamps, tracks, fits, time_phase, holds, kw) -> np.ndarray:
+    """Refit the held bars with their staircase's deterministic part removed
+    (``staircase.held_part``; ``fits`` updated in place). Returns the frames
+    whose step is ambiguous, to leave out of the noise estimate."""
+    time = fits["time"]
+    w = 2 * math.pi * time.frequency
+    clock = exposure_clock(stamps)
+    # The edges' position comes from the time bar's delay; the clock's line
+    # adds its own error (~ its residual / sqrt(N), most at the ends).
+    clock_se = 2 * float(np.std(stamps - clock)) / math.sqrt(stamps.size)
+    edge, edge_se = time.delay + time_phase / w, math.hypot(time.delay_se, clock_se)
+    ambiguous = np.zeros(stamps.size, dtype=bool)
+    for name, hold in holds.items():
+        part, amb = held_part(fits[name], stamps, clock, edge, edge_se, hold)
+        x = np.array(tracks[name], dtype=float)
+        x[fits[name].sample_index] -= part
+        fits[name] = fit_sine(stamps, x, time.frequency, name=f"sway track {name!r}", **kw)
+        ambiguous[fits[name].sample_index] |= amb
+    return ambiguous
