@@ -13,23 +13,24 @@ the stamp jitter's error is larger where the track is steep, which a constant
 noise level misses), +8 % (t_proprio) and +17 % (t_motion; the tracks share
 each frame's stamp jitter): each fails this test. At N = 2,000 the present
 ones are within 1.5 % (1.008, 0.986, 1.001).
+
+On the rig's screen (held bars, a 4 ms staircase) the same 6 % holds with the
+staircase modelled (``held_bars``, ``staircase.py``); at N = 2,000 the ratios
+are 1.008, 0.983, 1.007, 1.007 (``se_check``). Both ways of getting it wrong
+fail it: the staircase counted as noise gives 2.3-2.5, and the model without
+the held bars' dependence on the time bar's edges (the ``c_edge`` term) 1.2.
 """
 
 from rtvla.analysis.calibration.se_check import se_versus_scatter
 
 
 def test_the_reported_standard_errors_match_the_scatter_of_the_estimates():
-    for name, (scatter, se) in se_versus_scatter(1000, staircase=False).items():
+    for name, (scatter, se, _) in se_versus_scatter(1000, staircase=False).items():
         assert abs(se / scatter - 1) <= 0.06, (name, se, scatter)
 
 
-def test_with_the_screens_staircase_the_standard_errors_stay_conservative():
-    # The held bars' staircase leaves a residual that the fits count as noise,
-    # but the frames sample its phases evenly, so it averages out far faster
-    # than noise: the errors of t_proprio / t_motion / tau are about 2.4 times
-    # their scatter (the screen latency's, from the unheld time bar, is exact).
-    got = se_versus_scatter(300, staircase=True)
-    assert abs(got["screen_latency"][1] / got["screen_latency"][0] - 1) <= 0.12
-    for name in ("t_proprio", "t_motion", "tau"):
-        scatter, se = got[name]
-        assert se >= scatter, (name, se, scatter)
+def test_on_the_screens_staircase_the_standard_errors_match_the_scatter_too():
+    for name, (scatter, se, bias) in se_versus_scatter(1000, staircase=True).items():
+        assert abs(se / scatter - 1) <= 0.06, (name, se, scatter)
+        # Unbiased: the mean of 1,000 estimates is within 3 of its standard errors.
+        assert abs(bias) <= 3 * scatter / 1000 ** 0.5, (name, bias, scatter)

@@ -264,7 +264,7 @@ def combine_se(*terms: float) -> float:
 
 
 def delay_combination_se(fits: list[tuple[float, SineFit]], num_samples: int, *independent: float,
-                         residuals: dict | None = None, exclude: np.ndarray | None = None) -> float:
+                         residuals: dict | None = None, extra: np.ndarray | None = None) -> float:
     """Standard error of ``sum(sign * fit.delay)`` over fits of the *same*
     samples (tracks of one film, all against the same frame stamps), combined
     with ``independent`` standard errors.
@@ -280,19 +280,12 @@ def delay_combination_se(fits: list[tuple[float, SineFit]], num_samples: int, *i
     to within the scatter of the residuals. ``num_samples``: how many samples
     (frames) the fits were given; ``residuals``: residuals to use instead of a
     fit's own, by fit name (a fit's residuals with a known deterministic part removed);
-    ``exclude``: (num_samples,) bool, samples left out of the estimate of the
-    noise (their residual is not noise), the others' sum scaled up to all samples."""
+    ``extra``: (num_samples,) further linearised errors of the combination per
+    sample, added to each sample's term (an error that reaches it another way)."""
     total = np.zeros(int(num_samples))
-    used = np.zeros(int(num_samples), dtype=bool)
     residuals = residuals or {}
     for sign, fit in fits:
         total[fit.sample_index] += sign * fit.delay_influence * residuals.get(fit.name, fit.residuals)
-        used[fit.sample_index] = True
-    scale = 1.0
-    if exclude is not None:
-        kept = used & ~np.asarray(exclude, dtype=bool)
-        if not kept.any():
-            raise ValueError("delay_combination_se: every sample is excluded from the noise estimate")
-        scale = used.sum() / kept.sum()
-        total = np.where(kept, total, 0.0)
-    return combine_se(math.sqrt(scale * float(total @ total)), *independent)
+    if extra is not None:
+        total += extra
+    return combine_se(math.sqrt(float(total @ total)), *independent)

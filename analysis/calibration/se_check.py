@@ -4,11 +4,13 @@
 sway tracks ``N`` times (``synthetic_sway``: seeded; the camera's start phase,
 each frame's stamp jitter -- shared by the tracks of a frame -- and the marker
 noise drawn per film), estimates each film once (``estimate_sway``), and
-prints, per quantity, the standard deviation of the estimates, the mean
-reported standard error and their ratio, for a screen whose held bars are
-smooth (shown h/2 late: what the estimator's hold correction assumes on
-average) and for the rig's staircase; then one JSON line. The ratio's own
-relative standard error is ``1 / sqrt(2 (N - 1))``.
+prints, per quantity, the bias and standard deviation of the estimates, the
+mean reported standard error and its ratio to the standard deviation, for
+three cases (``CASES``): a screen whose held bars are smooth (shown h/2 late:
+what the estimator's hold correction assumes on average), the rig's staircase
+estimated as if it were smooth (``held_bars=False``), and the staircase
+modelled (``held_bars=True``, the default); then one JSON line. The ratio's
+own relative standard error is ``1 / sqrt(2 (N - 1))``.
 """
 
 from __future__ import annotations
@@ -27,6 +29,9 @@ H, F = 0.004, 0.5
 QUANTITIES = ("screen_latency", "t_proprio", "t_motion", "tau")
 # The true values of the synthetic rig (s).
 TRUTH = dict(t_camera=0.0211, screen_latency=0.0373, t_proprio=0.0437, tau=0.1433)
+TRUTH["t_motion"] = lag_phase(TRUTH["tau"], 2 * math.pi * F, H) / (2 * math.pi * F)
+# (name, staircase screen, held bars modelled by the estimator)
+CASES = (("smooth", False, False), ("stair-raw", True, False), ("staircase", True, True))
 
 
 def synthetic_sway(seed: int, staircase: bool, n: int = 900, fps: float = 119.88, stamp_jitter: float = 3e-4,
@@ -47,30 +52,39 @@ def synthetic_sway(seed: int, staircase: bool, n: int = 900, fps: float = 119.88
     return stamps, {k: 100 + 80 * v + rng.normal(0.0, marker_noise, n) for k, v in u.items()}
 
 
-def se_versus_scatter(n_sets: int, staircase: bool) -> dict:
-    """Per quantity ``(scatter, mean reported SE)`` (s) over films ``0 .. n_sets - 1``."""
+def se_versus_scatter(n_sets: int, staircase: bool, held_bars: bool | None = None) -> dict:
+    """Per quantity ``(scatter, mean reported SE, bias)`` (s) over films
+    ``0 .. n_sets - 1``; ``held_bars`` (default: ``staircase``) is passed to
+    ``estimate_sway``."""
+    held_bars = staircase if held_bars is None else held_bars
     values, ses = {k: [] for k in QUANTITIES}, {k: [] for k in QUANTITIES}
     for seed in range(n_sets):
         stamps, tracks = synthetic_sway(seed, staircase)
         e = estimate_sway(stamps, tracks, F, H, Estimate("t_camera", TRUTH["t_camera"], 0.0, 600),
-                          held_bars=staircase)
+                          held_bars=held_bars)
         for k in QUANTITIES:
             values[k].append(getattr(e, k).value)
             ses[k].append(getattr(e, k).uncertainty)
-    return {k: (float(np.std(values[k], ddof=1)), float(np.mean(ses[k]))) for k in QUANTITIES}
+    return {k: (float(np.std(values[k], ddof=1)), float(np.mean(ses[k])), float(np.mean(values[k]) - TRUTH[k]))
+            for k in QUANTITIES}
 
 
 def main(argv=None) -> dict:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    p.add_argument("--sets", type=int, default=2000, help="films per screen (default 2000)")
+    p.add_argument("--sets", type=int, default=2000, help="films per case (default 2000)")
     args = p.parse_args(argv)
     out = {"sets": args.sets, "ratio_precision": 1 / math.sqrt(2 * (args.sets - 1))}
-    print(f"{'screen':<10} {'quantity':<15} {'scatter (us)':>13} {'mean SE (us)':>13} {'SE / scatter':>13}")
-    for screen, staircase in (("smooth", False), ("staircase", True)):
-        for k, (scatter, se) in se_versus_scatter(args.sets, staircase).items():
-            print(f"{screen:<10} {k:<15} {scatter * 1e6:13.2f} {se * 1e6:13.2f} {se / scatter:13.3f}")
-            out[f"{screen}.{k}"] = se / scatter
-    print(f"(the ratio's own relative standard error: {out['ratio_precision']:.3f})")
+    print(f"{'case':<10} {'quantity':<15} {'bias (us)':>10} {'scatter (us)':>13} {'mean SE (us)':>13} "
+          f"{'SE / scatter':>13}")
+    for case, staircase, held_bars in CASES:
+        for k, (scatter, se, bias) in se_versus_scatter(args.sets, staircase, held_bars).items():
+            print(f"{case:<10} {k:<15} {bias * 1e6:10.2f} {scatter * 1e6:13.2f} {se * 1e6:13.2f} "
+                  f"{se / scatter:13.3f}")
+            out[f"{case}.{k}"] = se / scatter
+            out[f"{case}.{k}.scatter_us"] = scatter * 1e6
+            out[f"{case}.{k}.bias_us"] = bias * 1e6
+    print(f"(stair-raw: the staircase screen estimated as smooth, held_bars=False; staircase: modelled. "
+          f"The ratio's own relative standard error: {out['ratio_precision']:.3f})")
     print(json.dumps(out))
     return out
 

@@ -33,44 +33,60 @@ from rtvla.analysis.calibration.estimate import SineFit
 EDGE_SIGMAS = 3.0
 
 
-def exposure_clock(stamps: np.ndarray) -> np.ndarray:
-    """The frames' stamps on a regular clock: a line through the stamps
-    against the frame index (dropped frames keep their slot).
+def exposure_clock(stamps: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+    """``(clock, slots)``: the frames' stamps on a regular clock, a line
+    through the stamps against the frame's slot (dropped frames keep theirs).
 
     Why: a camera exposes on its own regular clock; the stamps add host-side
     jitter, which would put frames near a step edge on the wrong step. If the
     stamps do not sit on one regular clock (a slot cannot be assigned to each
-    frame within a quarter period), they are taken as the exposure times."""
+    frame within a quarter period), they are taken as the exposure times
+    (``slots`` None)."""
     s = np.asarray(stamps, dtype=float)
     gaps = np.diff(s)
     # Slots from the gaps (each a whole number of periods), not from the
     # elapsed time: a rate error of the median gap would add up over the film.
     steps = np.round(gaps / float(np.median(gaps)))
     if np.any(steps < 1):
-        return s
+        return s, None
     k = np.concatenate([[0.0], np.cumsum(steps)])
     slope, icpt = np.polyfit(k, s - s[0], 1)
     line = s[0] + icpt + slope * k
     if float(np.max(np.abs(s - line))) > slope / 4:
-        return s
-    return line
+        return s, None
+    return line, k
 
 
-def _series(fit: SineFit, t: np.ndarray, t_ref: float) -> np.ndarray:
+def through_clock(v: np.ndarray, slots: np.ndarray | None) -> np.ndarray:
+    """``P^T v``, ``P`` the clock's linear dependence on the stamps
+    (``d clock / d stamps``: the projection on the line; the identity if the
+    stamps are the clock)."""
+    if slots is None:
+        return v
+    a = np.column_stack([np.ones_like(slots), slots])
+    return a @ np.linalg.lstsq(a, v, rcond=None)[0]
+
+
+def _series(fit: SineFit, t: np.ndarray, t_ref: float, derivative: bool = False) -> np.ndarray:
     """The fitted offset and harmonics at times ``t`` (``fit_sine``'s design,
-    no drift: coefficients offset, then sin / cos of each harmonic)."""
+    no drift: coefficients offset, then sin / cos of each harmonic), or their
+    time derivative."""
     w = 2 * math.pi * fit.frequency
     c = fit.coefficients
     tr = t - t_ref
-    out = np.full_like(tr, c[0])
+    out = np.zeros_like(tr) if derivative else np.full_like(tr, c[0])
     for h in range(1, (len(c) - 1) // 2 + 1):
-        out += c[2 * h - 1] * np.sin(h * w * tr) + c[2 * h] * np.cos(h * w * tr)
+        a, b = c[2 * h - 1], c[2 * h]
+        if derivative:
+            out += h * w * (a * np.cos(h * w * tr) - b * np.sin(h * w * tr))
+        else:
+            out += a * np.sin(h * w * tr) + b * np.cos(h * w * tr)
     return out
 
 
 def held_part(fit: SineFit, stamps: np.ndarray, clock: np.ndarray, edge: float, edge_se: float,
-              hold: float) -> tuple[np.ndarray, np.ndarray]:
-    """``(part, ambiguous)`` over the fit's samples (``fit.sample_index``).
+              hold: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``(part, ambiguous, d_edge, d_clock)`` over the fit's samples (``fit.sample_index``).
 
     Args:
         fit: the held bar's ``fit_sine`` (smooth model, no drift) against ``stamps``.
@@ -81,7 +97,9 @@ def held_part(fit: SineFit, stamps: np.ndarray, clock: np.ndarray, edge: float, 
         hold: how long each value is shown (s).
 
     ``part``: the staircase minus the fitted smooth curve (units of the
-    track); ``ambiguous``: frames within ``EDGE_SIGMAS * edge_se`` of an edge."""
+    track); ``ambiguous``: frames within ``EDGE_SIGMAS * edge_se`` of an edge;
+    ``d_edge``, ``d_clock``: ``part``'s derivatives by ``edge`` and by the
+    frame's own ``clock`` (track units per s), to propagate their errors."""
     idx = fit.sample_index
     s = clock[idx]
     # The time origin fit_sine used (a whole number of periods near its first sample).
@@ -92,4 +110,7 @@ def held_part(fit: SineFit, stamps: np.ndarray, clock: np.ndarray, edge: float, 
     step_mid = s - phase * hold + hold / 2
     part = _series(fit, step_mid, t_ref) - _series(fit, s, t_ref)
     margin = EDGE_SIGMAS * edge_se / hold
-    return part, (phase < margin) | (phase > 1 - margin)
+    # The step's middle moves with the edge, not with the frame's time.
+    d_edge = _series(fit, step_mid, t_ref, derivative=True)
+    d_clock = -_series(fit, s, t_ref, derivative=True)
+    return part, (phase < margin) | (phase > 1 - margin), d_edge, d_clock

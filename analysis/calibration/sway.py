@@ -61,7 +61,7 @@ import numpy as np
 
 from rtvla.analysis.calibration.estimate import Estimate, SineFit, check_times, delay_combination_se, fit_sine, wrap
 from rtvla.analysis.calibration.lag_model import propagate, tau_from_phase
-from rtvla.analysis.calibration.staircase import exposure_clock, held_part
+from rtvla.analysis.calibration.staircase import EDGE_SIGMAS, exposure_clock, held_part, through_clock
 from rtvla.models.servo.lag import ramp_lag
 from rtvla.systems.rigs.sway_rig import TRACKS, SwayRigLayout
 
@@ -232,8 +232,12 @@ def estimate_sway(stamps, tracks: Mapping[str, np.ndarray], frequency: float, se
         fits[name] = fit_sine(stamps, tracks[name], f, name=f"sway track {name!r}", **kw)
     w = 2 * math.pi * f
     T = 1.0 / f
+    # Frames with every marker found (the held bars' refits leave out a few near their step edges).
+    n = int(min(v.n for v in fits.values()))
     held = _fit_held_bars(stamps, tracks, fits, time_phase, {"command": h_c, "reported": h_r}, kw) \
-        if held_bars else None
+        if held_bars else {}
+    c_cmd, e_cmd = held.get("command", (0.0, 0.0))
+    c_rep, e_rep = held.get("reported", (0.0, 0.0))
     D = {k: v.delay for k, v in fits.items()}
     L = float(wrap(D["time"] + time_phase / w - cam.value, T, -T / 4))
     n_frames = stamps.size
@@ -243,14 +247,14 @@ def estimate_sway(stamps, tracks: Mapping[str, np.ndarray], frequency: float, se
                          f"earlier than t_camera = {cam.value * 1e3:.2f} ms allows. Is t_camera that of the camera "
                          f"that filmed the sway, and time_phase the time bar's phase?")
     t_motion = float(wrap(D["tip"] - D["command"] + h_c / 2 + L, T, -T / 4))
-    tm_se = delay_combination_se([(1, fits["tip"]), (-1, fits["command"]), (1, fits["time"])], n_frames,
-                                 cam.uncertainty, exclude=held)
+    # A modelled held bar's delay follows the time bar's (its step edges), by c.
+    tm_se = delay_combination_se([(1, fits["tip"]), (-1, fits["command"]), (1 - c_cmd, fits["time"])], n_frames,
+                                 cam.uncertainty, extra=-e_cmd + np.zeros(n_frames))
     t_p = float(wrap(D["reported"] - D["tip"] - L - h_r / 2, T, -T / 4))
-    tp_se = delay_combination_se([(1, fits["reported"]), (-1, fits["tip"]), (-1, fits["time"])], n_frames,
-                                 cam.uncertainty, exclude=held)
+    tp_se = delay_combination_se([(1, fits["reported"]), (-1, fits["tip"]), (c_rep - 1, fits["time"])], n_frames,
+                                 cam.uncertainty, extra=e_rep + np.zeros(n_frames))
     tau = tau_from_phase(w * t_motion, w, servo_period, "sway: arm tip")
     tau_se = propagate(lambda x: tau_from_phase(w * x, w, servo_period, "sway: arm tip"), t_motion, tm_se)
-    n = int(min(v.n for v in fits.values()))
     res = max(v.residual for v in fits.values())
     mk = lambda name, v, s, how: Estimate(name, v, s, n, res, "px", how)  # noqa: E731
     return SwayEstimate(
@@ -261,22 +265,40 @@ def estimate_sway(stamps, tracks: Mapping[str, np.ndarray], frequency: float, se
         ramp_lag=ramp_lag(tau, servo_period), frequency=f, fits=fits)
 
 
-def _fit_held_bars(stamps, tracks, fits, time_phase, holds, kw) -> np.ndarray:
+def _fit_held_bars(stamps, tracks, fits, time_phase, holds, kw) -> dict:
     """Refit the held bars with their staircase's deterministic part removed
-    (``staircase.held_part``; ``fits`` updated in place). Returns the frames
-    whose step is ambiguous, to leave out of the noise estimate."""
+    and the frames whose step is ambiguous left out (``staircase.held_part``;
+    ``fits`` updated in place).
+
+    Returns ``{name: (c_edge, per_frame)}``: the refitted delay's dependence
+    on the time bar's delay (through the step edges) and, per frame, its
+    linearised error through the camera clock (from the stamp's residual to
+    the clock). Empty if the edges are too uncertain to model (then the
+    staircase stays in the residuals: conservative)."""
     time = fits["time"]
     w = 2 * math.pi * time.frequency
-    clock = exposure_clock(stamps)
-    # The edges' position comes from the time bar's delay; the clock's line
-    # adds its own error (~ its residual / sqrt(N), most at the ends).
-    clock_se = 2 * float(np.std(stamps - clock)) / math.sqrt(stamps.size)
+    clock, slots = exposure_clock(stamps)
+    n = stamps.size
+    dof = n - 2 if slots is not None else n
+    stamp_err = (stamps - clock) * math.sqrt(n / max(dof, 1))
+    # The clock's own error (a line through n stamps) moves the edges too.
+    clock_se = 2 * float(np.sqrt(np.mean(stamp_err ** 2))) / math.sqrt(n)
     edge, edge_se = time.delay + time_phase / w, math.hypot(time.delay_se, clock_se)
-    ambiguous = np.zeros(stamps.size, dtype=bool)
+    if any(EDGE_SIGMAS * edge_se > hold / 4 for hold in holds.values()):
+        return {}
+    out = {}
     for name, hold in holds.items():
-        part, amb = held_part(fits[name], stamps, clock, edge, edge_se, hold)
+        idx = fits[name].sample_index
+        part, amb, d_edge, d_clock = held_part(fits[name], stamps, clock, edge, edge_se, hold)
         x = np.array(tracks[name], dtype=float)
-        x[fits[name].sample_index] -= part
-        fits[name] = fit_sine(stamps, x, time.frequency, name=f"sway track {name!r}", **kw)
-        ambiguous[fits[name].sample_index] |= amb
-    return ambiguous
+        x[idx] -= part
+        x[idx[amb]] = np.nan
+        fit = fit_sine(stamps, x, time.frequency, name=f"sway track {name!r}", **kw)
+        keep = ~amb
+        # x_c = x - part: the delay moves by -influence . d part.
+        c_edge = -float(fit.delay_influence @ d_edge[keep])
+        u = np.zeros(n)
+        u[idx[keep]] = -fit.delay_influence * d_clock[keep]
+        fits[name] = fit
+        out[name] = (c_edge, through_clock(u, slots) * stamp_err)
+    return out
