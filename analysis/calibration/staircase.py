@@ -14,11 +14,15 @@ averages out much faster than noise), and it adds a little to the scatter.
 with the step edges placed by the time bar (in stamp time they are at ``k h +
 L + t_camera = k h + D_time + phi0 / w``, which needs no ``t_camera``) and the
 exposures on the camera's regular clock (``exposure_clock``: stamp jitter is
-a host-side error; the exposures themselves are regular). The sway subtracts
-it and refits, and leaves out of the noise estimate the frames whose step is
-ambiguous (within a margin of an edge, from the edges' own standard error):
-a frame put on the wrong step there has a residual of a whole step, which is
-an error of the model's edge, not noise that scatters the estimate.
+a host-side error; the exposures themselves are regular). The sway
+(``estimate_sway``) subtracts it, leaves out the frames whose step is
+ambiguous (within ``EDGE_SIGMAS`` standard errors of an edge: a frame put on
+the wrong step has an error of a whole step), and refits. The refitted
+delay then depends on where the edges were put -- it follows the time bar's
+delay by ``c_edge = -influence . d_edge`` (close to 1: the steps' middles move
+with the edges), so in t_motion and t_proprio, which subtract the time bar's
+delay, its error mostly cancels -- and on the clock (a line through the
+stamps), both of which the sway carries into its standard errors.
 """
 
 from __future__ import annotations

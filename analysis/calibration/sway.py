@@ -49,6 +49,14 @@ stamp jitter, which cancels in their differences (taking the fits as
 independent overstated the errors of t_motion, t_proprio and tau about 2.2x
 when jitter dominates), combined with the standard error of ``t_camera``
 (an independent measurement).
+
+Held bars (``held_bars``, the rig's screen): what separates a staircase from
+the smooth curve ``h/2`` late is not noise but a sawtooth of each frame's
+step phase, known from the time bar's edges and the camera's clock; counted
+as noise it made the errors of t_motion, t_proprio and tau ~2.4x their
+scatter. It is removed before the command and reported bars are refitted
+(``staircase``); the refits follow the time bar through the edges, which the
+combinations' errors include (and which makes them ~20 % more precise).
 """
 
 from __future__ import annotations
@@ -236,11 +244,10 @@ def estimate_sway(stamps, tracks: Mapping[str, np.ndarray], frequency: float, se
     n = int(min(v.n for v in fits.values()))
     held = _fit_held_bars(stamps, tracks, fits, time_phase, {"command": h_c, "reported": h_r}, kw) \
         if held_bars else {}
-    c_cmd, e_cmd = held.get("command", (0.0, 0.0))
-    c_rep, e_rep = held.get("reported", (0.0, 0.0))
+    n_frames, unheld = stamps.size, (0.0, np.zeros(stamps.size))
+    (c_cmd, e_cmd), (c_rep, e_rep) = held.get("command", unheld), held.get("reported", unheld)
     D = {k: v.delay for k, v in fits.items()}
     L = float(wrap(D["time"] + time_phase / w - cam.value, T, -T / 4))
-    n_frames = stamps.size
     L_se = delay_combination_se([(1, fits["time"])], n_frames, cam.uncertainty)
     if L < -max(3 * L_se, 1e-3):
         raise ValueError(f"sway: the screen latency comes out negative ({L * 1e3:.2f} ms): the time bar is seen "
@@ -249,10 +256,10 @@ def estimate_sway(stamps, tracks: Mapping[str, np.ndarray], frequency: float, se
     t_motion = float(wrap(D["tip"] - D["command"] + h_c / 2 + L, T, -T / 4))
     # A modelled held bar's delay follows the time bar's (its step edges), by c.
     tm_se = delay_combination_se([(1, fits["tip"]), (-1, fits["command"]), (1 - c_cmd, fits["time"])], n_frames,
-                                 cam.uncertainty, extra=-e_cmd + np.zeros(n_frames))
+                                 cam.uncertainty, extra=-e_cmd)
     t_p = float(wrap(D["reported"] - D["tip"] - L - h_r / 2, T, -T / 4))
     tp_se = delay_combination_se([(1, fits["reported"]), (-1, fits["tip"]), (c_rep - 1, fits["time"])], n_frames,
-                                 cam.uncertainty, extra=e_rep + np.zeros(n_frames))
+                                 cam.uncertainty, extra=e_rep)
     tau = tau_from_phase(w * t_motion, w, servo_period, "sway: arm tip")
     tau_se = propagate(lambda x: tau_from_phase(w * x, w, servo_period, "sway: arm tip"), t_motion, tm_se)
     res = max(v.residual for v in fits.values())
