@@ -3,11 +3,14 @@
 import math
 
 import numpy as np
+import pytest
 
 from rtvla.analysis.calibration.estimate import fit_sine
+from rtvla.analysis.calibration.se_check import F, H, TRUTH, synthetic_sway
 from rtvla.analysis.calibration.staircase import EDGE_SIGMAS, exposure_clock, held_part, through_clock
+from rtvla.analysis.calibration.sway import estimate_sway
 
-H, F, FPS = 0.004, 0.5, 119.88
+FPS = 119.88
 
 
 def test_the_camera_clock_is_recovered_through_stamp_jitter_and_dropped_frames():
@@ -56,3 +59,22 @@ def test_the_staircase_part_is_what_separates_the_held_bar_from_the_smooth_curve
     assert np.allclose(((part2 - part) / step)[~ambiguous], d_edge[~ambiguous], rtol=1e-3, atol=1.0)
     part3 = held_part(fit, t, t + step, edge, 1e-5, H)[0]
     assert np.allclose(((part3 - part) / step)[~ambiguous], d_clock[~ambiguous], rtol=1e-3, atol=1.0)
+
+
+def test_a_camera_locked_to_the_servo_is_measured_with_the_staircase_modelled():
+    """At 125 fps (8 ms = 2 servo periods) every frame sees its step at the
+    same phase, so the staircase does not average out: as smooth bars t_motion
+    is off by up to h/2 (1.7 ms here) while reporting ~20 us; modelled, it is
+    within 3 of its standard errors."""
+    cam = TRUTH["t_camera"]
+    stamps, tracks = synthetic_sway(0, True, fps=125.0)
+    raw = estimate_sway(stamps, tracks, F, H, cam, held_bars=False)
+    assert abs(raw.t_motion.value - TRUTH["t_motion"]) > 1e-3 > 30 * raw.t_motion.uncertainty
+    e = estimate_sway(stamps, tracks, F, H, cam)
+    for k in ("t_motion", "t_proprio", "tau"):
+        est = getattr(e, k)
+        assert abs(est.value - TRUTH[k]) < 3 * est.uncertainty, (k, est, TRUTH[k])
+    # When the frames sit on the step edges, which step they show is unknown: an error, not a guess.
+    stamps, tracks = synthetic_sway(62, True, fps=125.0)
+    with pytest.raises(ValueError, match="track 'command': 900 of 900 frames are exposed within .* step edge"):
+        estimate_sway(stamps, tracks, F, H, cam)

@@ -297,6 +297,11 @@ def _fit_held_bars(stamps, tracks, fits, time_phase, holds, kw) -> dict:
     for name, hold in holds.items():
         idx = fits[name].sample_index
         part, amb, d_edge, d_clock = held_part(fits[name], stamps, clock, edge, edge_se, hold)
+        if amb.mean() > 0.5:
+            raise ValueError(f"sway: track {name!r}: {int(amb.sum())} of {amb.size} frames are exposed within "
+                             f"{EDGE_SIGMAS * edge_se * 1e6:.0f} us of a step edge of the held bar, which step they "
+                             f"show is ambiguous (is the camera locked to the {hold * 1e3:g} ms servo? film at a "
+                             f"frame period that is not a multiple of it, or pass held_bars=False)")
         x = np.array(tracks[name], dtype=float)
         x[idx] -= part
         x[idx[amb]] = np.nan
