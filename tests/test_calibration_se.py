@@ -18,7 +18,8 @@ On the rig's screen (held bars, a 4 ms staircase) the same 6 % holds with the
 staircase modelled (``held_bars``, ``staircase.py``); at N = 2,000 the ratios
 are 1.008, 0.983, 1.007, 1.007 (``se_check``). Both ways of getting it wrong
 fail it: the staircase counted as noise gives 2.3-2.5, and the model without
-the held bars' dependence on the time bar's edges (the ``c_edge`` term) 1.2.
+the held bars' dependence on the time bar's edges (the ``c_edge`` term) 1.2
+(over 400 films).
 """
 
 from rtvla.analysis.calibration.se_check import se_versus_scatter
