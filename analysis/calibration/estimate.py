@@ -264,7 +264,7 @@ def combine_se(*terms: float) -> float:
 
 
 def delay_combination_se(fits: list[tuple[float, SineFit]], num_samples: int, *independent: float,
-                         residuals: dict | None = None) -> float:
+                         residuals: dict | None = None, extra: np.ndarray | None = None) -> float:
     """Standard error of ``sum(sign * fit.delay)`` over fits of the *same*
     samples (tracks of one film, all against the same frame stamps), combined
     with ``independent`` standard errors.
@@ -279,9 +279,13 @@ def delay_combination_se(fits: list[tuple[float, SineFit]], num_samples: int, *i
     which are independent of each other); for one fit it is its ``delay_se``
     to within the scatter of the residuals. ``num_samples``: how many samples
     (frames) the fits were given; ``residuals``: residuals to use instead of a
-    fit's own, by fit name (a fit's residuals with a known deterministic part removed)."""
+    fit's own, by fit name (a fit's residuals with a known deterministic part removed);
+    ``extra``: (num_samples,) further linearised errors of the combination per
+    sample, added to each sample's term (an error that reaches it another way)."""
     total = np.zeros(int(num_samples))
     residuals = residuals or {}
     for sign, fit in fits:
         total[fit.sample_index] += sign * fit.delay_influence * residuals.get(fit.name, fit.residuals)
+    if extra is not None:
+        total += extra
     return combine_se(math.sqrt(float(total @ total)), *independent)

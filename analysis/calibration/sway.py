@@ -49,6 +49,14 @@ stamp jitter, which cancels in their differences (taking the fits as
 independent overstated the errors of t_motion, t_proprio and tau about 2.2x
 when jitter dominates), combined with the standard error of ``t_camera``
 (an independent measurement).
+
+Held bars (``held_bars``, the rig's screen): what separates a staircase from
+the smooth curve ``h/2`` late is not noise but a sawtooth of each frame's
+step phase, known from the time bar's edges and the camera's clock; counted
+as noise it made the errors of t_motion, t_proprio and tau ~2.4x their
+scatter. It is removed before the command and reported bars are refitted
+(``staircase``); the refits follow the time bar through the edges, which the
+combinations' errors include (and which makes them ~20 % more precise).
 """
 
 from __future__ import annotations
@@ -61,6 +69,7 @@ import numpy as np
 
 from rtvla.analysis.calibration.estimate import Estimate, SineFit, check_times, delay_combination_se, fit_sine, wrap
 from rtvla.analysis.calibration.lag_model import propagate, tau_from_phase
+from rtvla.analysis.calibration.staircase import EDGE_SIGMAS, exposure_clock, held_part, through_clock
 from rtvla.models.servo.lag import ramp_lag
 from rtvla.systems.rigs.sway_rig import TRACKS, SwayRigLayout
 
@@ -184,7 +193,8 @@ class SwayEstimate:
 def estimate_sway(stamps, tracks: Mapping[str, np.ndarray], frequency: float, servo_period: float,
                   t_camera: Union[Estimate, float], *, time_phase: float = 0.0,
                   command_hold: Optional[float] = None, reading_hold: Optional[float] = None,
-                  harmonics: int = 3, fit_frequency: bool = False, min_frames: int = MIN_FRAMES) -> SwayEstimate:
+                  harmonics: int = 3, fit_frequency: bool = False, held_bars: bool = True,
+                  min_frames: int = MIN_FRAMES) -> SwayEstimate:
     """Screen latency, t_proprio, t_motion and tau from the four tracks.
 
     Args:
@@ -200,6 +210,10 @@ def estimate_sway(stamps, tracks: Mapping[str, np.ndarray], frequency: float, se
             reading (s); default ``servo_period``.
         harmonics: harmonics fitted per track.
         fit_frequency: refine f on the time bar (a camera clock at another rate).
+        held_bars: the command and reported bars are staircases (each value
+            held from its servo tick ``k h`` plus L, as on the rig's screen):
+            their deterministic staircase is modelled (``staircase``). False:
+            a screen that shows them smooth, ``h / 2`` late.
         min_frames: fewest frames accepted.
     """
     stamps = check_times(stamps, "sway frames: stamp")
@@ -226,23 +240,28 @@ def estimate_sway(stamps, tracks: Mapping[str, np.ndarray], frequency: float, se
         fits[name] = fit_sine(stamps, tracks[name], f, name=f"sway track {name!r}", **kw)
     w = 2 * math.pi * f
     T = 1.0 / f
+    # Frames with every marker found (the held bars' refits leave out a few near their step edges).
+    n = int(min(v.n for v in fits.values()))
+    held = _fit_held_bars(stamps, tracks, fits, time_phase, {"command": h_c, "reported": h_r}, kw) \
+        if held_bars else {}
+    n_frames, unheld = stamps.size, (0.0, np.zeros(stamps.size))
+    (c_cmd, e_cmd), (c_rep, e_rep) = held.get("command", unheld), held.get("reported", unheld)
     D = {k: v.delay for k, v in fits.items()}
     L = float(wrap(D["time"] + time_phase / w - cam.value, T, -T / 4))
-    n_frames = stamps.size
     L_se = delay_combination_se([(1, fits["time"])], n_frames, cam.uncertainty)
     if L < -max(3 * L_se, 1e-3):
         raise ValueError(f"sway: the screen latency comes out negative ({L * 1e3:.2f} ms): the time bar is seen "
                          f"earlier than t_camera = {cam.value * 1e3:.2f} ms allows. Is t_camera that of the camera "
                          f"that filmed the sway, and time_phase the time bar's phase?")
     t_motion = float(wrap(D["tip"] - D["command"] + h_c / 2 + L, T, -T / 4))
-    tm_se = delay_combination_se([(1, fits["tip"]), (-1, fits["command"]), (1, fits["time"])], n_frames,
-                                 cam.uncertainty)
+    # A modelled held bar's delay follows the time bar's (its step edges), by c.
+    tm_se = delay_combination_se([(1, fits["tip"]), (-1, fits["command"]), (1 - c_cmd, fits["time"])], n_frames,
+                                 cam.uncertainty, extra=-e_cmd)
     t_p = float(wrap(D["reported"] - D["tip"] - L - h_r / 2, T, -T / 4))
-    tp_se = delay_combination_se([(1, fits["reported"]), (-1, fits["tip"]), (-1, fits["time"])], n_frames,
-                                 cam.uncertainty)
+    tp_se = delay_combination_se([(1, fits["reported"]), (-1, fits["tip"]), (c_rep - 1, fits["time"])], n_frames,
+                                 cam.uncertainty, extra=e_rep)
     tau = tau_from_phase(w * t_motion, w, servo_period, "sway: arm tip")
     tau_se = propagate(lambda x: tau_from_phase(w * x, w, servo_period, "sway: arm tip"), t_motion, tm_se)
-    n = int(min(v.n for v in fits.values()))
     res = max(v.residual for v in fits.values())
     mk = lambda name, v, s, how: Estimate(name, v, s, n, res, "px", how)  # noqa: E731
     return SwayEstimate(
@@ -251,3 +270,47 @@ def estimate_sway(stamps, tracks: Mapping[str, np.ndarray], frequency: float, se
         t_motion=mk("t_motion", t_motion, tm_se, f"tip behind the command bar at {f:g} Hz (phase delay)"),
         tau=mk("tau", tau, tau_se, f"first-order lag (step {servo_period:g} s) with the tip's phase at {f:g} Hz"),
         ramp_lag=ramp_lag(tau, servo_period), frequency=f, fits=fits)
+
+
+def _fit_held_bars(stamps, tracks, fits, time_phase, holds, kw) -> dict:
+    """Refit the held bars with their staircase's deterministic part removed
+    and the frames whose step is ambiguous left out (``staircase.held_part``;
+    ``fits`` updated in place).
+
+    Returns ``{name: (c_edge, per_frame)}``: the refitted delay's dependence
+    on the time bar's delay (through the step edges) and, per frame, its
+    linearised error through the camera clock (from the stamp's residual to
+    the clock). Empty if the edges are too uncertain to model (then the
+    staircase stays in the residuals: conservative)."""
+    time = fits["time"]
+    w = 2 * math.pi * time.frequency
+    clock, slots = exposure_clock(stamps)
+    n = stamps.size
+    dof = n - 2 if slots is not None else n
+    stamp_err = (stamps - clock) * math.sqrt(n / max(dof, 1))
+    # The clock's own error (a line through n stamps) moves the edges too.
+    clock_se = 2 * float(np.sqrt(np.mean(stamp_err ** 2))) / math.sqrt(n)
+    edge, edge_se = time.delay + time_phase / w, math.hypot(time.delay_se, clock_se)
+    if any(EDGE_SIGMAS * edge_se > hold / 4 for hold in holds.values()):
+        return {}
+    out = {}
+    for name, hold in holds.items():
+        idx = fits[name].sample_index
+        part, amb, d_edge, d_clock = held_part(fits[name], stamps, clock, edge, edge_se, hold)
+        if amb.mean() > 0.5:
+            raise ValueError(f"sway: track {name!r}: {int(amb.sum())} of {amb.size} frames are exposed within "
+                             f"{EDGE_SIGMAS * edge_se * 1e6:.0f} us of a step edge of the held bar, which step they "
+                             f"show is ambiguous (is the camera locked to the {hold * 1e3:g} ms servo? film at a "
+                             f"frame period that is not a multiple of it, or pass held_bars=False)")
+        x = np.array(tracks[name], dtype=float)
+        x[idx] -= part
+        x[idx[amb]] = np.nan
+        fit = fit_sine(stamps, x, time.frequency, name=f"sway track {name!r}", **kw)
+        keep = ~amb
+        # x_c = x - part: the delay moves by -influence . d part.
+        c_edge = -float(fit.delay_influence @ d_edge[keep])
+        u = np.zeros(n)
+        u[idx[keep]] = -fit.delay_influence * d_clock[keep]
+        fits[name] = fit
+        out[name] = (c_edge, through_clock(u, slots) * stamp_err)
+    return out
