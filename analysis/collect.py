@@ -32,12 +32,14 @@ the same folder is refused):
 - ``day<d>/episodes.parquet``: the day's rows, plus ``day``, ``episode``,
   ``target`` (s), ``beat_target`` (bool).
 - ``day<d>/labels.parquet``: the day's dataset, one row per chunk:
-  ``speed_dataset``'s columns (``factor`` is the label: the factor the chunk
-  ran at, the model's prediction times the throttle, capped; the ``f_*``
-  features, ``feature_version``), then ``day``, ``episode``, ``base``
-  (the day's base model's prediction for the chunk), ``throttle`` =
-  ``factor / base`` (what the person added), ``dropped`` (in a failure
-  window: not trained on), ``phase`` (the step the chunk started in, for
+  ``speed_dataset``'s columns (``factor`` is the label: the slowest factor
+  of the chunks requested within ``label_window`` after it,
+  ``rtvla.models.speed.labels.lookahead_min``; the ``f_*`` features,
+  ``feature_version``), then ``factor_run`` (the factor the chunk itself ran
+  at: the model's prediction times the throttle, capped), ``day``,
+  ``episode``, ``base`` (the day's base model's prediction for the chunk),
+  ``throttle`` = ``factor_run / base`` (what the person added), ``dropped``
+  (in a failure window: not trained on), ``phase`` (the step the chunk started in, for
   analysis only: never a feature).
 - ``models/day<d>.pt``: the regression trained on days 0..d (its file holds
   the training configuration, the days, the rows and the command).
@@ -67,6 +69,7 @@ from rtvla.analysis.speed_dataset import FEATURE_COLUMNS, record_episode
 from rtvla.analysis.sweep import _atomic_write, rows_table
 from rtvla.diagrams.logs import json_safe
 from rtvla.models.operator import OperatorMemory, daily_target, learn
+from rtvla.models.speed.labels import lookahead_min
 from rtvla.models.speed.load import load_speed_model
 from rtvla.models.speed.regression import RegressionConfig, train
 from rtvla.models.tasks import get_task
@@ -77,6 +80,11 @@ DAY_COLUMNS = ("day", "episodes", "completed", "successes", "interventions_per_e
                "median_episode_time", "target", "beat_target", "mean_factor", "mean_throttle", "labels",
                "labels_dropped", "train_rows", "train_loss")
 CONFIG_VERSION = 1
+# The label look-ahead (s): a chunk's own execution, about one request
+# period (0.15 s on the default policy): the chunk and the one after it.
+# Adding the operator's reaction time (0.45 s) slowed every step, not only
+# the ends of fast ones (docs/results/speed_learning.md).
+LABEL_WINDOW = 0.15
 
 
 def _number(v) -> float:
@@ -120,6 +128,9 @@ class CollectConfig:
         cap: ``speed.cap``, the absolute cap (x demonstration).
         bound: ``throttle.bound``, the throttle's range relative to the model.
         window_before, window_after: the failure window (s, robot time).
+        label_window: s, robot time: a chunk's label is the slowest factor
+            of the chunks requested within this much after it
+            (``lookahead_min``); 0: its own factor.
         epochs: the regression's training epochs (``RegressionConfig.epochs``).
         train_seed: the regression's seed.
         overrides: YAML text (a mapping) on top of ``FULL_CHAIN`` for every
@@ -139,6 +150,7 @@ class CollectConfig:
     epochs: int = 400
     train_seed: int = 0
     overrides: str = ""
+    label_window: float = LABEL_WINDOW
 
     def __post_init__(self):
         object.__setattr__(self, "task", resolve_task(self.task)[0])
@@ -156,6 +168,7 @@ class CollectConfig:
         if not (math.isfinite(self.bound) and self.bound > 1):
             raise RolloutError(f"collect: bound must be a finite number > 1, got {self.bound!r}")
         failure_window_mask([], [], self.window_before, self.window_after)
+        lookahead_min([], [], self.label_window)
         # Bad overrides fail here, naming the field, before anything runs.
         build_scenario(episode_spec(self, 0, 0, OperatorMemory.fresh(len(get_task(self.task).phases)), None))
 
@@ -194,6 +207,7 @@ class Collection:
         mine = {"config_version": CONFIG_VERSION, **dataclasses.asdict(cfg)}
         if manifest.is_file():
             theirs = json.loads(manifest.read_text())
+            theirs.setdefault("label_window", 0.0)  # folders from before the look-ahead: labels as they ran
             if theirs != mine:
                 diff = sorted(k for k in set(mine) | set(theirs) if mine.get(k) != theirs.get(k))
                 if diff != ["days"]:  # more days on the same collection is a resume
@@ -209,6 +223,7 @@ class Collection:
             raise RolloutError(f"{str(out)!r} is not a collection (no collect.json): rtvla collect --out {out}")
         settings = json.loads(manifest.read_text())
         settings.pop("config_version", None)
+        settings.setdefault("label_window", 0.0)
         self = cls.__new__(cls)
         self.cfg, self.out, self.progress, self.max_tasks_per_child = CollectConfig(**settings), Path(out), False, 4
         return self
@@ -316,11 +331,14 @@ class Collection:
             if not row["completed"]:  # it ended unfinished: what led there is no speed to learn either
                 fails.append(_number(row["duration"]))
             chunks["day"], chunks["episode"] = day, r["episode"]
+            chunks = chunks.sort_values("t_request", kind="stable").reset_index(drop=True)
             chunks["dropped"] = failure_window_mask(chunks["t_answer"], fails, cfg.window_before, cfg.window_after)
+            chunks["factor_run"] = chunks["factor"]
+            chunks["factor"] = lookahead_min(chunks["t_request"], chunks["factor_run"], cfg.label_window)
             labels.append(chunks)
         labels = pd.concat(labels, ignore_index=True)
         labels["base"] = base_prediction(model, labels[list(FEATURE_COLUMNS)].to_numpy(), cfg.base_speed, cfg.cap)
-        labels["throttle"] = labels["factor"] / labels["base"]
+        labels["throttle"] = labels["factor_run"] / labels["base"]
         labels["phase"] = [task.phases[task.phase_at(s)].name for s in labels["s_start"]]
         labels.to_parquet(self.day_dir(day) / "labels.parquet", index=False)
 
@@ -352,7 +370,8 @@ class Collection:
                         "mean_episode_time": float(done["episode_time"].mean()) if len(done) else math.nan,
                         "median_episode_time": float(done["episode_time"].median()) if len(done) else math.nan,
                         "target": float(rows["target"].iloc[0]), "beat_target": int(rows["beat_target"].sum()),
-                        "mean_factor": float(labels["factor"].mean()),
+                        "mean_factor": float(labels["factor_run"].mean() if "factor_run" in labels
+                                             else labels["factor"].mean()),
                         "mean_throttle": float(labels["throttle"].mean()), "labels": len(labels),
                         "labels_dropped": int(labels["dropped"].sum()), "train_rows": int(training["rows"]),
                         "train_loss": float(training.get("final_loss", math.nan))})

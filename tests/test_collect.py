@@ -12,6 +12,7 @@ from rtvla.analysis.rollout import RolloutError, build_scenario
 from rtvla.analysis.speed_dataset import FEATURE_COLUMNS
 from rtvla.cli import main
 from rtvla.models.operator import OperatorMemory
+from rtvla.models.speed.labels import lookahead_min
 from rtvla.models.speed.load import load_speed_model
 
 
@@ -59,9 +60,11 @@ def test_a_short_collection_trains_each_day_deploys_it_and_resumes(tmp_path):
     assert main(args + ["--days", "1"]) == 0
     first = (out / "day0" / "episodes" / "000.json").read_text()
     labels = pd.read_parquet(out / "day0" / "labels.parquet")
-    assert {"factor", "base", "throttle", "dropped", "phase", "day", "episode"} <= set(labels.columns)
+    assert {"factor", "factor_run", "base", "throttle", "dropped", "phase", "day", "episode"} <= set(labels.columns)
     assert set(FEATURE_COLUMNS) <= set(labels.columns) and len(labels) >= 3
-    assert np.allclose(labels["base"], 1.0) and np.allclose(labels["factor"], labels["throttle"])
+    assert np.allclose(labels["base"], 1.0) and np.allclose(labels["factor_run"], labels["throttle"])
+    # The label: the slowest factor within the default look-ahead after each chunk.
+    np.testing.assert_allclose(labels["factor"], lookahead_min(labels["t_request"], labels["factor_run"], 0.15))
     # The episode ended unfinished at 3 s: its last 1.5 s of labels are dropped.
     assert labels["dropped"].tolist() == (labels["t_answer"] >= 1.5).tolist()
     # One more day on the same folder: day 0 is not run again; day 1 runs on day 0's model.
@@ -81,3 +84,15 @@ def test_a_short_collection_trains_each_day_deploys_it_and_resumes(tmp_path):
     assert list(curve.columns) == list(DAY_COLUMNS) and curve["day"].tolist() == [0, 1]
     # Another configuration on the same folder is refused.
     assert main(["collect", "--task", "latch", "--episodes", "2", "--days", "1", "--quiet", "--out", str(out)]) == 2
+
+
+def test_a_folder_from_before_the_label_look_ahead_resumes_only_as_it_was_made(tmp_path):
+    from rtvla.analysis.collect import CONFIG_VERSION, Collection
+    import dataclasses
+    old = dataclasses.asdict(CollectConfig("latch", days=2, episodes=1))
+    old.pop("label_window")  # written before the field existed: its labels were the factors as run
+    (tmp_path / "collect.json").write_text(json.dumps({"config_version": CONFIG_VERSION, **old}))
+    assert Collection.read(tmp_path).cfg.label_window == 0.0
+    Collection(CollectConfig("latch", days=3, episodes=1, label_window=0.0), tmp_path, progress=False)
+    with pytest.raises(RolloutError, match="label_window"):
+        Collection(CollectConfig("latch", days=3, episodes=1), tmp_path, progress=False)

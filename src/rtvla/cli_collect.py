@@ -13,7 +13,8 @@ def _collect(args) -> int:
     cfg = CollectConfig(task=args.task, days=args.days, episodes=args.episodes, plant=args.plant,
                         base_speed=args.base_speed, cap=args.cap, bound=args.bound,
                         window_before=args.window_before, window_after=args.window_after, epochs=args.epochs,
-                        train_seed=args.train_seed, overrides=args.set or "")
+                        train_seed=args.train_seed, overrides=args.set or "",
+                        label_window=args.label_window)
     output_folder(args.out)
     try:
         curve = Collection(cfg, args.out, progress=not args.quiet,
@@ -49,6 +50,9 @@ def add_parsers(sub) -> None:
                    help="throttle.bound: the throttle's range relative to the model (default 1.5)")
     c.add_argument("--window-before", type=float, default=1.5, help="labels dropped before a failure (s, 1.5)")
     c.add_argument("--window-after", type=float, default=0.5, help="labels dropped after a failure (s, 0.5)")
+    c.add_argument("--label-window", type=float, default=0.15, metavar="S",
+                   help="a chunk's label is the slowest factor of the chunks requested within S s after it "
+                        "(its own execution; default 0.15; 0: its own factor)")
     c.add_argument("--epochs", type=int, default=400, help="regression training epochs (default 400)")
     c.add_argument("--train-seed", type=int, default=0, help="regression seed (default 0)")
     c.add_argument("--set", metavar="YAML", default=None, help="overrides for every episode")
