@@ -8,7 +8,7 @@ mean speed factor the chunks ran at (the labels) beside the day's base
 model's mean prediction; with ``--eval SWEEP`` (repeatable; a ``rtvla sweep --grid
 speed.model=...`` over the day models on held-out seeds), a fourth panel:
 each day's model alone (no throttle) -- its success rate and the median
-cycle time of its successes. The numbers are the folders' ``days.csv``
+cycle time of its successes (the mean, from an ``rtvla evaluate`` table). The numbers are the folders' ``days.csv``
 (``rtvla.analysis.collect.Collection.learning_curve``); the script prints
 them and ends with one JSON line: ``{"<task>": {"days": N, "first_time": s,
 "last_time": s, "first_interventions": n, "last_interventions": n,
@@ -48,7 +48,14 @@ def base_means(folder, days: int) -> list:
 
 def eval_curve(sweep) -> pd.DataFrame:
     """Per task and day model: ``task, day, episodes, success_rate, median_cycle_time`` of a sweep over
-    ``speed.model`` (the models' names end in ``day<d>.pt``)."""
+    ``speed.model`` (the models' names end in ``day<d>.pt``), or of an ``rtvla evaluate`` table (a CSV
+    whose conditions ``learned:...day<d>`` are the day models; its mean cycle time is drawn)."""
+    if str(sweep).endswith(".csv"):
+        table = pd.read_csv(sweep)
+        table = table[table["condition"].str.match(r"^learned:.*day\d+$")].copy()
+        table["day"] = table["condition"].str.extract(r"day(\d+)$")[0].astype(int)
+        table["median_cycle_time"] = table["mean_cycle_time"]
+        return table[["task", "day", "episodes", "success_rate", "median_cycle_time"]].sort_values(["task", "day"])
     table = pd.read_csv(Path(sweep) / "summary.csv")
     if "speed.model" not in table.columns:
         raise SystemExit(f"learning_curve_figure: {str(sweep)!r} is not a sweep over speed.model")
@@ -76,7 +83,7 @@ def plot(curves: dict, path, evals: pd.DataFrame | None = None) -> Path:
             for r in rows.itertuples():
                 ax.annotate(f"{r.success_rate:.0%}", (r.day, r.median_cycle_time), fontsize=7,
                             xytext=(0, 4), textcoords="offset points", ha="center")
-        ax.set_ylabel("median cycle time of successes (s)\n(success rate marked)")
+        ax.set_ylabel("cycle time of successes (s)\n(success rate marked)")
         seeds = "/".join(str(int(n)) for n in evals.groupby("task")["episodes"].max())
         ax.set_title(f"the model trained on days 0..day, alone, on {seeds} held-out seeds", fontsize=8)
     axes[0].set_ylabel("mean episode time (s)\n(with interventions' cost)")
@@ -96,8 +103,8 @@ def main(argv=None) -> int:
     a.add_argument("folders", nargs="+", help="rtvla collect --out folders")
     a.add_argument("--out", required=True, help="the PNG")
     a.add_argument("--eval", action="append", default=None, metavar="SWEEP",
-                   help="a sweep over the day models on held-out seeds (rtvla sweep --grid speed.model=...); "
-                        "repeatable, one per task")
+                   help="a sweep over the day models on held-out seeds (rtvla sweep --grid speed.model=...) "
+                        "or an rtvla evaluate table (CSV) of them; repeatable, one per task")
     args = a.parse_args(argv)
     evals = pd.concat([eval_curve(e) for e in args.eval], ignore_index=True) if args.eval else None
     if evals is not None:

@@ -6,8 +6,11 @@
   with the uniform factors for scale. ``episodes``: ``{task: folder}`` of
   ``rtvla simulate`` outputs (their ``chunks.parquet``).
 - ``speed_cycle_figure(table, out)``: per task, the demonstration's time,
-  the mean cycle time of uniform 1x, the best hand-made schedule and the
-  learned model (from an ``rtvla evaluate`` table), and ``human_time``.
+  the mean cycle time of uniform 1x, the best hand-made schedule, the
+  failure-rate model and the best throttle-trained model (each the row of
+  highest throughput of its kind in an ``rtvla evaluate`` table; throttle-
+  trained rows are named ``learned:...day<d>``, ``speed_goal.THROTTLE_PATTERN``),
+  and ``human_time``.
 
 Run: ``python -m rtvla.analysis.speed_figures --episodes latch=DIR,... --table T.csv --out docs/figures``
 """
@@ -22,6 +25,7 @@ import pandas as pd
 
 from rtvla.analysis.plotting import save_figure
 from rtvla.analysis.rollout import resolve_task
+from rtvla.analysis.speed_goal import THROTTLE_PATTERN
 from rtvla.models.tasks import get_task
 
 
@@ -60,28 +64,34 @@ def speed_cycle_figure(table: pd.DataFrame, out) -> Path:
 
     tasks = list(dict.fromkeys(table["task"]))
     fig, ax = plt.subplots(figsize=(9, 3.8))
-    width = 0.16
-    labels = ["demonstration", "uniform 1x", "best schedule", "learned", "human"]
+    width = 0.13
+    labels = ["demonstration", "uniform 1x", "best schedule", "failure-rate model", "throttle-trained model",
+              "human"]
     top = 0.0
+
+    def best(rows):
+        rows = rows.sort_values("throughput", ascending=False, kind="stable")
+        return rows["mean_cycle_time"].iloc[0] if len(rows) else np.nan
     for i, name in enumerate(tasks):
         t = get_task(name)
         rows = table[table["task"] == name].set_index("condition")
-        sched = rows[rows.index.str.startswith("schedule")]
-        learned = rows[rows.index.str.startswith("learned")]
+        throttle = rows.index.str.match(THROTTLE_PATTERN)
         vals = [t.demo_time,
                 rows["mean_cycle_time"].get("uniform:1", np.nan),
-                sched["mean_cycle_time"].iloc[0] if len(sched) else np.nan,
-                learned["mean_cycle_time"].iloc[0] if len(learned) else np.nan,
+                best(rows[rows.index.str.startswith("schedule")]),
+                best(rows[rows.index.str.startswith("learned") & ~throttle]),
+                best(rows[throttle]),
                 t.human_time]
         for j, v in enumerate(vals):
-            ax.bar(i + (j - 2) * width, v, width, color=f"C{j}", label=labels[j] if i == 0 else None)
+            x = i + (j - 2.5) * width
+            ax.bar(x, v, width, color=f"C{j}", label=labels[j] if i == 0 else None)
             if not np.isfinite(v):  # a condition with no success has no cycle time
-                ax.text(i + (j - 2) * width, 1.0, "no success", rotation=90, ha="center", va="bottom", fontsize=7)
+                ax.text(x, 1.0, "no success", rotation=90, ha="center", va="bottom", fontsize=7)
         top = max(top, np.nanmax(vals))
     ax.set_ylim(0, 1.3 * top)
     ax.set_xticks(range(len(tasks)), tasks)
     ax.set_ylabel("time (s; cycle times: mean of successes)")
-    ax.legend(fontsize=8, ncol=5, loc="upper left")
+    ax.legend(fontsize=7, ncol=3, loc="upper left")
     return save_figure(fig, Path(out))
 
 

@@ -1,0 +1,91 @@
+"""The learned-speed goal, per task, from ``rtvla evaluate`` tables.
+
+``python3 -m rtvla.analysis.speed_goal TABLE.csv [TABLE.csv ...] [--out CSV]``
+reads the tables (``rtvla.analysis.speed_eval.TABLE_COLUMNS``; several are
+concatenated) and, per task, compares the best throttle-trained row (the
+conditions named ``learned:...day<d>``: a collection's day model, highest
+throughput) with the goal:
+
+- ``cycle``: its mean cycle time <= ``CYCLE_GOAL`` x ``Task.human_time``;
+- ``throughput``: >= ``THROUGHPUT_GOAL`` x the best hand-made schedule's
+  (``schedule:*``, highest throughput) and above the failure-rate model's
+  (the other ``learned`` rows);
+- ``success``: its success rate at most ``SUCCESS_SLACK`` below uniform 1x's.
+
+It prints one row per task and goal (the values, the bound, met or not, the
+margin) and ends with one JSON line: ``{"<task>": {"model": condition,
+"cycle": bool, "throughput": bool, "success": bool}}``. A task without a
+throttle-trained, schedule or uniform:1 row is reported as missing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+
+import pandas as pd
+
+from rtvla.models.tasks import get_task
+
+CYCLE_GOAL = 0.9
+THROUGHPUT_GOAL = 1.1
+SUCCESS_SLACK = 0.02
+THROTTLE_PATTERN = r"^learned:.*day\d+$"
+
+
+def _best(rows: pd.DataFrame):
+    return None if rows.empty else rows.sort_values("throughput", ascending=False, kind="stable").iloc[0]
+
+
+def goal_rows(table: pd.DataFrame) -> pd.DataFrame:
+    """One row per task and goal: ``task, goal, model, value, bound, met, margin``."""
+    out = []
+    for task, rows in table.groupby("task", sort=False):
+        throttle = rows["condition"].str.match(THROTTLE_PATTERN)
+        model = _best(rows[throttle])
+        sched = _best(rows[rows["condition"].str.startswith("schedule:")])
+        failure_rate = _best(rows[rows["condition"].str.startswith("learned") & ~throttle])
+        uniform1 = rows[rows["condition"] == "uniform:1"]
+        if model is None or sched is None or uniform1.empty:
+            out.append({"task": task, "goal": "missing rows", "model": None, "value": math.nan,
+                        "bound": math.nan, "met": False, "margin": math.nan})
+            continue
+        human = get_task(task).human_time
+        fr = failure_rate["throughput"] if failure_rate is not None else -math.inf
+        bound_tp = max(THROUGHPUT_GOAL * sched["throughput"], fr)
+        bound_ok = float(uniform1["success_rate"].iloc[0]) - SUCCESS_SLACK
+        cycle = model["mean_cycle_time"]
+        for goal, value, bound, met in (
+                ("cycle (s) <= 0.9 human", cycle, CYCLE_GOAL * human, bool(cycle <= CYCLE_GOAL * human)),
+                ("throughput (/h) >= 1.1 schedule, > failure-rate", model["throughput"], bound_tp,
+                 bool(model["throughput"] >= THROUGHPUT_GOAL * sched["throughput"] and model["throughput"] > fr)),
+                ("success >= uniform 1x - 2 points", model["success_rate"], bound_ok,
+                 bool(model["success_rate"] >= bound_ok - 1e-12))):
+            margin = (bound - value) if goal.startswith("cycle") else (value - bound)
+            out.append({"task": task, "goal": goal, "model": model["condition"], "value": float(value),
+                        "bound": float(bound), "met": met, "margin": float(margin)})
+    return pd.DataFrame(out)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("tables", nargs="+", help="rtvla evaluate tables (CSV)")
+    ap.add_argument("--out", default=None, help="write the goal rows here (CSV)")
+    args = ap.parse_args(argv)
+    table = pd.concat([pd.read_csv(t) for t in args.tables], ignore_index=True)
+    rows = goal_rows(table)
+    print(rows.to_string(index=False, float_format=lambda v: f"{v:.3g}"))
+    if args.out:
+        rows.to_csv(args.out, index=False)
+        print(f"  wrote {args.out}")
+    head = {}
+    for task, r in rows.groupby("task", sort=False):
+        head[task] = {"model": r["model"].iloc[0], **{g.split(" ")[0]: bool(m) for g, m in zip(r["goal"], r["met"])}}
+    print(json.dumps(head))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
