@@ -31,6 +31,23 @@ def test_regression_training_is_deterministic_for_a_seed_and_learns():
     assert np.median(err) < 0.1 < np.median(np.abs(np.log(y) - np.log(y).mean()))
 
 
+def test_a_censored_label_only_costs_a_prediction_on_its_wrong_side():
+    x, y = data(n=200)
+    cfg = regression.RegressionConfig(epochs=200, seed=0)
+    # The same states twice: once at their factor, once at half of it -- the half marked as only a lower
+    # bound (the throttle at its top) does not pull the fit down; marked exact, it does.
+    xx, yy = np.vstack([x, x]), np.concatenate([y, 0.5 * y])
+    side = np.concatenate([np.zeros(len(y)), np.ones(len(y))])
+    censored = regression.train(xx, yy, cfg, censored=side)
+    exact = regression.train(xx, yy, cfg)
+    assert np.median(np.abs(np.log(censored.predict(x)) - np.log(y))) < 0.1
+    assert np.median(np.log(y) - np.log(exact.predict(x))) > 0.25  # halfway to the other labels (log 2 / 2)
+    upper = regression.train(xx, yy, cfg, censored=-side)  # at half, marked an upper bound: pulls down as exact
+    assert np.median(np.log(y) - np.log(upper.predict(x))) > 0.25
+    with pytest.raises(ValueError, match="censored"):
+        regression.train(x, y, cfg, censored=np.full(len(y), 2.0))
+
+
 def test_a_saved_model_loads_back_with_the_same_outputs_and_its_training(tmp_path):
     x, y = data()
     m = regression.train(x, y, regression.RegressionConfig(epochs=50))

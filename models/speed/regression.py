@@ -24,6 +24,7 @@ import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
+import torch
 
 from rtvla.models.speed.features import FEATURE_NAMES
 from rtvla.models.speed.mlp import NumpyMlp, SpeedMlp, fit, standardisation
@@ -85,8 +86,13 @@ class RegressionModel:
 
 
 def train(features, factors, config: RegressionConfig = RegressionConfig(), sample_weight=None,
-          progress: bool = False) -> RegressionModel:
-    """Fit a ``RegressionModel`` to ``factors`` (N,) (> 0) of ``features`` (N, F)."""
+          progress: bool = False, censored=None) -> RegressionModel:
+    """Fit a ``RegressionModel`` to ``factors`` (N,) (> 0) of ``features`` (N, F).
+
+    ``censored`` (N,) in {-1, 0, 1} or None (all 0): 1 where the label is only
+    a lower bound of the wanted factor (the throttle was at its top: the person
+    could not ask for more), -1 an upper bound (at its bottom); such a label
+    costs only a prediction on its wrong side."""
     x = _as_matrix(features)
     y = np.asarray(factors, float)
     if y.shape != (x.shape[0],) or not np.all(np.isfinite(y) & (y > 0)):
@@ -95,11 +101,18 @@ def train(features, factors, config: RegressionConfig = RegressionConfig(), samp
         sample_weight = np.asarray(sample_weight, float)
         if sample_weight.shape != y.shape or np.any(sample_weight < 0):
             raise ValueError("speed regression: sample_weight must be N numbers >= 0")
+    side = np.zeros(y.shape) if censored is None else np.asarray(censored, float)
+    if side.shape != y.shape or not np.all(np.isin(side, (-1.0, 0.0, 1.0))):
+        raise ValueError("speed regression: censored must be N values in {-1, 0, 1}")
     mean, std = standardisation(x)
     net = SpeedMlp(x.shape[1], config.hidden, mean, std, feature_mask(config.ignore))
+    side_t = torch.as_tensor(side, dtype=torch.float32)
 
     def loss(out, target, w):
-        err = (out - target) ** 2
+        d = out - target
+        # A lower bound (1) is only wrong below it, an upper bound (-1) only above it.
+        d = torch.where(side_t > 0, torch.clamp(d, max=0.0), torch.where(side_t < 0, torch.clamp(d, min=0.0), d))
+        err = d ** 2
         return err.mean() if w is None else (w * err).sum() / w.sum()
     history = fit(net, x, np.log(y), loss, config.epochs, config.lr, config.weight_decay, config.seed,
                   sample_weight, progress)
