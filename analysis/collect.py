@@ -41,7 +41,8 @@ the same folder is refused):
   ``throttle`` = ``factor_run / base`` (what the person added), ``dropped``
   (in a failure window: not trained on), ``phase`` (the step the chunk started in, for
   analysis only: never a feature).
-- ``models/day<d>.pt``: the regression trained on days 0..d (its file holds
+- ``models/day<d>.pt``: the regression trained on days 0..d (or the last
+  ``train_days`` of them; its file holds
   the training configuration, the days, the rows and the command).
 - ``days.csv``: the learning curve, one row per finished day
   (``DAY_COLUMNS``).
@@ -128,6 +129,8 @@ class CollectConfig:
         cap: ``speed.cap``, the absolute cap (x demonstration).
         bound: ``throttle.bound``, the throttle's range relative to the model.
         window_before, window_after: the failure window (s, robot time).
+        train_days: each day's regression is trained on the labels of its
+            last ``train_days`` days (0: every day so far).
         label_window: s, robot time: a chunk's label is the slowest factor
             of the chunks requested within this much after it
             (``lookahead_min``); 0: its own factor.
@@ -151,6 +154,7 @@ class CollectConfig:
     train_seed: int = 0
     overrides: str = ""
     label_window: float = LABEL_WINDOW
+    train_days: int = 0
 
     def __post_init__(self):
         object.__setattr__(self, "task", resolve_task(self.task)[0])
@@ -159,6 +163,8 @@ class CollectConfig:
             v = getattr(self, name)
             if isinstance(v, bool) or not isinstance(v, int) or v < 1:
                 raise RolloutError(f"collect: {name} must be an integer >= 1, got {v!r}")
+        if isinstance(self.train_days, bool) or not isinstance(self.train_days, int) or self.train_days < 0:
+            raise RolloutError(f"collect: train_days must be an integer >= 0 (0: every day), got {self.train_days!r}")
         if self.episodes > 1000:
             raise RolloutError(f"collect: episodes must be <= 1000 a day (seeds), got {self.episodes}")
         for name in ("base_speed", "cap"):
@@ -208,6 +214,7 @@ class Collection:
         if manifest.is_file():
             theirs = json.loads(manifest.read_text())
             theirs.setdefault("label_window", 0.0)  # folders from before the look-ahead: labels as they ran
+            theirs.setdefault("train_days", 0)
             if theirs != mine:
                 diff = sorted(k for k in set(mine) | set(theirs) if mine.get(k) != theirs.get(k))
                 if diff != ["days"]:  # more days on the same collection is a resume
@@ -224,6 +231,7 @@ class Collection:
         settings = json.loads(manifest.read_text())
         settings.pop("config_version", None)
         settings.setdefault("label_window", 0.0)
+        settings.setdefault("train_days", 0)
         self = cls.__new__(cls)
         self.cfg, self.out, self.progress, self.max_tasks_per_child = CollectConfig(**settings), Path(out), False, 4
         return self
@@ -342,15 +350,25 @@ class Collection:
         labels["phase"] = [task.phases[task.phase_at(s)].name for s in labels["s_start"]]
         labels.to_parquet(self.day_dir(day) / "labels.parquet", index=False)
 
-        data = pd.concat([pd.read_parquet(self.day_dir(d) / "labels.parquet") for d in range(day + 1)],
-                         ignore_index=True)
+        self.train_day(day)
+
+    def train_day(self, day: int, train_days: int | None = None, out=None) -> Path:
+        """Train the regression of ``day`` on the labels of its last ``train_days`` days
+        (``None``: the collection's ``train_days``; 0: every day so far) and save it
+        to ``out`` (default ``models/day<day>.pt``); returns the path."""
+        cfg = self.cfg
+        k = cfg.train_days if train_days is None else int(train_days)
+        days = list(range(max(0, day - k + 1) if k else 0, day + 1))
+        data = pd.concat([pd.read_parquet(self.day_dir(d) / "labels.parquet") for d in days], ignore_index=True)
         kept = data[~data["dropped"] & np.isfinite(data["factor"]) & (data["factor"] > 0)]
         config = RegressionConfig(epochs=cfg.epochs, seed=cfg.train_seed)
         net = train(kept[list(FEATURE_COLUMNS)].to_numpy(), kept["factor"].to_numpy(), config=config)
-        net.save(self.model_path(day), training={
-            "data": f"throttle collection, task {cfg.task}, days 0..{day}", "days": list(range(day + 1)),
+        return net.save(out or self.model_path(day), training={
+            "data": f"throttle collection, task {cfg.task}, days {days[0]}..{day}", "days": days,
             "rows": int(len(kept)), "dropped": int(data["dropped"].sum()), "collect": dataclasses.asdict(cfg),
-            "command": f"rtvla collect --task {cfg.task} --days {cfg.days} --episodes {cfg.episodes} ..."})
+            "command": f"rtvla collect --task {cfg.task} --days {cfg.days} --episodes {cfg.episodes} ..."
+                       if out is None else f"python3 -m rtvla.analysis.speed_retrain {self.out} --day {day} "
+                                           f"--train-days {k} --out {out}"})
 
     # ------------------------------------------------------------ the curve
     def learning_curve(self) -> pd.DataFrame:

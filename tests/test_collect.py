@@ -96,3 +96,10 @@ def test_a_folder_from_before_the_label_look_ahead_resumes_only_as_it_was_made(t
     Collection(CollectConfig("latch", days=3, episodes=1, label_window=0.0), tmp_path, progress=False)
     with pytest.raises(RolloutError, match="label_window"):
         Collection(CollectConfig("latch", days=3, episodes=1), tmp_path, progress=False)
+
+
+def test_train_days_must_be_a_count_of_days():
+    assert CollectConfig("latch", days=2, episodes=1, train_days=3).train_days == 3
+    for bad in (-1, 1.5, True):
+        with pytest.raises(RolloutError, match="train_days"):
+            CollectConfig("latch", days=2, episodes=1, train_days=bad)

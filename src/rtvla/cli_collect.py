@@ -14,7 +14,7 @@ def _collect(args) -> int:
                         base_speed=args.base_speed, cap=args.cap, bound=args.bound,
                         window_before=args.window_before, window_after=args.window_after, epochs=args.epochs,
                         train_seed=args.train_seed, overrides=args.set or "",
-                        label_window=args.label_window)
+                        label_window=args.label_window, train_days=args.train_days)
     output_folder(args.out)
     try:
         curve = Collection(cfg, args.out, progress=not args.quiet,
@@ -53,6 +53,8 @@ def add_parsers(sub) -> None:
     c.add_argument("--label-window", type=float, default=0.15, metavar="S",
                    help="a chunk's label is the slowest factor of the chunks requested within S s after it "
                         "(its own execution; default 0.15; 0: its own factor)")
+    c.add_argument("--train-days", type=int, default=0, metavar="K",
+                   help="train each day's model on the last K days' labels (default 0: every day so far)")
     c.add_argument("--epochs", type=int, default=400, help="regression training epochs (default 400)")
     c.add_argument("--train-seed", type=int, default=0, help="regression seed (default 0)")
     c.add_argument("--set", metavar="YAML", default=None, help="overrides for every episode")
