@@ -365,6 +365,7 @@ class Collection:
         net = train(kept[list(FEATURE_COLUMNS)].to_numpy(), kept["factor"].to_numpy(), config=config)
         return net.save(out or self.model_path(day), training={
             "data": f"throttle collection, task {cfg.task}, days {days[0]}..{day}", "days": days,
+            "task": cfg.task, "seeds": sorted(int(x) for x in data["seed"].unique()),
             "rows": int(len(kept)), "dropped": int(data["dropped"].sum()), "collect": dataclasses.asdict(cfg),
             "command": f"rtvla collect --task {cfg.task} --days {cfg.days} --episodes {cfg.episodes} ..."
                        if out is None else f"python3 -m rtvla.analysis.speed_retrain {self.out} --day {day} "
