@@ -83,7 +83,9 @@ def test_every_task_ships_a_model_with_its_training_command_and_a_learned_scenar
 
     for name in tasks():
         m = load_speed_model(shipped_model_path(name))
-        assert m.training["command"].startswith("rtvla train-speed") and m.training["task"] == name
+        # A failure-rate model's command, or a throttle collection's day model retrained.
+        assert m.training["command"].startswith(("rtvla train-speed", "python3 -m rtvla.analysis.speed_retrain"))
+        assert m.training["task"] == name
         assert min(m.training["seeds"]) >= 10000  # never the evaluation seeds 0..99
     loop = build(load_scenario("latch", "{plant: {kind: lag}, speed: {kind: learned}}"))
     assert loop.adapter.model is not None and loop.adapter.model.training["task"] == "pick_and_latch"
