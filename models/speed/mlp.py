@@ -83,8 +83,9 @@ def fit(net: SpeedMlp, x: np.ndarray, y: np.ndarray, loss, epochs: int, lr: floa
                 p.copy_(torch.rand(p.shape, generator=g) * 2 * bound - bound)
             else:
                 p.zero_()
-    xt = torch.as_tensor(np.asarray(x), dtype=torch.float32)
-    yt = torch.as_tensor(np.asarray(y), dtype=torch.float32)
+    # Copies: pandas hands out read-only arrays, which torch warns about sharing.
+    xt = torch.tensor(np.asarray(x, dtype=np.float32))
+    yt = torch.tensor(np.asarray(y, dtype=np.float32))
     wt = None if sample_weight is None else torch.as_tensor(np.asarray(sample_weight), dtype=torch.float32)
     opt = torch.optim.Adam(net.body.parameters(), lr=lr, weight_decay=weight_decay)
     history = []
