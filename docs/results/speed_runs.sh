@@ -46,4 +46,59 @@ rtvla evaluate --task place_into_fixture --seeds 0-19 --out eval --table eval/ta
   uniform:1,uniform:2,uniform:3,schedule:4/1.5,learned:$FR/place_into_fixture.pt,learned:models/fixture_day3.pt,learned:models/fixture2_day0.pt,learned:models/fixture2_day1.pt,learned:models/fixture2_day2.pt,learned:models/fixture2_day3.pt,learned:models/fixture2_day4.pt,learned:models/fixture2_day5.pt,learned:models/fixture2r3_day5.pt
 rtvla evaluate --task shirt_folding --seeds 0-19 --out eval --table eval/table_shirt_folding.csv --quiet --conditions \
   uniform:1,uniform:2,uniform:3,schedule:4/1.5,learned:$FR/shirt_folding.pt,learned:models/shirt_day3.pt,learned:models/shirt2_day0.pt,learned:models/shirt2_day1.pt,learned:models/shirt2_day2.pt,learned:models/shirt2_day3.pt,learned:models/shirt2_day4.pt,learned:models/shirt2_day5.pt,learned:models/shirt2r3_day5.pt
-python3 -m rtvla.analysis.speed_goal eval/table_*.csv --out speed_goal.csv
+W=/path/to/rtvla   # the repository (docs/results, docs/figures)
+python3 - <<'PY'   # the three tables as one
+import pandas as pd
+pd.concat([pd.read_csv(f"eval/table_{t}.csv") for t in ("pick_and_latch", "place_into_fixture", "shirt_folding")]).to_csv("speed_tasks_lag_20.csv", index=False)
+PY
+cp speed_tasks_lag_20.csv $W/docs/results/
+python3 -m rtvla.analysis.speed_goal $W/docs/results/speed_tasks_lag_20.csv --out $W/docs/results/speed_goal_lag_20.csv
+#    the reused stores, checked against today's tree on seed 0 (a fresh store):
+rtvla evaluate --task pick_and_latch --conditions uniform:2,schedule:4/2.5 --seeds 0 --out check --table check/latch.csv --quiet
+
+# 5. Bound analysis of the best learned models (seeds 0-2), and the learned-factor figure (seed 0).
+M_latch=$PWD/models/latch3_day7.pt; M_fixture=$PWD/models/fixture2r3_day5.pt; M_shirt=$PWD/models/shirt2r3_day5.pt
+for seed in 0 1 2; do
+  for t in latch fixture shirt; do
+    m=M_$t
+    rtvla simulate --scenario $t --quiet --set "{plant: {kind: lag}, $CHAIN, speed: {kind: learned, model: ${!m}}, seed: $seed}" --out bound/${t}_learned_s$seed
+  done
+done
+#    (latch's runs of the first best model, latch2r3_day5, are bound/latch_learned_s*; latch3_day7's bound/latch3_learned_s*)
+python3 -m rtvla.analysis.bound.study shares bound/latch3_learned_s{0,1,2} bound/fixture_learned_s{0,1,2} bound/shirt_learned_s{0,1,2} --out $W/docs/results/bound_shares_learned.csv
+rtvla bound bound/latch3_learned_s0 --out $W/docs/figures/bound_latch_learned_s0
+rtvla bound bound/fixture_learned_s0 --out $W/docs/figures/bound_fixture_learned_s0
+rtvla bound bound/shirt_learned_s0 --out $W/docs/figures/bound_shirt_learned_s0
+python3 -m rtvla.analysis.speed_figures --episodes pick_and_latch=bound/latch3_learned_s0,place_into_fixture=bound/fixture_learned_s0,shirt_folding=bound/shirt_learned_s0 --table $W/docs/results/speed_tasks_lag_20.csv --out $W/docs/figures
+
+# 6. Learning curves (each day's model alone on seeds 0-19: the evaluate tables of section 4).
+#    the new collections' rows only (all days trained on), one table per task
+for p in "latch pick_and_latch" "fixture place_into_fixture" "shirt shirt_folding"; do set -- $p
+  python3 -c "import pandas as pd; t = pd.read_csv('eval/table_$2.csv'); t[t.condition.str.match(r'^learned:$12_day\\d+$')].to_csv('eval/curve_$1.csv', index=False)"
+done
+python3 -m rtvla.analysis.learning_curve_figure collect2_latch collect2_fixture collect2_shirt --eval eval/curve_latch.csv --eval eval/curve_fixture.csv --eval eval/curve_shirt.csv --out $W/docs/figures/learning_curve.png
+python3 -m rtvla.analysis.learning_curve_figure collect2_latch --eval eval/curve_latch.csv --out $W/docs/figures/learning_curve_latch.png
+
+# 7. Ablation of the best learned model (latch3_day7), seeds 0-4.
+M=$M_latch; S=0,1,2,3,4
+rtvla sweep --task pick_and_latch --speeds 1 --seeds $S --plant lag --jobs 1 --quiet --out ablation3/no_retimer --set "{speed: {kind: learned, model: $M}, retimer: {method: uniform}, command: {kind: mpc}, policy: {compensate_delays: true}}"
+rtvla sweep --task pick_and_latch --speeds 1 --seeds $S --plant lag --jobs 1 --quiet --out ablation3/no_mpc --set "{speed: {kind: learned, model: $M}, retimer: {method: accel_sqp}, command: {kind: reference}, policy: {compensate_delays: true}}"
+rtvla sweep --task pick_and_latch --speeds 1 --seeds $S --plant lag --jobs 1 --quiet --out ablation3/no_compensation --set "{speed: {kind: learned, model: $M}, retimer: {method: accel_sqp}, command: {kind: mpc}, policy: {compensate_delays: false}}"
+rtvla sweep --task pick_and_latch --speeds 1 --modes naive --seeds $S --plant lag --jobs 1 --quiet --out ablation3/no_rtc --set "{speed: {kind: learned, model: $M}, $CHAIN}"
+python3 -m rtvla.analysis.speed_ablation --task pick_and_latch --full eval/pick_and_latch/learned_latch3_day7 --seeds 0-4 \
+  "without the retimer (uniform)=ablation3/no_retimer" "without the MPC (reference)=ablation3/no_mpc" \
+  "without delay compensation=ablation3/no_compensation" "without real-time chunking (naive)=ablation3/no_rtc" \
+  --out $W/docs/results/speed_ablation_learned_latch_lag_5.csv
+#    (the same four sweeps of the first best model, latch2r3_day5, are ablation/*)
+
+# 8. The best two rows on the MultibodyPlant arm, 20 seeds.
+rtvla evaluate --task pick_and_latch --plant arm --conditions schedule:4/2.5,learned:models/latch2r3_day5.pt,learned:models/latch3_day7.pt --seeds 0-19 --out eval_arm --table eval_arm/latch.csv --quiet
+rtvla evaluate --task shirt_folding --plant arm --conditions schedule:4/1.5,learned:models/shirt2r3_day5.pt --seeds 0-19 --out eval_arm --table eval_arm/shirt.csv --quiet
+rtvla evaluate --task place_into_fixture --plant arm --conditions schedule:4/1.5,learned:models/fixture2r3_day5.pt --seeds 0-19 --out eval_arm --table eval_arm/fixture.csv --quiet
+
+# 9. Towards 100 seeds: the schedule and the best learned model, 20 seeds at a time (what finished by the deadline).
+for s in 0-39 0-59 0-99; do
+  rtvla evaluate --task pick_and_latch --conditions schedule:4/2.5,learned:models/latch3_day7.pt --seeds $s --out eval --table eval/s100_latch.csv --quiet
+  rtvla evaluate --task shirt_folding --conditions schedule:4/1.5,learned:models/shirt2r3_day5.pt --seeds $s --out eval --table eval/s100_shirt.csv --quiet
+  rtvla evaluate --task place_into_fixture --conditions schedule:4/1.5,learned:models/fixture2r3_day5.pt --seeds $s --out eval --table eval/s100_fixture.csv --quiet
+done
