@@ -9,7 +9,7 @@
   the mean cycle time of uniform 1x, the best hand-made schedule, the
   failure-rate model and the best throttle-trained model (each the row of
   highest throughput of its kind in an ``rtvla evaluate`` table; throttle-
-  trained rows are named ``learned:...day<d>``, ``speed_goal.THROTTLE_PATTERN``),
+  trained rows are named ``learned:...day<d>...``, ``speed_goal.THROTTLE_PATTERN``),
   and ``human_time``.
 
 Run: ``python -m rtvla.analysis.speed_figures --episodes latch=DIR,... --table T.csv --out docs/figures``

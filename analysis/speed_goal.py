@@ -3,7 +3,7 @@
 ``python3 -m rtvla.analysis.speed_goal TABLE.csv [TABLE.csv ...] [--out CSV]``
 reads the tables (``rtvla.analysis.speed_eval.TABLE_COLUMNS``; several are
 concatenated) and, per task, compares the best throttle-trained row (the
-conditions named ``learned:...day<d>``: a collection's day model, highest
+conditions named ``learned:...day<d>...``: a collection's day model, highest
 throughput) with the goal:
 
 - ``cycle``: its mean cycle time <= ``CYCLE_GOAL`` x ``Task.human_time``;
@@ -32,7 +32,7 @@ from rtvla.models.tasks import get_task
 CYCLE_GOAL = 0.9
 THROUGHPUT_GOAL = 1.1
 SUCCESS_SLACK = 0.02
-THROTTLE_PATTERN = r"^learned:.*day\d+$"
+THROTTLE_PATTERN = r"^learned:.*day\d+"
 
 
 def _best(rows: pd.DataFrame):

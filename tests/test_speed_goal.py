@@ -16,13 +16,14 @@ def test_the_best_throttle_row_is_judged_against_schedule_failure_rate_and_unifo
     table = pd.DataFrame([_row("uniform:1", 1.0, 49.0, 60.0), _row("schedule:4/2.5", 1.0, 17.5, 131.0),
                           _row("learned:pick_and_latch", 0.0, float("nan"), 0.0),
                           _row("learned:latch_day2", 1.0, 0.8 * human, 150.0),
-                          _row("learned:latch_day3", 0.95, 0.85 * human, 146.0)])
+                          _row("learned:latch_day3", 0.95, 0.85 * human, 146.0),
+                          _row("learned:latch_day5_relabelled", 1.0, 0.9 * human, 140.0)])
     rows = goal_rows(table).set_index("goal")
     assert set(rows["model"]) == {"learned:latch_day2"}  # the highest throughput of the day models
     assert rows["met"].tolist() == [True, True, True]
-    assert abs(rows["bound"].iloc[1] - 1.1 * 131.0) < 1e-9
+    assert abs(rows["bound"].iloc[1] - 1.1 * 131.0) < 1e-9  # a day model's variant is not the failure-rate model
     slower = table.assign(throughput=table["throughput"].where(table["condition"] != "learned:latch_day2", 140.0))
-    slower = slower[slower["condition"] != "learned:latch_day3"]
+    slower = slower[~slower["condition"].isin(["learned:latch_day3", "learned:latch_day5_relabelled"])]
     judged = goal_rows(slower).set_index("goal")
     assert judged["met"].tolist() == [True, False, True]
     assert goal_rows(table[table["condition"] != "schedule:4/2.5"])["goal"].tolist() == ["missing rows"]
