@@ -39,7 +39,7 @@ rtvla evaluate --task pick_and_latch --conditions learned:models/latch2_day5.pt,
 
 # 4. Held-out rows (each resumes the store; the uniform, schedule and failure-rate rows were
 #    already in eval/ from the first table).
-FR=/work/runs-speed-learn/models   # the shipped failure-rate models (same files as models/speed/shipped then)
+FR=/work/runs-speed-learn/models   # the failure-rate models shipped until now (git show 8c756fc:models/speed/shipped/<task>.pt)
 rtvla evaluate --task pick_and_latch --seeds 0-19 --out eval --table eval/table_pick_and_latch.csv --quiet --conditions \
   uniform:1,uniform:2,uniform:3,schedule:4/2.5,learned:$FR/pick_and_latch.pt,learned:models/latch_day3.pt,learned:models/latch_day5.pt,learned:models/latch_day5_la015.pt,learned:models/latch2_day0.pt,learned:models/latch2_day1.pt,learned:models/latch2_day2.pt,learned:models/latch2_day3.pt,learned:models/latch2_day4.pt,learned:models/latch2_day5.pt,learned:models/latch2r3_day5.pt,learned:models/latch3_day5.pt,learned:models/latch3_day7.pt
 rtvla evaluate --task place_into_fixture --seeds 0-19 --out eval --table eval/table_place_into_fixture.csv --quiet --conditions \
@@ -74,7 +74,7 @@ python3 -m rtvla.analysis.speed_figures --episodes pick_and_latch=bound/latch3_l
 # 6. Learning curves (each day's model alone on seeds 0-19: the evaluate tables of section 4).
 #    the new collections' rows only (all days trained on), one table per task
 for p in "latch pick_and_latch" "fixture place_into_fixture" "shirt shirt_folding"; do set -- $p
-  python3 -c "import pandas as pd; t = pd.read_csv('eval/table_$2.csv'); t[t.condition.str.match(r'^learned:$12_day\\d+$')].to_csv('eval/curve_$1.csv', index=False)"
+  python3 -c "import pandas as pd; t = pd.read_csv('eval/table_$2.csv'); t[t.condition.str.match(r'^learned:${1}2_day\\d+$')].to_csv('eval/curve_$1.csv', index=False)"
 done
 python3 -m rtvla.analysis.learning_curve_figure collect2_latch collect2_fixture collect2_shirt --eval eval/curve_latch.csv --eval eval/curve_fixture.csv --eval eval/curve_shirt.csv --out $W/docs/figures/learning_curve.png
 python3 -m rtvla.analysis.learning_curve_figure collect2_latch --eval eval/curve_latch.csv --out $W/docs/figures/learning_curve_latch.png
