@@ -96,7 +96,9 @@ rtvla evaluate --task pick_and_latch --plant arm --conditions schedule:4/2.5,lea
 rtvla evaluate --task shirt_folding --plant arm --conditions schedule:4/1.5,learned:models/shirt2r3_day5.pt --seeds 0-19 --out eval_arm --table eval_arm/shirt.csv --quiet
 rtvla evaluate --task place_into_fixture --plant arm --conditions schedule:4/1.5,learned:models/fixture2r3_day5.pt --seeds 0-19 --out eval_arm --table eval_arm/fixture.csv --quiet
 
-# 9. Towards 100 seeds: the schedule and the best learned model, 20 seeds at a time (what finished by the deadline).
+# 9. Towards 100 seeds: the schedule and the best learned model, 20 seeds at a time. Stopped at the
+#    deadline in the 0-99 step; the table is of seeds 0-59 (eval/s60_<task>.csv, concatenated):
+#    rtvla evaluate --task TASK --conditions SCHEDULE,learned:MODEL --seeds 0-59 --out eval --table eval/s60_TASK.csv
 for s in 0-39 0-59 0-99; do
   rtvla evaluate --task pick_and_latch --conditions schedule:4/2.5,learned:models/latch3_day7.pt --seeds $s --out eval --table eval/s100_latch.csv --quiet
   rtvla evaluate --task shirt_folding --conditions schedule:4/1.5,learned:models/shirt2r3_day5.pt --seeds $s --out eval --table eval/s100_shirt.csv --quiet
