@@ -115,7 +115,7 @@ def test_server_side_imports_nothing_of_the_client_side():
 # that `rtvla --help` and a mistyped command answer without loading Drake,
 # numba and torch (seconds on these machines): the one exception, and it
 # concerns only the CLI (cli and its command modules), which nothing imports.
-LAZY_BY_DESIGN = {"rtvla.cli", "rtvla.cli_collect", "rtvla.cli_speed"}
+LAZY_BY_DESIGN = {"rtvla.cli", "rtvla.cli_collect", "rtvla.cli_lists", "rtvla.cli_speed"}
 # Modules that import torch (seconds) at their top: loaded
 # where they are used, so that a run that needs none of them does not pay.
 LAZY_TARGETS = {"rtvla.models.speed.load"}

@@ -161,6 +161,9 @@ def test_bad_input_names_the_value():
     (["rollout", "--task", "latch", "--speed", "1", "--seeds", "0-3,2"], "--seeds: seed 2 is given twice"),
     (["rollout", "--task", "latch", "--speed", "1", "--seeds", "5-3"], "--seeds: the range '5-3' is empty"),
     (["rollout", "--task", "latch", "--speed", "1", "--seeds", "0-x"], "--seeds: '0-x' is not an integer or a range"),
+    # evaluate reads its seeds with the same parser (it counted a repeated seed twice, and dropped empty items)
+    (["evaluate", "--task", "latch", "--conditions", "uniform:1", "--seeds", "0-2,2"], "--seeds: seed 2 is given twice"),
+    (["evaluate", "--task", "latch", "--conditions", "uniform:1", "--seeds", "0,,1"], "--seeds: an empty item"),
     (["rollout", "--task", "latch", "--speed", "1", "--seeds", "1", "--episodes", "3"],
      "give --episodes or --seeds, not both"),
     (["sweep", "--task", "latch", "--speeds", "1,,2"], "--speeds: an empty item in '1,,2'"),

@@ -35,6 +35,7 @@ import json
 import os
 import sys
 
+from rtvla.cli_lists import csv_list as _csv_list, seed_list as _seed_list
 from rtvla.cli_paths import OutputPathError, output_file as _output_file, output_folder as _output_folder
 from rtvla.diagrams.scenario import ScenarioError, dump_scenario, load_scenario, scenario_names
 from rtvla.models.servo.lag import DEFAULT_SERVO_PERIOD
@@ -184,7 +185,8 @@ def _candidates(text):
 def _gap_excitation(result, path):
     """``--suggest-excitation FILE``: the trajectory that separates the chosen set from its look-alikes (or,
     without any, from the runner-up set; without one either, from the nominal model)."""
-    from rtvla.analysis.gap.excitation import suggest_excitation, write_excitation
+    from rtvla.analysis.gap.excitation import (suggest_excitation,
+                                               write_excitation)
 
     chosen = result.chosen.model if result.chosen is not None else result.nominal
     others = [c.model for c in result.lookalikes]
@@ -250,38 +252,6 @@ def _gap(args) -> int:
     return 0
 
 
-def _csv_list(text: str, what: str) -> list:
-    """The comma-separated items of ``text``; an empty list or an empty item
-    ("1,,2": a typo, not a value to drop) is an error naming ``what``."""
-    from rtvla.analysis.rollout import RolloutError
-
-    items = [t.strip() for t in str(text).split(",")]
-    if not any(items):
-        raise RolloutError(f"{what} has no values: {text!r}")
-    if not all(items):
-        raise RolloutError(f"{what}: an empty item in {text!r}")
-    return items
-
-
-def _seed_list(text: str) -> list:
-    from rtvla.analysis.rollout import RolloutError
-
-    out = []
-    for item in _csv_list(text, "--seeds"):
-        first, dash, last = item.partition("-")
-        try:
-            seeds = range(int(first), int(last) + 1) if dash and first else [int(item)]
-        except ValueError:
-            raise RolloutError(f"--seeds: {item!r} is not an integer or a range A-B") from None
-        if dash and first and not seeds:
-            raise RolloutError(f"--seeds: the range {item!r} is empty (A-B needs A <= B)")
-        for seed in seeds:
-            if seed in out:  # the same episode twice would count twice
-                raise RolloutError(f"--seeds: seed {seed} is given twice in {text!r}")
-            out.append(seed)
-    return out
-
-
 def _seeds_or_episodes(args):
     """``(episodes, seeds)`` from ``--episodes`` / ``--seeds``: one of them."""
     from rtvla.analysis.rollout import RolloutError
@@ -303,7 +273,8 @@ def _write_scenario(spec, path) -> None:
 def _rollout(args) -> int:
     from pathlib import Path
 
-    from rtvla.analysis.rollout import EpisodeSpec, describe, rollout, write_table
+    from rtvla.analysis.rollout import (EpisodeSpec, describe, rollout,
+                                        write_table)
 
     episodes, seeds = _seeds_or_episodes(args)
     out = Path(args.out)
@@ -334,8 +305,8 @@ def _rollout(args) -> int:
 
 
 def _sweep(args) -> int:
-    from rtvla.analysis.sweep import SweepGrid, parse_shard, sweep
     from rtvla.analysis.rollout import parse_grid
+    from rtvla.analysis.sweep import SweepGrid, parse_shard, sweep
 
     tasks = _csv_list(args.task, "--task")
     if tasks == ["all"]:
@@ -426,7 +397,8 @@ def _figures(args) -> int:
 
 
 def _bound(args) -> int:
-    from rtvla.analysis.bound.report import RunDirError, bound_run, print_report
+    from rtvla.analysis.bound.report import (RunDirError, bound_run,
+                                             print_report)
 
     if args.out is not None:
         _output_folder(args.out)

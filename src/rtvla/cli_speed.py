@@ -5,25 +5,18 @@ from __future__ import annotations
 import shlex
 import sys
 
+from rtvla.cli_lists import csv_list, seed_list
 
-def _list(text: str, cast=str) -> list:
+
+def _list(text: str, what: str, cast=str) -> list:
     from rtvla.analysis.rollout import RolloutError
 
     out = []
-    for item in text.split(","):
-        item = item.strip()
-        if not item:
-            continue
-        if cast is int and "-" in item[1:]:  # a range: 10000-10015
-            a, b = item.split("-", 1)
-            out += list(range(int(a), int(b) + 1))
-            continue
+    for item in csv_list(text, what):
         try:
             out.append(cast(item))
         except ValueError:
-            raise RolloutError(f"{item!r} is not {'an integer' if cast is int else 'a number'}") from None
-    if not out:
-        raise RolloutError(f"empty list {text!r}")
+            raise RolloutError(f"{what}: {item!r} is not {'an integer' if cast is int else 'a number'}") from None
     return out
 
 
@@ -39,22 +32,22 @@ def _train_speed(args) -> int:
     command = "rtvla " + " ".join(shlex.quote(a) for a in sys.argv[1:])  # stored in the model file
     task = resolve_task(args.task)[0]
     table = speed_eval.task_chunks(args.data, task)
-    hidden = tuple(_list(args.hidden, int))
+    hidden = tuple(_list(args.hidden, "--hidden", int))
     training = {"command": command, "task": task, "data": [str(d) for d in args.data]}
     try:
         if args.kind == "regression":
             if args.target not in table.columns:
                 raise RolloutError(f"--target {args.target!r} is not a column of the chunk table")
             cfg = regression.RegressionConfig(hidden=hidden, epochs=args.epochs or 400, seed=args.seed,
-                                              ignore=tuple(_list(args.ignore)) if args.ignore else ())
+                                              ignore=tuple(_list(args.ignore, "--ignore")) if args.ignore else ())
             model = regression.train(table[list(FEATURE_COLUMNS)].to_numpy(), table[args.target].to_numpy(), cfg,
                                      progress=not args.quiet)
             training["seeds"] = sorted(int(s) for s in table["seed"].unique())
         else:
             cfg = failure_rate.FailureRateConfig(
                 hidden=hidden, epochs=args.epochs or 600, seed=args.seed, window=args.window,
-                candidates=tuple(_list(args.candidates, float)), threshold=args.threshold,
-                weight_decay=args.weight_decay, ignore=tuple(_list(args.ignore)) if args.ignore else ())
+                candidates=tuple(_list(args.candidates, "--candidates", float)), threshold=args.threshold,
+                weight_decay=args.weight_decay, ignore=tuple(_list(args.ignore, "--ignore")) if args.ignore else ())
             model, report, info = speed_eval.train_failure_rate(table, cfg, args.holdout, progress=not args.quiet)
             training.update(info)
             if len(report):
@@ -66,11 +59,12 @@ def _train_speed(args) -> int:
               f"{dataclasses.asdict(cfg)}")
         print(f"  wrote {path}")
         if args.kind == "failure_rate" and args.thresholds:
-            seeds = _list(args.threshold_seeds, int)
+            seeds = seed_list(args.threshold_seeds, "--threshold-seeds")
             overlap = sorted(set(seeds) & set(training["seeds"]))
             if overlap:
                 raise RolloutError(f"--threshold-seeds overlap the training seeds: {overlap[:5]}")
-            best, t = speed_eval.choose_threshold(task, path, _list(args.thresholds, float), seeds, args.runs,
+            thresholds = _list(args.thresholds, "--thresholds", float)
+            best, t = speed_eval.choose_threshold(task, path, thresholds, seeds, args.runs,
                                                   plant=args.plant, jobs=args.jobs, progress=not args.quiet)
             print(f"threshold choice on seeds {seeds[0]}..{seeds[-1]} ({len(seeds)}):")
             print(t.to_string(index=False, float_format=lambda v: f"{v:.3g}"))
@@ -92,9 +86,9 @@ def _evaluate(args) -> int:
     from rtvla.analysis.rollout import task_scenarios
     from rtvla.models.speed.model_file import SpeedModelError
 
-    tasks = sorted(task_scenarios()) if args.task == "all" else _list(args.task)
-    conditions = [speed_eval.parse_condition(c) for c in _list(args.conditions)]
-    seeds = _list(args.seeds, int)
+    tasks = sorted(task_scenarios()) if args.task == "all" else _list(args.task, "--task")
+    conditions = [speed_eval.parse_condition(c) for c in _list(args.conditions, "--conditions")]
+    seeds = seed_list(args.seeds)
     try:
         tables = [speed_eval.evaluate(t, conditions, seeds, args.out, plant=args.plant, jobs=args.jobs,
                                       reset_time=args.reset_time, progress=not args.quiet) for t in tasks]
