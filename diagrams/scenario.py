@@ -715,7 +715,10 @@ def validate(s: Scenario, num_joints: typing.Optional[int] = None) -> None:
                  s.initial_q)
     _require(all(math.isfinite(x) for x in s.initial_q), "initial_q", "must be finite", s.initial_q)
     _validate_effects(s, num_joints)
-    validate_faults(s, lambda name, message, value: _require(False, name, message, value))
+    try:
+        validate_faults(s)
+    except ValueError as e:
+        raise ScenarioError(str(e)) from None
 
 
 

@@ -12,6 +12,7 @@ import math
 import typing
 from dataclasses import dataclass, field
 
+from rtvla.models.arguments import nonnegative_finite, one_of, positive_finite
 from rtvla.models.mpc.failure import KINDS
 from rtvla.models.server_faults import MALFORMED_KINDS
 
@@ -62,10 +63,8 @@ class ReadingStaleFault:
     rate: float = 0.0
     resolution: float = 1e-6  # rad: motion an encoder resolves (see ReadingGuard)
 
-    def check(self, prefix, error) -> None:
-        r = self.resolution
-        if not (isinstance(r, (int, float)) and math.isfinite(r) and r > 0):
-            error(f"{prefix}.resolution", "must be a finite angle > 0 rad", r)
+    def check(self, prefix) -> None:
+        positive_finite(self.resolution, f"{prefix}.resolution", "rad")
 
 
 @dataclass
@@ -82,10 +81,9 @@ class EffortSaturationFault:
     duration: list[float] = field(default_factory=lambda: [0.5, 2.0])
     scale: float = 0.25  # on the LagPlant the saturation binds below ~0.27 (gravity on joint 1)
 
-    def check(self, prefix, error) -> None:
-        s = self.scale
-        if not (isinstance(s, (int, float)) and math.isfinite(s) and 0 < s <= 1):
-            error(f"{prefix}.scale", "must be a fraction of the effort limits in (0, 1]", s)
+    def check(self, prefix) -> None:
+        if positive_finite(self.scale, f"{prefix}.scale", "") > 1:
+            raise ValueError(f"{prefix}.scale must be a fraction of the effort limits in (0, 1], got {self.scale!r}")
 
 
 @dataclass
@@ -125,10 +123,11 @@ class MalformedChunkFault:
     rate: float = 0.0
     kinds: list[str] = field(default_factory=lambda: list(MALFORMED_KINDS))
 
-    def check(self, prefix, error) -> None:
+    def check(self, prefix) -> None:
         if (not isinstance(self.kinds, list) or not self.kinds
                 or any(k not in MALFORMED_KINDS for k in self.kinds)):
-            error(f"{prefix}.kinds", f"must be a non-empty list of {list(MALFORMED_KINDS)}", self.kinds)
+            raise ValueError(f"{prefix}.kinds must be a non-empty list of {list(MALFORMED_KINDS)}, "
+                             f"got {self.kinds!r}")
 
 
 @dataclass
@@ -147,9 +146,8 @@ class MpcFailureFault:
     rate: float = 0.0
     kind: str = "error"
 
-    def check(self, prefix, error) -> None:
-        if self.kind not in KINDS:
-            error(f"{prefix}.kind", f"must be one of {', '.join(KINDS)}", self.kind)
+    def check(self, prefix) -> None:
+        one_of(self.kind, f"{prefix}.kind", list(KINDS))
 
 
 @dataclass
@@ -167,34 +165,34 @@ class FaultsConfig:
     mpc_failure: MpcFailureFault = field(default_factory=MpcFailureFault)
 
 
-def check_rate(value, field_name: str, per: str, error) -> None:
+def check_rate(value, field_name: str, per: str) -> None:
     """A fault's ``rate``: finite, >= 0, and <= 1 when it is a probability
-    (``per`` an item such as "frame"); ``error(field, message, value)`` raises."""
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-        error(field_name, "must be a finite number >= 0", value)
-    if per != "second" and value > 1:
-        error(field_name, f"is a probability per {per}: must be in [0, 1]", value)
+    (``per`` an item such as "frame"); a ``ValueError`` naming ``field_name`` if not."""
+    if nonnegative_finite(value, field_name, "") > 1 and per != "second":
+        raise ValueError(f"{field_name} is a probability per {per}: must be in [0, 1], got {value!r}")
 
 
-def check_window(value, field_name: str, error) -> None:
+def check_window(value, field_name: str) -> None:
     """A ``[shortest, longest]`` duration (s): two finite numbers, 0 <= shortest <= longest."""
     ok = (isinstance(value, (list, tuple)) and len(value) == 2
           and all(isinstance(x, (int, float)) and math.isfinite(x) for x in value) and 0 <= value[0] <= value[1])
     if not ok:
-        error(field_name, "must be [shortest, longest] in seconds with 0 <= shortest <= longest", value)
+        raise ValueError(f"{field_name} must be [shortest, longest] in seconds with 0 <= shortest <= longest, "
+                         f"got {value!r}")
 
 
-def validate_faults(s, error) -> None:
-    """Check ``s.faults``; ``error(field, message, value)`` raises the scenario's error.
+def validate_faults(s) -> None:
+    """Check ``s.faults``: a ``ValueError`` naming the field (``scenario.faults.<name>.<field>``)
+    with the shared checks of ``rtvla.models.arguments`` where one fits.
 
     Every fault declares ``PER`` (what its ``rate`` counts: "second", or an
     item such as "frame", making it a probability) and ``WINDOWS`` (its
     ``[shortest, longest]`` duration fields); a fault with more to check has
-    a ``check(prefix, error)`` method."""
+    a ``check(prefix)`` method."""
     for f in dataclasses.fields(s.faults):
-        fault, prefix = getattr(s.faults, f.name), f"faults.{f.name}"
-        check_rate(fault.rate, f"{prefix}.rate", fault.PER, error)
+        fault, prefix = getattr(s.faults, f.name), f"scenario.faults.{f.name}"
+        check_rate(fault.rate, f"{prefix}.rate", fault.PER)
         for name in fault.WINDOWS:
-            check_window(getattr(fault, name), f"{prefix}.{name}", error)
+            check_window(getattr(fault, name), f"{prefix}.{name}")
         if hasattr(fault, "check"):
-            fault.check(prefix, error)
+            fault.check(prefix)
