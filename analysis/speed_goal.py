@@ -1,10 +1,12 @@
 """The learned-speed goal, per task, from ``rtvla evaluate`` tables.
 
-``python3 -m rtvla.analysis.speed_goal TABLE.csv [TABLE.csv ...] [--out CSV]``
+``python3 -m rtvla.analysis.speed_goal TABLE.csv [TABLE.csv ...] [--model TASK=CONDITION ...] [--out CSV]``
 reads the tables (``rtvla.analysis.speed_eval.TABLE_COLUMNS``; several are
-concatenated) and, per task, compares the best throttle-trained row (the
-conditions named ``learned:...day<d>...``: a collection's day model, highest
-throughput) with the goal:
+concatenated) and, per task, compares a throttle-trained row with the goal:
+the one named by ``--model`` (a model chosen before these seeds were run, e.g.
+the shipped one), else the best on the table (the conditions named
+``learned:...day<d>...``: a collection's day model, highest throughput; a
+choice made on the evaluation seeds themselves, so optimistic):
 
 - ``cycle``: its mean cycle time <= ``CYCLE_GOAL`` x ``Task.human_time``;
 - ``throughput``: >= ``THROUGHPUT_GOAL`` x the best hand-made schedule's
@@ -39,12 +41,28 @@ def _best(rows: pd.DataFrame):
     return None if rows.empty else rows.sort_values("throughput", ascending=False, kind="stable").iloc[0]
 
 
-def goal_rows(table: pd.DataFrame) -> pd.DataFrame:
-    """One row per task and goal: ``task, goal, model, value, bound, met, margin``."""
+def goal_rows(table: pd.DataFrame, models: dict[str, str] | None = None) -> pd.DataFrame:
+    """One row per task and goal: ``task, goal, model, value, bound, met, margin``.
+
+    ``models``: task -> the condition to judge (else the best throttle-trained
+    row); a named condition missing from the table is a ``ValueError``.
+    """
+    models = models or {}
+    unknown = set(models) - set(table["task"])
+    if unknown:
+        raise ValueError(f"--model names tasks not in the tables: {sorted(unknown)}")
     out = []
     for task, rows in table.groupby("task", sort=False):
         throttle = rows["condition"].str.match(THROTTLE_PATTERN)
-        model = _best(rows[throttle])
+        if task in models:
+            chosen = rows[rows["condition"] == models[task]]
+            if chosen.empty:
+                raise ValueError(f"--model {task}={models[task]}: no such condition in the tables "
+                                 f"(they have {sorted(rows['condition'])})")
+            throttle = throttle | (rows["condition"] == models[task])
+            model = chosen.iloc[0]
+        else:
+            model = _best(rows[throttle])
         sched = _best(rows[rows["condition"].str.startswith("schedule:")])
         failure_rate = _best(rows[rows["condition"].str.startswith("learned") & ~throttle])
         uniform1 = rows[rows["condition"] == "uniform:1"]
@@ -72,10 +90,21 @@ def goal_rows(table: pd.DataFrame) -> pd.DataFrame:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("tables", nargs="+", help="rtvla evaluate tables (CSV)")
+    ap.add_argument("--model", action="append", default=[], metavar="TASK=CONDITION",
+                    help="judge this condition for the task (repeat per task); default: the best day model")
     ap.add_argument("--out", default=None, help="write the goal rows here (CSV)")
     args = ap.parse_args(argv)
+    models = {}
+    for item in args.model:
+        task, sep, cond = item.partition("=")
+        if not sep or not task or not cond:
+            ap.error(f"--model {item!r}: expected TASK=CONDITION, e.g. pick_and_latch=learned:latch3_day7")
+        models[task] = cond
     table = pd.concat([pd.read_csv(t) for t in args.tables], ignore_index=True)
-    rows = goal_rows(table)
+    try:
+        rows = goal_rows(table, models)
+    except ValueError as e:
+        ap.error(str(e))
     print(rows.to_string(index=False, float_format=lambda v: f"{v:.3g}"))
     if args.out:
         rows.to_csv(args.out, index=False)

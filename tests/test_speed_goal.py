@@ -1,6 +1,7 @@
 """The learned-speed goal check on a synthetic evaluate table."""
 
 import pandas as pd
+import pytest
 
 from rtvla.analysis.speed_goal import goal_rows
 from rtvla.models.tasks import get_task
@@ -27,3 +28,18 @@ def test_the_best_throttle_row_is_judged_against_schedule_failure_rate_and_unifo
     judged = goal_rows(slower).set_index("goal")
     assert judged["met"].tolist() == [True, False, True]
     assert goal_rows(table[table["condition"] != "schedule:4/2.5"])["goal"].tolist() == ["missing rows"]
+
+
+def test_a_model_chosen_beforehand_is_judged_instead_of_the_best_on_the_table():
+    human = get_task("pick_and_latch").human_time
+    table = pd.DataFrame([_row("uniform:1", 1.0, 49.0, 60.0), _row("schedule:4/2.5", 1.0, 17.5, 131.0),
+                          _row("learned:latch_day2", 1.0, 0.8 * human, 150.0),
+                          _row("learned:latch_day3", 0.95, 0.95 * human, 120.0)])
+    rows = goal_rows(table, {"pick_and_latch": "learned:latch_day3"}).set_index("goal")
+    assert set(rows["model"]) == {"learned:latch_day3"}
+    assert rows["met"].tolist() == [False, False, False]
+    assert abs(rows["bound"].iloc[1] - 1.1 * 131.0) < 1e-9  # the other day model is not a failure-rate model
+    with pytest.raises(ValueError, match="latch_day9"):
+        goal_rows(table, {"pick_and_latch": "learned:latch_day9"})
+    with pytest.raises(ValueError, match="shirt_folding"):
+        goal_rows(table, {"shirt_folding": "learned:shirt_day1"})
