@@ -7,9 +7,10 @@
   ``rtvla simulate`` outputs (their ``chunks.parquet``).
 - ``speed_cycle_figure(table, out)``: per task, the demonstration's time,
   the mean cycle time of uniform 1x, the best hand-made schedule, the
-  failure-rate model and the best throttle-trained model (each the row of
+  failure-rate model and the throttle-trained model (each the row of
   highest throughput of its kind in an ``rtvla evaluate`` table; throttle-
-  trained rows are named ``learned:...day<d>...``, ``speed_goal.THROTTLE_PATTERN``),
+  trained rows are named ``learned:...day<d>...``, ``speed_goal.THROTTLE_PATTERN``;
+  or the row named by ``--model TASK=CONDITION``, as in ``speed_goal``),
   and ``human_time``.
 
 Run: ``python -m rtvla.analysis.speed_figures --episodes latch=DIR,... --table T.csv --out docs/figures``
@@ -25,7 +26,7 @@ import pandas as pd
 
 from rtvla.analysis.plotting import save_figure
 from rtvla.analysis.rollout import resolve_task
-from rtvla.analysis.speed_goal import THROTTLE_PATTERN
+from rtvla.analysis.speed_goal import THROTTLE_PATTERN, chosen_row, parse_models
 from rtvla.models.tasks import get_task
 
 
@@ -59,7 +60,7 @@ def learned_factor_figure(episodes: dict, out) -> Path:
     return save_figure(fig, Path(out))
 
 
-def speed_cycle_figure(table: pd.DataFrame, out) -> Path:
+def speed_cycle_figure(table: pd.DataFrame, out, models: dict[str, str] | None = None) -> Path:
     import matplotlib.pyplot as plt
 
     tasks = list(dict.fromkeys(table["task"]))
@@ -76,11 +77,14 @@ def speed_cycle_figure(table: pd.DataFrame, out) -> Path:
         t = get_task(name)
         rows = table[table["task"] == name].set_index("condition")
         throttle = rows.index.str.match(THROTTLE_PATTERN)
+        chosen = chosen_row(rows.reset_index(), name, models or {})
+        if chosen is not None:
+            throttle = throttle | (rows.index == chosen["condition"])
         vals = [t.demo_time,
                 rows["mean_cycle_time"].get("uniform:1", np.nan),
                 best(rows[rows.index.str.startswith("schedule")]),
                 best(rows[rows.index.str.startswith("learned") & ~throttle]),
-                best(rows[throttle]),
+                chosen["mean_cycle_time"] if chosen is not None else best(rows[throttle]),
                 t.human_time]
         for j, v in enumerate(vals):
             x = i + (j - 2.5) * width
@@ -99,13 +103,20 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--episodes", default=None, help="TASK=SIMULATE_DIR,... for the learned-factor figure")
     ap.add_argument("--table", default=None, help="an rtvla evaluate table (CSV) for the cycle-time figure")
+    ap.add_argument("--model", action="append", default=[], metavar="TASK=CONDITION",
+                    help="the throttle-trained row to draw for the task (repeat per task); default: the best")
     ap.add_argument("--out", required=True, help="output folder")
     args = ap.parse_args(argv)
+    try:
+        models = parse_models(args.model)
+    except ValueError as e:
+        ap.error(str(e))
     if args.episodes:
         eps = dict(item.split("=", 1) for item in args.episodes.split(","))
         print("wrote", learned_factor_figure(eps, Path(args.out) / "learned_factor.png"))
     if args.table:
-        print("wrote", speed_cycle_figure(pd.read_csv(args.table), Path(args.out) / "speed_cycle_times.png"))
+        print("wrote", speed_cycle_figure(pd.read_csv(args.table), Path(args.out) / "speed_cycle_times.png",
+                                             models))
     return 0
 
 

@@ -37,6 +37,29 @@ SUCCESS_SLACK = 0.02
 THROTTLE_PATTERN = r"^learned:.*day\d+"
 
 
+def parse_models(items) -> dict[str, str]:
+    """``["TASK=CONDITION", ...]`` (the ``--model`` arguments) -> ``{task: condition}``; a malformed item is a
+    ``ValueError`` naming it."""
+    models = {}
+    for item in items:
+        task, sep, cond = item.partition("=")
+        if not sep or not task or not cond:
+            raise ValueError(f"--model {item!r}: expected TASK=CONDITION, e.g. pick_and_latch=learned:latch3_day7")
+        models[task] = cond
+    return models
+
+
+def chosen_row(rows: pd.DataFrame, task: str, models: dict[str, str]):
+    """The row of ``models[task]`` among one task's ``rows`` (a ``ValueError`` if absent), else ``None``."""
+    if task not in models:
+        return None
+    chosen = rows[rows["condition"] == models[task]]
+    if chosen.empty:
+        raise ValueError(f"--model {task}={models[task]}: no such condition in the tables "
+                         f"(they have {sorted(rows['condition'])})")
+    return chosen.iloc[0]
+
+
 def _best(rows: pd.DataFrame):
     return None if rows.empty else rows.sort_values("throughput", ascending=False, kind="stable").iloc[0]
 
@@ -54,13 +77,9 @@ def goal_rows(table: pd.DataFrame, models: dict[str, str] | None = None) -> pd.D
     out = []
     for task, rows in table.groupby("task", sort=False):
         throttle = rows["condition"].str.match(THROTTLE_PATTERN)
-        if task in models:
-            chosen = rows[rows["condition"] == models[task]]
-            if chosen.empty:
-                raise ValueError(f"--model {task}={models[task]}: no such condition in the tables "
-                                 f"(they have {sorted(rows['condition'])})")
+        model = chosen_row(rows, task, models)
+        if model is not None:
             throttle = throttle | (rows["condition"] == models[task])
-            model = chosen.iloc[0]
         else:
             model = _best(rows[throttle])
         sched = _best(rows[rows["condition"].str.startswith("schedule:")])
@@ -94,15 +113,9 @@ def main(argv=None) -> int:
                     help="judge this condition for the task (repeat per task); default: the best day model")
     ap.add_argument("--out", default=None, help="write the goal rows here (CSV)")
     args = ap.parse_args(argv)
-    models = {}
-    for item in args.model:
-        task, sep, cond = item.partition("=")
-        if not sep or not task or not cond:
-            ap.error(f"--model {item!r}: expected TASK=CONDITION, e.g. pick_and_latch=learned:latch3_day7")
-        models[task] = cond
     table = pd.concat([pd.read_csv(t) for t in args.tables], ignore_index=True)
     try:
-        rows = goal_rows(table, models)
+        rows = goal_rows(table, parse_models(args.model))
     except ValueError as e:
         ap.error(str(e))
     print(rows.to_string(index=False, float_format=lambda v: f"{v:.3g}"))
