@@ -80,11 +80,15 @@ python3 -m rtvla.analysis.learning_curve_figure collect2_latch collect2_fixture 
 python3 -m rtvla.analysis.learning_curve_figure collect2_latch --eval eval/curve_latch.csv --out $W/docs/figures/learning_curve_latch.png
 
 # 7. Ablation of the best learned model (latch3_day7), seeds 0-4.
-M=$M_latch; S=0,1,2,3,4
-rtvla sweep --task pick_and_latch --speeds 1 --seeds $S --plant lag --jobs 1 --quiet --out ablation3/no_retimer --set "{speed: {kind: learned, model: $M}, retimer: {method: uniform}, command: {kind: mpc}, policy: {compensate_delays: true}}"
-rtvla sweep --task pick_and_latch --speeds 1 --seeds $S --plant lag --jobs 1 --quiet --out ablation3/no_mpc --set "{speed: {kind: learned, model: $M}, retimer: {method: accel_sqp}, command: {kind: reference}, policy: {compensate_delays: true}}"
-rtvla sweep --task pick_and_latch --speeds 1 --seeds $S --plant lag --jobs 1 --quiet --out ablation3/no_compensation --set "{speed: {kind: learned, model: $M}, retimer: {method: accel_sqp}, command: {kind: mpc}, policy: {compensate_delays: false}}"
-rtvla sweep --task pick_and_latch --speeds 1 --modes naive --seeds $S --plant lag --jobs 1 --quiet --out ablation3/no_rtc --set "{speed: {kind: learned, model: $M}, $CHAIN}"
+M=$M_latch
+ablate() {  # the four sweeps on the seeds $1 (resumable)
+  local S=$1
+  rtvla sweep --task pick_and_latch --speeds 1 --seeds $S --plant lag --jobs 1 --quiet --out ablation3/no_retimer --set "{speed: {kind: learned, model: $M}, retimer: {method: uniform}, command: {kind: mpc}, policy: {compensate_delays: true}}"
+  rtvla sweep --task pick_and_latch --speeds 1 --seeds $S --plant lag --jobs 1 --quiet --out ablation3/no_mpc --set "{speed: {kind: learned, model: $M}, retimer: {method: accel_sqp}, command: {kind: reference}, policy: {compensate_delays: true}}"
+  rtvla sweep --task pick_and_latch --speeds 1 --seeds $S --plant lag --jobs 1 --quiet --out ablation3/no_compensation --set "{speed: {kind: learned, model: $M}, retimer: {method: accel_sqp}, command: {kind: mpc}, policy: {compensate_delays: false}}"
+  rtvla sweep --task pick_and_latch --speeds 1 --modes naive --seeds $S --plant lag --jobs 1 --quiet --out ablation3/no_rtc --set "{speed: {kind: learned, model: $M}, $CHAIN}"
+}
+ablate 0,1,2,3,4
 python3 -m rtvla.analysis.speed_ablation --task pick_and_latch --full eval/pick_and_latch/learned_latch3_day7 --seeds 0-4 \
   "without the retimer (uniform)=ablation3/no_retimer" "without the MPC (reference)=ablation3/no_mpc" \
   "without delay compensation=ablation3/no_compensation" "without real-time chunking (naive)=ablation3/no_rtc" \
@@ -104,3 +108,62 @@ for s in 0-39 0-59 0-99; do
   rtvla evaluate --task shirt_folding --conditions schedule:4/1.5,learned:models/shirt2r3_day5.pt --seeds $s --out eval --table eval/s100_shirt.csv --quiet
   rtvla evaluate --task place_into_fixture --conditions schedule:4/1.5,learned:models/fixture2r3_day5.pt --seeds $s --out eval --table eval/s100_fixture.csv --quiet
 done
+
+# 10. The finer schedule grid (transit 4x, the rest 1.5-3x in steps of 0.25) on training seeds 10000-10009.
+G=schedule:4/1.5,schedule:4/1.75,schedule:4/2,schedule:4/2.25,schedule:4/2.5,schedule:4/2.75,schedule:4/3
+for t in pick_and_latch place_into_fixture shirt_folding; do
+  rtvla evaluate --task $t --seeds 10000-10009 --out grid --table grid/grid_$t.csv --quiet --jobs 1 --conditions $G
+done
+python3 -c "import pandas as pd; pd.concat([pd.read_csv(f'grid/grid_{t}.csv') for t in ('pick_and_latch', 'place_into_fixture', 'shirt_folding')]).to_csv('speed_schedule_grid_lag_10.csv', index=False)"
+cp speed_schedule_grid_lag_10.csv $W/docs/results/
+
+# 11. Two more collections with the last-three-days rule of collect3_latch, 10 days (their day models chosen
+#     on the tuning seeds 20000-20009).
+rtvla collect --task shirt --days 10 --episodes 8 --train-days 3 --out collect3_shirt --quiet
+rtvla collect --task fixture --days 10 --episodes 8 --train-days 3 --out collect3_fixture --quiet
+for t in shirt fixture; do for d in 0 1 2 3 4 5 6 7 8 9; do cp collect3_$t/models/day$d.pt models/${t}3_day$d.pt; done; done
+for d in 0 1 2 3 4 6; do cp collect3_latch/models/day$d.pt models/latch3_day$d.pt; done
+rtvla evaluate --task shirt_folding --seeds 20000-20009 --out tune --table tune/shirt3.csv --quiet --jobs 1 --conditions learned:models/shirt2r3_day5.pt,learned:models/shirt3_day5.pt,learned:models/shirt3_day7.pt,learned:models/shirt3_day9.pt,learned:models/shirt3_day6.pt,learned:models/shirt3_day8.pt
+rtvla evaluate --task place_into_fixture --seeds 20000-20009 --out tune --table tune/fixture3.csv --quiet --jobs 1 --conditions learned:models/fixture2r3_day5.pt,learned:models/fixture3_day5.pt,learned:models/fixture3_day7.pt,learned:models/fixture3_day9.pt,learned:models/fixture3_day6.pt,learned:models/fixture3_day8.pt
+python3 -c "import pandas as pd; pd.concat([pd.read_csv('tune/shirt3.csv'), pd.read_csv('tune/fixture3.csv')]).to_csv('speed_tuning_collect3_10.csv', index=False)"
+cp speed_tuning_collect3_10.csv $W/docs/results/
+
+# 12. The table on the held-out seeds 0-99 (resumes the store of section 4; in the runs these were several
+#     evaluate calls over the same store, each condition's episodes run once). Cut for time: the fixture
+#     lineage's day models on seeds 0-49, shirt3's days 7-9 (after the chosen day 6) on seeds 0-19; every
+#     other row on all 100 (the table's `episodes` column says which).
+FR=/work/runs-speed-learn/models
+days() { for d in $(seq $2 $3); do printf "learned:models/$1_day$d.pt,"; done; }
+rtvla evaluate --task pick_and_latch --seeds 0-99 --out eval --table eval/t100_latch.csv --quiet --jobs 1 --conditions \
+  uniform:1,uniform:2,uniform:3,schedule:4/2.5,learned:$FR/pick_and_latch.pt,$(days latch3 0 7 | sed 's/,$//')
+rtvla evaluate --task place_into_fixture --seeds 0-99 --out eval --table eval/t100_fixture_a.csv --quiet --jobs 1 --conditions \
+  uniform:1,uniform:2,uniform:3,schedule:4/1.5,schedule:4/1.75,learned:$FR/place_into_fixture.pt,learned:models/fixture2r3_day5.pt
+rtvla evaluate --task place_into_fixture --seeds 0-49 --out eval --table eval/t100_fixture_b.csv --quiet --jobs 1 --conditions \
+  $(days fixture2 0 5 | sed 's/,$//')
+rtvla evaluate --task shirt_folding --seeds 0-99 --out eval --table eval/t100_shirt_a.csv --quiet --jobs 1 --conditions \
+  uniform:1,uniform:2,uniform:3,schedule:4/1.5,schedule:4/1.75,learned:$FR/shirt_folding.pt,learned:models/shirt2r3_day5.pt,$(days shirt3 0 6 | sed 's/,$//')
+rtvla evaluate --task shirt_folding --seeds 0-19 --out eval --table eval/t100_shirt_b.csv --quiet --jobs 1 --conditions \
+  $(days shirt3 7 9 | sed 's/,$//')
+python3 -c "import pandas as pd; pd.concat([pd.read_csv(f'eval/t100_{t}.csv') for t in ('latch', 'fixture_a', 'fixture_b', 'shirt_a', 'shirt_b')]).to_csv('eval/t100.csv', index=False)"
+cp eval/t100.csv $W/docs/results/speed_tasks_lag_100.csv
+python3 -m rtvla.analysis.speed_goal $W/docs/results/speed_tasks_lag_100.csv --out $W/docs/results/speed_goal_lag_100.csv \
+  --model pick_and_latch=learned:latch3_day7 --model place_into_fixture=learned:fixture2r3_day5 --model shirt_folding=learned:shirt2r3_day5
+python3 -m rtvla.analysis.speed_goal $W/docs/results/speed_tasks_lag_100.csv --out $W/docs/results/speed_goal_lag_100_shirt3_day6.csv \
+  --model pick_and_latch=learned:latch3_day7 --model place_into_fixture=learned:fixture2r3_day5 --model shirt_folding=learned:shirt3_day6
+#    the learning curves of the three lineages on these seeds, and the cycle-time figure of the shipped models
+for p in "latch3 pick_and_latch latch" "fixture2 place_into_fixture fixture" "shirt3 shirt_folding shirt"; do set -- $p
+  python3 -c "import pandas as pd; t = pd.read_csv('eval/t100.csv'); t[t.condition.str.match(r'^learned:${1}_day\d+$')].to_csv('eval/curve100_$3.csv', index=False)"
+done
+python3 -m rtvla.analysis.learning_curve_figure collect3_latch collect2_fixture collect3_shirt --eval eval/curve100_latch.csv --eval eval/curve100_fixture.csv --eval eval/curve100_shirt.csv --out $W/docs/figures/learning_curve.png
+python3 -m rtvla.analysis.speed_figures --table $W/docs/results/speed_tasks_lag_100.csv --out $W/docs/figures \
+  --model pick_and_latch=learned:latch3_day7 --model place_into_fixture=learned:fixture2r3_day5 --model shirt_folding=learned:shirt2r3_day5
+#    the arm rows of the finer grid's schedules (section 8 has the others)
+rtvla evaluate --task shirt_folding --plant arm --conditions schedule:4/1.75 --seeds 0-19 --out eval_arm --table eval_arm/shirt_b.csv --quiet
+rtvla evaluate --task place_into_fixture --plant arm --conditions schedule:4/1.75 --seeds 0-19 --out eval_arm --table eval_arm/fixture_b.csv --quiet
+
+# 13. The ablation of section 7 on the table's 100 seeds (resumes ablation3/).
+ablate 0-99
+python3 -m rtvla.analysis.speed_ablation --task pick_and_latch --full eval/pick_and_latch/learned_latch3_day7 --seeds 0-99 \
+  "without the retimer (uniform)=ablation3/no_retimer" "without the MPC (reference)=ablation3/no_mpc" \
+  "without delay compensation=ablation3/no_compensation" "without real-time chunking (naive)=ablation3/no_rtc" \
+  --out $W/docs/results/speed_ablation_learned_latch_lag_100.csv
