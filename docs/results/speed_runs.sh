@@ -100,9 +100,8 @@ rtvla evaluate --task pick_and_latch --plant arm --conditions schedule:4/2.5,lea
 rtvla evaluate --task shirt_folding --plant arm --conditions schedule:4/1.5,learned:models/shirt2r3_day5.pt --seeds 0-19 --out eval_arm --table eval_arm/shirt.csv --quiet
 rtvla evaluate --task place_into_fixture --plant arm --conditions schedule:4/1.5,learned:models/fixture2r3_day5.pt --seeds 0-19 --out eval_arm --table eval_arm/fixture.csv --quiet
 
-# 9. Towards 100 seeds: the schedule and the best learned model, 20 seeds at a time. Stopped at the
-#    deadline in the 0-99 step; the table is of seeds 0-59 (eval/s60_<task>.csv, concatenated):
-#    rtvla evaluate --task TASK --conditions SCHEDULE,learned:MODEL --seeds 0-59 --out eval --table eval/s60_TASK.csv
+# 9. Towards 100 seeds: the schedule and the best learned model, 20 seeds at a time (stopped at the
+#    deadline in the 0-99 step; finished, with every other row, by section 12).
 for s in 0-39 0-59 0-99; do
   rtvla evaluate --task pick_and_latch --conditions schedule:4/2.5,learned:models/latch3_day7.pt --seeds $s --out eval --table eval/s100_latch.csv --quiet
   rtvla evaluate --task shirt_folding --conditions schedule:4/1.5,learned:models/shirt2r3_day5.pt --seeds $s --out eval --table eval/s100_shirt.csv --quiet
@@ -129,22 +128,22 @@ python3 -c "import pandas as pd; pd.concat([pd.read_csv('tune/shirt3.csv'), pd.r
 cp speed_tuning_collect3_10.csv $W/docs/results/
 
 # 12. The table on the held-out seeds 0-99 (resumes the store of section 4; in the runs these were several
-#     evaluate calls over the same store, each condition's episodes run once). Cut for time: the fixture
-#     lineage's day models on seeds 0-49, shirt3's days 7-9 (after the chosen day 6) on seeds 0-19; every
-#     other row on all 100 (the table's `episodes` column says which).
+#     evaluate calls over the same store, each condition's episodes run once). Cut for time: the day models
+#     of the three lineages on seeds 0-49, except latch3 days 0, 1, shirt3 days 0-3 (0-99, run before the
+#     cut) and shirt3 days 7-9 (after the chosen day 6: seeds 0-19); the shipped models, shirt3_day6 and
+#     every other row on all 100 (the table's `episodes` column says which).
 FR=/work/runs-speed-learn/models
-days() { for d in $(seq $2 $3); do printf "learned:models/$1_day$d.pt,"; done; }
-rtvla evaluate --task pick_and_latch --seeds 0-99 --out eval --table eval/t100_latch.csv --quiet --jobs 1 --conditions \
-  uniform:1,uniform:2,uniform:3,schedule:4/2.5,learned:$FR/pick_and_latch.pt,$(days latch3 0 7 | sed 's/,$//')
-rtvla evaluate --task place_into_fixture --seeds 0-99 --out eval --table eval/t100_fixture_a.csv --quiet --jobs 1 --conditions \
-  uniform:1,uniform:2,uniform:3,schedule:4/1.5,schedule:4/1.75,learned:$FR/place_into_fixture.pt,learned:models/fixture2r3_day5.pt
-rtvla evaluate --task place_into_fixture --seeds 0-49 --out eval --table eval/t100_fixture_b.csv --quiet --jobs 1 --conditions \
-  $(days fixture2 0 5 | sed 's/,$//')
-rtvla evaluate --task shirt_folding --seeds 0-99 --out eval --table eval/t100_shirt_a.csv --quiet --jobs 1 --conditions \
-  uniform:1,uniform:2,uniform:3,schedule:4/1.5,schedule:4/1.75,learned:$FR/shirt_folding.pt,learned:models/shirt2r3_day5.pt,$(days shirt3 0 6 | sed 's/,$//')
-rtvla evaluate --task shirt_folding --seeds 0-19 --out eval --table eval/t100_shirt_b.csv --quiet --jobs 1 --conditions \
-  $(days shirt3 7 9 | sed 's/,$//')
-python3 -c "import pandas as pd; pd.concat([pd.read_csv(f'eval/t100_{t}.csv') for t in ('latch', 'fixture_a', 'fixture_b', 'shirt_a', 'shirt_b')]).to_csv('eval/t100.csv', index=False)"
+days() { for d in "${@:2}"; do printf "learned:models/$1_day$d.pt,"; done; }
+ev() { local t=$1 s=$2 out=$3; shift 3; local c; c=$(IFS=,; echo "$*"); c=${c//,,/,}
+  rtvla evaluate --task $t --seeds $s --out eval --table eval/t100_$out.csv --quiet --jobs 1 --conditions ${c%,}; }
+ev pick_and_latch 0-99 latch_a uniform:1 uniform:2 uniform:3 schedule:4/2.5 learned:$FR/pick_and_latch.pt $(days latch3 0 1 7)
+ev pick_and_latch 0-49 latch_b $(days latch3 2 3 4 5 6)
+ev place_into_fixture 0-99 fixture_a uniform:1 uniform:2 uniform:3 schedule:4/1.5 schedule:4/1.75 learned:$FR/place_into_fixture.pt learned:models/fixture2r3_day5.pt
+ev place_into_fixture 0-49 fixture_b $(days fixture2 0 1 2 3 4 5)
+ev shirt_folding 0-99 shirt_a uniform:1 uniform:2 uniform:3 schedule:4/1.5 schedule:4/1.75 learned:$FR/shirt_folding.pt learned:models/shirt2r3_day5.pt $(days shirt3 0 1 2 3 6)
+ev shirt_folding 0-49 shirt_b $(days shirt3 4 5)
+ev shirt_folding 0-19 shirt_c $(days shirt3 7 8 9)
+python3 -c "import pandas as pd; pd.concat([pd.read_csv(f'eval/t100_{t}.csv') for t in ('latch_a', 'latch_b', 'fixture_a', 'fixture_b', 'shirt_a', 'shirt_b', 'shirt_c')]).to_csv('eval/t100.csv', index=False)"
 cp eval/t100.csv $W/docs/results/speed_tasks_lag_100.csv
 python3 -m rtvla.analysis.speed_goal $W/docs/results/speed_tasks_lag_100.csv --out $W/docs/results/speed_goal_lag_100.csv \
   --model pick_and_latch=learned:latch3_day7 --model place_into_fixture=learned:fixture2r3_day5 --model shirt_folding=learned:shirt2r3_day5
