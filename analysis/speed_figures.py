@@ -26,7 +26,7 @@ import pandas as pd
 
 from rtvla.analysis.plotting import save_figure
 from rtvla.analysis.rollout import resolve_task
-from rtvla.analysis.speed_goal import THROTTLE_PATTERN, chosen_row, parse_models
+from rtvla.analysis.speed_goal import THROTTLE_PATTERN, check_model_tasks, chosen_row, parse_models
 from rtvla.models.tasks import get_task
 
 
@@ -64,6 +64,7 @@ def speed_cycle_figure(table: pd.DataFrame, out, models: dict[str, str] | None =
     import matplotlib.pyplot as plt
 
     tasks = list(dict.fromkeys(table["task"]))
+    check_model_tasks(table, models or {})
     fig, ax = plt.subplots(figsize=(9, 3.8))
     width = 0.13
     labels = ["demonstration", "uniform 1x", "best schedule", "failure-rate model", "throttle-trained model",

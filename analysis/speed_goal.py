@@ -45,8 +45,17 @@ def parse_models(items) -> dict[str, str]:
         task, sep, cond = item.partition("=")
         if not sep or not task or not cond:
             raise ValueError(f"--model {item!r}: expected TASK=CONDITION, e.g. pick_and_latch=learned:latch3_day7")
+        if task in models:
+            raise ValueError(f"--model {item!r}: {task} already has --model {task}={models[task]}")
         models[task] = cond
     return models
+
+
+def check_model_tasks(table: pd.DataFrame, models: dict[str, str]) -> None:
+    """A ``ValueError`` if ``models`` names a task the table does not have."""
+    unknown = set(models) - set(table["task"])
+    if unknown:
+        raise ValueError(f"--model names tasks not in the tables: {sorted(unknown)}")
 
 
 def chosen_row(rows: pd.DataFrame, task: str, models: dict[str, str]):
@@ -71,9 +80,7 @@ def goal_rows(table: pd.DataFrame, models: dict[str, str] | None = None) -> pd.D
     row); a named condition missing from the table is a ``ValueError``.
     """
     models = models or {}
-    unknown = set(models) - set(table["task"])
-    if unknown:
-        raise ValueError(f"--model names tasks not in the tables: {sorted(unknown)}")
+    check_model_tasks(table, models)
     out = []
     for task, rows in table.groupby("task", sort=False):
         throttle = rows["condition"].str.match(THROTTLE_PATTERN)

@@ -1,9 +1,12 @@
 """The learned-speed goal check on a synthetic evaluate table."""
 
+import re
+
 import pandas as pd
 import pytest
 
-from rtvla.analysis.speed_goal import goal_rows
+from rtvla.analysis.speed_figures import speed_cycle_figure
+from rtvla.analysis.speed_goal import goal_rows, parse_models
 from rtvla.models.tasks import get_task
 
 
@@ -46,18 +49,20 @@ def test_a_model_chosen_beforehand_is_judged_instead_of_the_best_on_the_table():
 
 
 def test_model_arguments_are_parsed_and_a_malformed_one_is_named():
-    from rtvla.analysis.speed_goal import parse_models
     assert parse_models(["pick_and_latch=learned:latch3_day7", "shirt_folding=learned:a=b"]) == {
         "pick_and_latch": "learned:latch3_day7", "shirt_folding": "learned:a=b"}
     for bad in ("pick_and_latch", "=learned:x", "pick_and_latch="):
-        with pytest.raises(ValueError, match=repr(bad).replace("[", r"\[")):
+        with pytest.raises(ValueError, match=re.escape(repr(bad))):
             parse_models([bad])
+    with pytest.raises(ValueError, match="already has --model pick_and_latch=learned:a"):
+        parse_models(["pick_and_latch=learned:a", "pick_and_latch=learned:b"])
 
 
 def test_the_cycle_figure_draws_the_chosen_model_and_refuses_a_missing_one(tmp_path):
-    from rtvla.analysis.speed_figures import speed_cycle_figure
     table = pd.DataFrame([_row("uniform:1", 1.0, 49.0, 60.0), _row("schedule:4/2.5", 1.0, 17.5, 131.0),
                           _row("learned:latch_day2", 1.0, 18.0, 150.0)])
     assert speed_cycle_figure(table, tmp_path / "c.png", {"pick_and_latch": "learned:latch_day2"}).is_file()
     with pytest.raises(ValueError, match="latch_day9"):
         speed_cycle_figure(table, tmp_path / "d.png", {"pick_and_latch": "learned:latch_day9"})
+    with pytest.raises(ValueError, match="shirt_folding"):
+        speed_cycle_figure(table, tmp_path / "e.png", {"shirt_folding": "learned:shirt_day1"})
