@@ -85,7 +85,7 @@ def plot(curves: dict, path, evals: pd.DataFrame | None = None) -> Path:
                             xytext=(0, 4), textcoords="offset points", ha="center")
         ax.set_ylabel("cycle time of successes (s)\n(success rate marked)")
         seeds = "/".join(str(int(n)) for n in evals.groupby("task")["episodes"].max())
-        ax.set_title(f"the model trained on days 0..day, alone, on {seeds} held-out seeds", fontsize=8)
+        ax.set_title(f"each day's model alone, {seeds} held-out seeds", fontsize=8)
     axes[0].set_ylabel("mean episode time (s)\n(with interventions' cost)")
     axes[1].set_ylabel("interventions per episode")
     axes[2].set_ylabel("mean speed factor (x demonstration)")

@@ -128,22 +128,15 @@ python3 -c "import pandas as pd; pd.concat([pd.read_csv('tune/shirt3.csv'), pd.r
 cp speed_tuning_collect3_10.csv $W/docs/results/
 
 # 12. The table on the held-out seeds 0-99 (resumes the store of section 4; in the runs these were several
-#     evaluate calls over the same store, each condition's episodes run once). Cut for time: the day models
-#     of the three lineages on seeds 0-49, except latch3 days 0, 1, shirt3 days 0-3 (0-99, run before the
-#     cut) and shirt3 days 7-9 (after the chosen day 6: seeds 0-19); the shipped models, shirt3_day6 and
-#     every other row on all 100 (the table's `episodes` column says which).
+#     evaluate calls over the same store, each condition's episodes run once).
 FR=/work/runs-speed-learn/models
 days() { for d in "${@:2}"; do printf "learned:models/$1_day$d.pt,"; done; }
-ev() { local t=$1 s=$2 out=$3; shift 3; local c; c=$(IFS=,; echo "$*"); c=${c//,,/,}
-  rtvla evaluate --task $t --seeds $s --out eval --table eval/t100_$out.csv --quiet --jobs 1 --conditions ${c%,}; }
-ev pick_and_latch 0-99 latch_a uniform:1 uniform:2 uniform:3 schedule:4/2.5 learned:$FR/pick_and_latch.pt $(days latch3 0 1 7)
-ev pick_and_latch 0-49 latch_b $(days latch3 2 3 4 5 6)
-ev place_into_fixture 0-99 fixture_a uniform:1 uniform:2 uniform:3 schedule:4/1.5 schedule:4/1.75 learned:$FR/place_into_fixture.pt learned:models/fixture2r3_day5.pt
-ev place_into_fixture 0-49 fixture_b $(days fixture2 0 1 2 3 4 5)
-ev shirt_folding 0-99 shirt_a uniform:1 uniform:2 uniform:3 schedule:4/1.5 schedule:4/1.75 learned:$FR/shirt_folding.pt learned:models/shirt2r3_day5.pt $(days shirt3 0 1 2 3 6)
-ev shirt_folding 0-49 shirt_b $(days shirt3 4 5)
-ev shirt_folding 0-19 shirt_c $(days shirt3 7 8 9)
-python3 -c "import pandas as pd; pd.concat([pd.read_csv(f'eval/t100_{t}.csv') for t in ('latch_a', 'latch_b', 'fixture_a', 'fixture_b', 'shirt_a', 'shirt_b', 'shirt_c')]).to_csv('eval/t100.csv', index=False)"
+ev() { local t=$1 out=$2; shift 2; local c; c=$(IFS=,; echo "$*"); c=${c//,,/,}
+  rtvla evaluate --task $t --seeds 0-99 --out eval --table eval/t100_$out.csv --quiet --jobs 1 --conditions ${c%,}; }
+ev pick_and_latch latch uniform:1 uniform:2 uniform:3 schedule:4/2.5 learned:$FR/pick_and_latch.pt $(days latch3 0 1 2 3 4 5 6 7)
+ev place_into_fixture fixture uniform:1 uniform:2 uniform:3 schedule:4/1.5 schedule:4/1.75 learned:$FR/place_into_fixture.pt learned:models/fixture2r3_day5.pt $(days fixture2 0 1 2 3 4 5)
+ev shirt_folding shirt uniform:1 uniform:2 uniform:3 schedule:4/1.5 schedule:4/1.75 learned:$FR/shirt_folding.pt learned:models/shirt2r3_day5.pt $(days shirt3 0 1 2 3 4 5 6 7 8 9)
+python3 -c "import pandas as pd; pd.concat([pd.read_csv(f'eval/t100_{t}.csv') for t in ('latch', 'fixture', 'shirt')]).to_csv('eval/t100.csv', index=False)"
 cp eval/t100.csv $W/docs/results/speed_tasks_lag_100.csv
 python3 -m rtvla.analysis.speed_goal $W/docs/results/speed_tasks_lag_100.csv --out $W/docs/results/speed_goal_lag_100.csv \
   --model pick_and_latch=learned:latch3_day7 --model place_into_fixture=learned:fixture2r3_day5 --model shirt_folding=learned:shirt2r3_day5
