@@ -58,7 +58,7 @@ from rtvla.diagrams.logs import json_safe
 
 SUMMARY_COLUMNS = ("episodes", "successes", "success_rate", "running", "median_cycle_time", "failures_precise",
                    "median_failure_progress", "top_failure_phase", "top_failure_cause", "completed",
-                   "interventions_per_episode", "median_episode_time")
+                   "interventions_per_episode", "median_episode_time", "limit_violations")
 STORE_VERSION = 1
 
 
@@ -286,7 +286,9 @@ def summary_table(table: pd.DataFrame, by: list) -> pd.DataFrame:
     episodes that passed every phase, ``interventions_per_episode`` is the
     mean count, ``median_episode_time`` the median of the completed
     episodes' times with the interventions' cost (without: 0 and the
-    successes' cycle time)."""
+    successes' cycle time); ``limit_violations`` the servo ticks, summed over
+    the episodes, whose command broke the arm's limits (nan for episodes
+    stored before that column existed)."""
     rows = []
     for values, g in table.groupby(by, sort=True, dropna=False):
         values = values if isinstance(values, tuple) else (values,)
@@ -306,6 +308,8 @@ def summary_table(table: pd.DataFrame, by: list) -> pd.DataFrame:
             "interventions_per_episode": float(g["n_interventions"].mean()) if "n_interventions" in g else 0.0,
             "median_episode_time": (float(g.loc[g["completed"].astype(bool), "episode_time"].median())
                                     if "completed" in g and g["completed"].astype(bool).any() else float("nan")),
+            "limit_violations": (int(g["limit_violations"].sum())
+                                 if "limit_violations" in g and g["limit_violations"].notna().all() else float("nan")),
         })
     return pd.DataFrame(rows, columns=list(by) + list(SUMMARY_COLUMNS))
 

@@ -16,7 +16,7 @@ from rtvla.analysis.failure_figure import failure_distribution_data, phase_bands
 from rtvla.analysis.figures import reference_slice, write_figures
 from rtvla.analysis.rollout import (DELAY_FIELDS, EpisodeSpec, RolloutError, build_scenario, parse_grid, read_table,
                                     rollout, run_episode)
-from rtvla.analysis.sweep import EpisodeStore, SweepGrid, sweep, tables_status
+from rtvla.analysis.sweep import EpisodeStore, SweepGrid, summary_table, sweep, tables_status
 from rtvla.cli import main
 from rtvla.diagrams.scenario import ScenarioError, load_scenario
 from rtvla.models.tasks import get_task
@@ -394,3 +394,20 @@ def test_an_unfinished_sweep_says_so_and_its_figures_warn(tmp_path, capsys):
     store.put(other.specs()[0], _finished_row(other.specs()[0]))
     sweep(other, out, jobs=1, progress=False)  # another grid in the same folder replaces the tables: said
     assert "tables were written by another grid" in capsys.readouterr().err
+
+
+def test_the_summary_sums_each_grid_points_limit_violations_and_does_not_invent_them():
+    def row(speed, success, violations):
+        return {"speed": speed, "success": success, "outcome": "success" if success else "failure",
+                "cycle_time": 20.0 if success else float("nan"), "failure_precise": not success,
+                "failure_progress": float("nan") if success else 0.5, "completed": success,
+                "failure_phase": "" if success else "grasp_piece0", "failure_cause": "" if success else "tolerance missed",
+                "episode_time": 20.0 if success else float("nan"), "limit_violations": violations}
+    table = pd.DataFrame([row(1.0, True, 0), row(1.0, False, 3), row(2.0, True, 4), row(2.0, True, 5)])
+    summary = summary_table(table, ["speed"])
+    assert summary["limit_violations"].tolist() == [3, 9]
+    older = summary_table(table.drop(columns="limit_violations"), ["speed"])  # a store from before the column
+    assert older["limit_violations"].isna().all()
+    partly = table.astype({"limit_violations": float})
+    partly.loc[0, "limit_violations"] = float("nan")
+    assert math.isnan(summary_table(partly, ["speed"])["limit_violations"].iloc[0])
