@@ -71,6 +71,11 @@ def fault_windows(seed: int, name: str, rate: float, duration: tuple[float, floa
         t += length
 
 
+def in_window(windows, t: float) -> bool:
+    """Whether ``t`` is inside one of ``windows`` ``[(t_start, t_end), ...]`` (half open; e.g. ``fault_windows``'s)."""
+    return any(start <= t < end for start, end in windows)
+
+
 def faults_before(events: list[FaultEvent], t_fail: float, window: float = ATTRIBUTION_WINDOW) -> list[str]:
     """Names (sorted, once each) of the faults active within ``window`` seconds before ``t_fail``."""
     if not math.isfinite(t_fail):

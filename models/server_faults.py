@@ -59,16 +59,6 @@ def corrupt_waypoints(waypoints: np.ndarray, kind: str, upper) -> np.ndarray:
     return w
 
 
-def in_window(windows, t: float) -> bool:
-    """Whether ``t`` is inside one of ``windows`` ``[(start, end), ...]`` (sorted)."""
-    for start, end in windows:
-        if t < start:
-            return False
-        if t < end:
-            return True
-    return False
-
-
 @dataclass(frozen=True)
 class ServerFaults:
     """The server's faults of one episode (none by default).

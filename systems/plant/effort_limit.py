@@ -22,12 +22,7 @@ from __future__ import annotations
 import numpy as np
 from pydrake.systems.framework import LeafSystem
 
-from rtvla.models.faults import FaultEvent
-
-
-def in_window(windows, t: float) -> bool:
-    """Whether ``t`` is inside one of ``windows`` (``[(t_start, t_end), ...]``, half open)."""
-    return any(a <= t < b for a, b in windows)
+from rtvla.models.faults import FaultEvent, in_window
 
 
 def window_events(windows, t: float, name: str = "effort_saturation", detail: str = "") -> list[FaultEvent]:

@@ -71,9 +71,9 @@ from pydrake.systems.framework import BasicVector, LeafSystem
 from rtvla.models.arguments import positive_finite, whole_number
 from rtvla.models.servo.effects import (Dynamics, backlash, check_effects, dynamics_step, has_dynamics, quantise,
                                         split_delay)
-from rtvla.models.faults import FaultEvent
+from rtvla.models.faults import FaultEvent, in_window
 from rtvla.models.servo.lag import pole
-from rtvla.systems.plant.effort_limit import in_window, window_events
+from rtvla.systems.plant.effort_limit import window_events
 
 
 class ServoEffects(LeafSystem):

@@ -26,13 +26,18 @@ from rtvla.models.servo.effects import reading_shift
 from rtvla.systems.plant.servo_effects import ServoEffects
 
 
-def arm_gravity():
-    """``q -> g(q)``: the gravity generalized forces (N m) of the arm model
-    (``rtvla.models.arm``), for ``gravity_sag``."""
+def _arm_and_context():
+    """The arm model (``rtvla.models.arm``) alone in a finalized MultibodyPlant, and a context of it."""
     plant = MultibodyPlant(0.0)
     arm_model.add_arm(plant)
     plant.Finalize()
-    ctx = plant.CreateDefaultContext()
+    return plant, plant.CreateDefaultContext()
+
+
+def arm_gravity():
+    """``q -> g(q)``: the gravity generalized forces (N m) of the arm model
+    (``rtvla.models.arm``), for ``gravity_sag``."""
+    plant, ctx = _arm_and_context()
 
     def g(q):
         plant.SetPositions(ctx, q)
@@ -49,10 +54,7 @@ def arm_acceleration_limits(scale: float = 1.0) -> np.ndarray:
     joint alone, ignoring coupling; the LagPlant's stand-in for an effort
     limit. Where gravity takes it all, 1e-3 of ``scale x limit / inertia``
     (the lag cannot sag; it barely moves)."""
-    plant = MultibodyPlant(0.0)
-    arm_model.add_arm(plant)
-    plant.Finalize()
-    ctx = plant.CreateDefaultContext()
+    plant, ctx = _arm_and_context()
     plant.SetPositions(ctx, np.asarray(arm_model.HOME_Q))
     available = float(scale) * arm_model.joint_limits().effort
     left = np.maximum(available - np.abs(plant.CalcGravityGeneralizedForces(ctx)), 1e-3 * available)
@@ -68,6 +70,13 @@ def add_effort_windows(builder: DiagramBuilder, plant: PlantPorts, windows, scal
     effects = {"acceleration_saturation": {"amax": arm_acceleration_limits(scale)}}
     servo = builder.AddNamedSystem(f"{name}_effort", ServoEffects(plant.num_joints, effects, tau, period, period,
                                                                 initial_q, windows=windows))
+    return dataclasses.replace(plant, command=servo.GetInputPort("command"),
+                               set_initial_q=_put_in_front(builder, plant, servo))
+
+
+def _put_in_front(builder: DiagramBuilder, plant: PlantPorts, servo: ServoEffects):
+    """Wire ``servo`` between the command and ``plant`` (its ``command_out`` into the plant's command, the
+    plant's ``q`` back into its ``q_plant``); returns the ``set_initial_q`` that sets both."""
     builder.Connect(servo.GetOutputPort("command_out"), plant.command)
     builder.Connect(plant.q, servo.GetInputPort("q_plant"))
 
@@ -75,7 +84,7 @@ def add_effort_windows(builder: DiagramBuilder, plant: PlantPorts, windows, scal
         plant.set_initial_q(root_context, q)
         servo.set_initial_q(servo.GetMyMutableContextFromRoot(root_context), q)
 
-    return dataclasses.replace(plant, command=servo.GetInputPort("command"), set_initial_q=set_initial_q)
+    return set_initial_q
 
 
 def add_servo_effects(builder: DiagramBuilder, plant: PlantPorts, effects: dict, tau: float, period: float,
@@ -91,13 +100,7 @@ def add_servo_effects(builder: DiagramBuilder, plant: PlantPorts, effects: dict,
     gravity = arm_gravity() if "gravity_sag" in effects else None
     servo = builder.AddNamedSystem(f"{name}_effects", ServoEffects(
         plant.num_joints, effects, tau, period, sample_period, initial_q, gravity=gravity, reading_shift=shift))
-    builder.Connect(servo.GetOutputPort("command_out"), plant.command)
-    builder.Connect(plant.q, servo.GetInputPort("q_plant"))
-
-    def set_initial_q(root_context, q) -> None:
-        plant.set_initial_q(root_context, q)
-        servo.set_initial_q(servo.GetMyMutableContextFromRoot(root_context), q)
-
+    set_initial_q = _put_in_front(builder, plant, servo)
     return dataclasses.replace(plant, command=servo.GetInputPort("command"), q=servo.GetOutputPort("q_link"),
                                q_read=servo.GetOutputPort("q_read"), set_initial_q=set_initial_q,
                                rest_reading=servo.rest_reading, reading_shift=shift)

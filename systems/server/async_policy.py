@@ -61,11 +61,11 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem
 
 from rtvla.models.arguments import positive_finite
-from rtvla.models.faults import FaultEvent
+from rtvla.models.faults import FaultEvent, in_window
 from rtvla.models.inference_latency import InferenceLatency
 from rtvla.models.joint_history import aligned_reading
 from rtvla.models.policy_errors import BadAnswer, NoAnswer
-from rtvla.models.server_faults import ServerFaults, in_window
+from rtvla.models.server_faults import ServerFaults
 from rtvla.systems.messages import ActionChunk, RequestLayout
 
 _EPS = 1e-9
