@@ -31,10 +31,18 @@ from rtvla.systems.server.frame_guard import FrameGuard
 HELD_FRAME_AGE = 1.0
 
 
+def _frames_faulted(s: Scenario) -> bool:
+    return s.faults.camera_drop.rate > 0 or s.faults.camera_freeze.rate > 0
+
+
+def _readings_faulted(s: Scenario) -> bool:
+    return s.faults.reading_drop.rate > 0 or s.faults.reading_stale.rate > 0
+
+
 def camera_faults(s: Scenario) -> CameraFaults | None:
-    f = s.faults
-    if f.camera_drop.rate <= 0 and f.camera_freeze.rate <= 0:
+    if not _frames_faulted(s):
         return None
+    f = s.faults
     return CameraFaults(seed=s.seed, drop_rate=f.camera_drop.rate, freeze_rate=f.camera_freeze.rate)
 
 
@@ -51,9 +59,9 @@ def add_reading_faults(b: DiagramBuilder, s: Scenario, sensor: SensorPorts, comm
                        num_joints: int) -> SensorPorts:
     """``sensor`` with its reading through ``ReadingFaults`` (and, with stale
     repeats, a ``ReadingGuard`` fed the servo's ``command``) when either fault is on."""
-    f = s.faults
-    if f.reading_drop.rate <= 0 and f.reading_stale.rate <= 0:
+    if not _readings_faulted(s):
         return sensor
+    f = s.faults
     faults = b.AddNamedSystem("reading_faults", ReadingFaults(num_joints, s.servo_period, s.seed,
                                                               f.reading_drop.rate, f.reading_stale.rate))
     b.Connect(sensor.reading, faults.get_input_port())
@@ -80,16 +88,14 @@ def held_frame_age(s: Scenario) -> dict:
     """``{"held_frame_age": s}`` for the policy's reading history when frames
     may be dropped or frozen (the newest frame that arrived may then be older
     than the delays say; its reading must still be in the history), else ``{}``."""
-    f = s.faults
-    return {"held_frame_age": HELD_FRAME_AGE} if f.camera_drop.rate > 0 or f.camera_freeze.rate > 0 else {}
+    return {"held_frame_age": HELD_FRAME_AGE} if _frames_faulted(s) else {}
 
 
 def held_reading_ticks(s: Scenario) -> int:
     """Extra ticks of command history the MPC keeps for held readings: as
     many as the ``ReadingGuard`` keeps (a held reading older than that is
     replayed as if the oldest command had been held before it)."""
-    f = s.faults
-    return READING_HOLD_TICKS if f.reading_drop.rate > 0 or f.reading_stale.rate > 0 else 0
+    return READING_HOLD_TICKS if _readings_faulted(s) else 0
 
 
 def effort_windows(s: Scenario) -> list[tuple]:
