@@ -76,9 +76,8 @@ class ReadingFaults(LeafSystem):
         output.SetFromVector(self._delivered(context))
 
     def _update(self, context, discrete_state) -> None:
-        k = self.index(self._in.Eval(context)[0])
-        x = discrete_state.get_mutable_vector()
-        x.SetFromVector(np.concatenate([self._delivered(context), [max(k, context.get_discrete_state_vector().value()[-1])]]))
+        newest = max(self.index(self._in.Eval(context)[0]), context.get_discrete_state_vector().value()[-1])
+        discrete_state.get_mutable_vector().SetFromVector(np.concatenate([self._delivered(context), [newest]]))
 
     def fault_events(self, context) -> list[FaultEvent]:
         """A ``FaultEvent`` per dropped or stale reading so far, at its stamp."""
