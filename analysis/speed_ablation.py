@@ -21,15 +21,7 @@ import pandas as pd
 
 from rtvla.analysis.rollout import read_table
 from rtvla.analysis.speed_eval import metrics
-
-
-def seed_list(text: str) -> list:
-    """``"0-4"`` or ``"0,1,2"`` (ranges inclusive) -> the seeds."""
-    out = []
-    for item in text.split(","):
-        a, _, b = item.strip().partition("-")
-        out += list(range(int(a), int(b) + 1)) if b else [int(a)]
-    return out
+from rtvla.models.arguments import seed_list  # --seeds as every command reads it
 
 
 def ablation_rows(task: str, full, seeds, others: dict) -> pd.DataFrame:
@@ -58,7 +50,11 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=None, help="CSV")
     args = ap.parse_args(argv)
     others = dict(o.split("=", 1) for o in args.others)
-    table = ablation_rows(args.task, args.full, seed_list(args.seeds), others)
+    try:
+        seeds = seed_list(args.seeds)
+    except ValueError as e:
+        ap.error(str(e))
+    table = ablation_rows(args.task, args.full, seeds, others)
     print(table.to_string(index=False, float_format=lambda v: f"{v:.3g}"))
     if args.out:
         table.to_csv(args.out, index=False, float_format="%.4g")

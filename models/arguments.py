@@ -46,3 +46,33 @@ def one_of(value, what: str, options):
     if value not in options:
         raise ValueError(f"{what} must be one of {options!r}, got {value!r}")
     return value
+
+
+def item_list(text, what: str) -> list:
+    """The comma-separated items of ``text``; an empty list or an empty item
+    ("1,,2": a typo, not a value to drop) is a ``ValueError`` naming ``what``."""
+    items = [t.strip() for t in str(text).split(",")]
+    if not any(items):
+        raise ValueError(f"{what} has no values: {text!r}")
+    if not all(items):
+        raise ValueError(f"{what}: an empty item in {text!r}")
+    return items
+
+
+def seed_list(text, what: str = "--seeds") -> list:
+    """Seeds from ``text``: comma-separated integers and ranges ``A-B``
+    (inclusive); a seed given twice (it would count twice) is a ``ValueError``."""
+    out = []
+    for item in item_list(text, what):
+        first, dash, last = item.partition("-")
+        try:
+            seeds = range(int(first), int(last) + 1) if dash and first else [int(item)]
+        except ValueError:
+            raise ValueError(f"{what}: {item!r} is not an integer or a range A-B") from None
+        if dash and first and not seeds:
+            raise ValueError(f"{what}: the range {item!r} is empty (A-B needs A <= B)")
+        for seed in seeds:
+            if seed in out:  # the same episode twice would count twice
+                raise ValueError(f"{what}: seed {seed} is given twice in {text!r}")
+            out.append(seed)
+    return out

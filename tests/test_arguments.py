@@ -11,7 +11,7 @@ import pytest
 from pydrake.systems.framework import DiagramBuilder
 
 from rtvla.models import arm
-from rtvla.models.arguments import positive_finite, whole_number
+from rtvla.models.arguments import positive_finite, seed_list, whole_number
 from rtvla.models.demo_path import generate_demo_path
 from rtvla.models.inference_latency import InferenceLatency
 from rtvla.models.scripted_policy import ScriptedPathPolicy
@@ -91,3 +91,11 @@ def test_bad_sizes_and_periods_name_the_system_and_the_argument(case):
     with pytest.raises(ValueError) as e:
         make()
     assert str(e.value) == message
+
+
+def test_seed_lists_read_ranges_and_name_what_is_wrong():
+    assert seed_list("0-2,7") == [0, 1, 2, 7]
+    for text, message in (("0,,1", "an empty item"), ("", "has no values"), ("a", "not an integer"),
+                          ("3-1", "is empty"), ("1,0-2", "seed 1 is given twice")):
+        with pytest.raises(ValueError, match=message):
+            seed_list(text, "--seeds")
