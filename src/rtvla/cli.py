@@ -185,8 +185,7 @@ def _candidates(text):
 def _gap_excitation(result, path):
     """``--suggest-excitation FILE``: the trajectory that separates the chosen set from its look-alikes (or,
     without any, from the runner-up set; without one either, from the nominal model)."""
-    from rtvla.analysis.gap.excitation import (suggest_excitation,
-                                               write_excitation)
+    from rtvla.analysis.gap.excitation import suggest_excitation, write_excitation
 
     chosen = result.chosen.model if result.chosen is not None else result.nominal
     others = [c.model for c in result.lookalikes]
@@ -273,8 +272,7 @@ def _write_scenario(spec, path) -> None:
 def _rollout(args) -> int:
     from pathlib import Path
 
-    from rtvla.analysis.rollout import (EpisodeSpec, describe, rollout,
-                                        write_table)
+    from rtvla.analysis.rollout import EpisodeSpec, describe, rollout, write_table
 
     episodes, seeds = _seeds_or_episodes(args)
     out = Path(args.out)
@@ -397,8 +395,7 @@ def _figures(args) -> int:
 
 
 def _bound(args) -> int:
-    from rtvla.analysis.bound.report import (RunDirError, bound_run,
-                                             print_report)
+    from rtvla.analysis.bound.report import RunDirError, bound_run, print_report
 
     if args.out is not None:
         _output_folder(args.out)
@@ -415,7 +412,8 @@ def _add_episode_args(a) -> None:
     from rtvla.analysis.rollout import PLANTS
 
     a.add_argument("--episodes", type=int, default=None, help="run seeds 0..N-1 (default 10)")
-    a.add_argument("--seeds", metavar="LIST", default=None, help="seeds instead of --episodes: comma-separated, ranges A-B included (0-9,20)")
+    a.add_argument("--seeds", metavar="LIST", default=None,
+                   help="seeds instead of --episodes: comma-separated, ranges A-B included (0-9,20)")
     a.add_argument("--plant", default="arm", choices=PLANTS,
                    help="arm: the MultibodyPlant arm (the task scenarios' own); lag: the ideal first-order lag, "
                         "~3x faster to simulate (default arm)")
